@@ -184,8 +184,9 @@ def test_fcm_matches_numpy_transcription(chi):
     rng = np.random.default_rng(4)
     z = rng.standard_normal((80, 3))
     init = rng.standard_normal((4, 3))
-    result = fuzzy_c_means(torch.from_numpy(z), 4, chi=chi, init=torch.from_numpy(init), tol=0.0,
-                           max_iter=25)
+    result = fuzzy_c_means(
+        torch.from_numpy(z), 4, chi=chi, init=torch.from_numpy(init), tol=0.0, max_iter=25
+    )
     centres, objective = _numpy_fcm(z, init, chi, 25)
     assert result.n_iter == 25
     np.testing.assert_allclose(result.centers.numpy(), centres, rtol=1e-10, atol=1e-10)
@@ -203,7 +204,9 @@ def test_fcm_objective_never_increases_and_recovers_blobs(seed):
     dist = torch.cdist(torch.from_numpy(truth), result.centers)
     assert sorted(dist.argmin(dim=1).tolist()) == [0, 1, 2]
     assert float(dist.min(dim=1).values.max()) < 0.1
-    torch.testing.assert_close(result.memberships, fcm_membership(z, result.centers), rtol=0, atol=0)
+    torch.testing.assert_close(
+        result.memberships, fcm_membership(z, result.centers), rtol=0, atol=0
+    )
 
 
 @pytest.mark.parametrize(
@@ -248,8 +251,9 @@ def test_fcm_membership_properties(batch, n, l, chi, dtype, seed):
     np.testing.assert_allclose(w.double().numpy(), expected, rtol=100 * tol, atol=tol)
     # a point exactly on centre j belongs to it alone
     j = int(rng.integers(l))
-    on = fcm_membership(torch.from_numpy(centres[j]).to(dtype), torch.from_numpy(centres).to(dtype),
-                        chi)
+    on = fcm_membership(
+        torch.from_numpy(centres[j]).to(dtype), torch.from_numpy(centres).to(dtype), chi
+    )
     assert float(on[j]) == 1.0
     assert float(on.sum() - on[j]) < 1e-30
 
@@ -269,8 +273,9 @@ def test_fcm_membership_gradcheck_and_script():
     z = torch.tensor([[0.3, 0.2], [2.0, -1.0]], dtype=F64, requires_grad=True)
     assert torch.autograd.gradcheck(lambda q: fcm_membership(q, centres, 2.5), (z,))
     scripted = torch.jit.script(fcm_membership)
-    torch.testing.assert_close(scripted(z, centres, 2.5), fcm_membership(z, centres, 2.5),
-                               rtol=0, atol=0)
+    torch.testing.assert_close(
+        scripted(z, centres, 2.5), fcm_membership(z, centres, 2.5), rtol=0, atol=0
+    )
 
 
 @pytest.mark.parametrize(

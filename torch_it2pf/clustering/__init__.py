@@ -1,5 +1,4 @@
-"""Input normalisation and rule extraction: z-score, subtractive clustering, fuzzy c-means (eq 1-6).
-"""
+"""Input normalisation and rule extraction: z-score, subtractive clustering, FCM (eq 1-6)."""
 
 from .fcm import FCMResult, fuzzy_c_means
 from .grade import fcm_membership
