@@ -1,0 +1,116 @@
+"""Shared pieces of the centre-of-sets type reducers: rule sorting and switch-point candidates.
+
+Centre-of-sets type reduction with crisp rule outputs ``y_j`` and firing intervals
+``[w_lower_j, w_upper_j]`` (paper eq 21-22) looks for the extremes of the weighted average
+``f(w) = sum_j w_j y_j / sum_j w_j`` over the box of weights. With the rules sorted so that ``y``
+ascends, the minimum is attained by a *switch point* ``k`` in ``0..R``: the first ``k`` rules take
+their upper weight and the others their lower weight; the maximum by the mirror image (first ``k``
+lower, the rest upper). Every reducer in this package searches over these ``R + 1`` candidates.
+
+Conventions shared by all reducers:
+
+* A candidate whose denominator is zero (every weight it uses is 0, which needs all lower weights
+  to be 0) is not admissible and is never selected.
+* When nothing fires (every upper weight of a sample is 0) the weighted average is undefined; the
+  documented fallback is the unweighted mean of the rule outputs, obtained by replacing that
+  sample's weights with ones, so ``y_l = y_r = mean_j y_j`` and no NaN appears.
+"""
+
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+__all__ = ["admissible_range", "sort_rules", "switch_point_candidates", "vertex_average"]
+
+
+def sort_rules(y: Tensor, w_lower: Tensor, w_upper: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """Broadcasts the inputs, applies the nothing-fires fallback and sorts rules by output.
+
+    Args:
+        y: ``(*batch, R)`` crisp rule outputs.
+        w_lower: lower firing strengths, broadcastable with ``y``.
+        w_upper: upper firing strengths, broadcastable with ``y``.
+
+    Returns:
+        ``(y_sorted, w_lower_sorted, w_upper_sorted)``, each ``(*batch, R)``, ``y`` ascending.
+    """
+    y, w_lower, w_upper = torch.broadcast_tensors(y, w_lower, w_upper)
+    fires = (w_upper > 0).any(dim=-1, keepdim=True)
+    ones = torch.ones_like(w_upper)
+    w_lower = torch.where(fires, w_lower, ones)
+    w_upper = torch.where(fires, w_upper, ones)
+    y_sorted, order = torch.sort(y, dim=-1)
+    return y_sorted, w_lower.gather(-1, order), w_upper.gather(-1, order)
+
+
+def switch_point_candidates(
+    y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor
+) -> tuple[Tensor, Tensor]:
+    """Left and right endpoint candidates for every switch point ``k = 0..R`` (eq 21-22).
+
+    Each numerator and denominator is a prefix sum plus a suffix sum of the terms the vertex
+    actually uses (never a total minus a prefix), so a denominator is a sum of non-negative
+    numbers: it is exactly zero only when every weight it uses is zero, and a candidate carries a
+    relative error of a few ``R * eps`` whatever the magnitude of the other rules' weights.
+
+    Args:
+        y_sorted: ``(*batch, R)`` rule outputs in ascending order.
+        w_lower: ``(*batch, R)`` lower weights in the same order.
+        w_upper: ``(*batch, R)`` upper weights in the same order.
+
+    Returns:
+        ``(candidates, admissible)``, each ``(*batch, 2, R + 1)``: row 0 holds the left candidates
+        (first ``k`` rules at their upper weight), row 1 the right candidates (first ``k`` at their
+        lower weight); ``admissible`` is False where the denominator is zero, and there the
+        candidate is set to 0 (finite, so that masking it costs no NaN in the backward pass).
+    """
+    terms = torch.stack([w_upper * y_sorted, w_lower * y_sorted, w_upper, w_lower], dim=-2)
+    prefix = F.pad(torch.cumsum(terms, dim=-1), [1, 0])  # sum over i < k
+    suffix = F.pad(torch.cumsum(terms.flip(-1), dim=-1).flip(-1), [0, 1])  # sum over i >= k
+    # flip(-2) swaps the upper/lower rows: left = upper prefix + lower suffix, right the reverse
+    numerator = prefix[..., 0:2, :] + suffix[..., 0:2, :].flip(-2)
+    denominator = prefix[..., 2:4, :] + suffix[..., 2:4, :].flip(-2)
+    admissible = denominator > 0
+    safe = torch.where(admissible, denominator, torch.ones_like(denominator))
+    candidates = torch.where(admissible, numerator / safe, torch.zeros_like(numerator))
+    return candidates, admissible
+
+
+def admissible_range(w_lower: Tensor, w_upper: Tensor) -> tuple[Tensor, Tensor]:
+    """Smallest and largest left switch point with a non-zero denominator.
+
+    The left candidate ``k`` uses the upper weights of rules ``< k`` and the lower weights of rules
+    ``>= k``; its denominator vanishes only if every lower weight is zero and no rule before ``k``
+    fires. Iterative reducers clamp their switch points into this range, so rounding in a
+    comparison can never land them on an empty denominator.
+
+    Args:
+        w_lower: ``(*batch, R)`` lower weights, sorted with the rule outputs.
+        w_upper: ``(*batch, R)`` upper weights in the same order.
+
+    Returns:
+        ``(k_min, k_max)``, int64 tensors of shape ``(*batch, 1)``.
+    """
+    n_rules = w_upper.shape[-1]
+    any_lower = (w_lower > 0).any(dim=-1, keepdim=True)
+    first_firing = (w_upper > 0).to(torch.int64).argmax(dim=-1, keepdim=True)
+    k_min = torch.where(any_lower, torch.zeros_like(first_firing), first_firing + 1)
+    return k_min, torch.full_like(k_min, n_rules)
+
+
+def vertex_average(y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor, k: Tensor) -> Tensor:
+    """Weighted average at the left switch point ``k`` by direct summation.
+
+    Args:
+        y_sorted: ``(*batch, R)`` rule outputs in ascending order.
+        w_lower: ``(*batch, R)`` lower weights in the same order.
+        w_upper: ``(*batch, R)`` upper weights in the same order.
+        k: ``(*batch, 1)`` int64 switch points, each with a non-zero denominator.
+
+    Returns:
+        ``(*batch, 1)`` averages, rules ``< k`` at the upper weight and the rest at the lower one.
+    """
+    index = torch.arange(y_sorted.shape[-1], device=y_sorted.device)
+    weights = torch.where(index < k, w_upper, w_lower)
+    return (weights * y_sorted).sum(-1, keepdim=True) / weights.sum(-1, keepdim=True)
