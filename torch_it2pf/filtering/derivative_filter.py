@@ -1,0 +1,129 @@
+"""Streaming, TorchScript-compatible form of the causal derivative estimator (paper eq 7).
+
+The constant-acceleration model is linear, so the UKF of
+:func:`~torch_it2pf.filtering.estimate_derivatives` equals the Kalman filter; this module runs
+that Kalman filter in closed form, one sample per :meth:`DerivativeFilter.step`, with the state
+``(mean (*batch, n, 3), cov (*batch, n, 3, 3))`` passed in and out explicitly. Each dimension's
+measurement is scalar, so the update needs no matrix inverse.
+"""
+
+from collections.abc import Sequence
+
+import torch
+from torch import Tensor, nn
+
+from ._checks import check_trailing
+from .constant_acceleration import ca_block
+from .derivatives import (
+    DEFAULT_INITIAL_STD,
+    DEFAULT_MEASUREMENT_NOISE,
+    DEFAULT_PROCESS_NOISE,
+    initial_covariance,
+)
+
+__all__ = ["DerivativeFilter"]
+
+
+class DerivativeFilter(nn.Module):
+    """Causal position/velocity/acceleration estimator for a streaming control loop.
+
+    ``init_state(x_0)`` then ``step(x_t, mean, cov)`` for t = 1, 2, ... reproduces
+    ``estimate_derivatives(x, dt, causal=True)`` sample by sample (same defaults, same
+    initialisation); call ``init_state`` again at an episode boundary.
+
+    Args:
+        dt: sample time in seconds, ``> 0``.
+        process_noise: white-jerk standard deviation ``sigma_j`` (z units / s^3).
+        measurement_noise: measurement noise standard deviation ``sigma_r`` (z units), ``> 0``.
+        initial_std: prior standard deviation of velocity and acceleration at an episode start.
+        dtype: dtype of the model buffers (inputs must match it).
+    """
+
+    transition: Tensor
+    process_noise: Tensor
+    initial_cov: Tensor
+    measurement_var: Tensor
+
+    def __init__(
+        self,
+        dt: float,
+        *,
+        process_noise: float = DEFAULT_PROCESS_NOISE,
+        measurement_noise: float = DEFAULT_MEASUREMENT_NOISE,
+        initial_std: Sequence[float] = DEFAULT_INITIAL_STD,
+        dtype: torch.dtype = torch.float64,
+    ):
+        super().__init__()
+        if not measurement_noise > 0:
+            raise ValueError(f"measurement_noise must be > 0, got {measurement_noise}")
+        transition, noise = ca_block(dt, process_noise, dtype)
+        self.register_buffer("transition", transition)
+        self.register_buffer("process_noise", noise)
+        self.register_buffer(
+            "initial_cov", initial_covariance(measurement_noise, initial_std, dtype)
+        )
+        self.register_buffer("measurement_var", torch.tensor(measurement_noise**2, dtype=dtype))
+
+    def _update(self, x: Tensor, mean: Tensor, cov: Tensor) -> tuple[Tensor, Tensor]:
+        innovation_var = cov[..., 0, 0] + self.measurement_var
+        gain = cov[..., :, 0] / innovation_var.unsqueeze(-1)
+        mean = mean + gain * (x - mean[..., 0]).unsqueeze(-1)
+        cov = cov - gain.unsqueeze(-1) * gain.unsqueeze(-2) * innovation_var[..., None, None]
+        return mean, 0.5 * (cov + cov.transpose(-1, -2))
+
+    @torch.jit.export
+    def init_state(self, x0: Tensor) -> tuple[Tensor, Tensor]:
+        """State after the first sample of an episode.
+
+        Prior: position ``x0``, zero velocity and acceleration, covariance
+        ``diag(sigma_r^2, sigma_v0^2, sigma_a0^2)``; then updated with ``x0``.
+
+        Args:
+            x0: first sample, shape ``(*batch, n)``.
+
+        Returns:
+            ``(mean (*batch, n, 3), cov (*batch, n, 3, 3))``; ``mean[..., k]`` is position,
+            velocity, acceleration for k = 0, 1, 2.
+        """
+        if not torch.jit.is_scripting():
+            check_trailing("x0", x0, tuple(x0.shape[-1:]), "(*batch, n)")
+        zero = torch.zeros_like(x0)
+        mean = torch.stack([x0, zero, zero], dim=-1)
+        cov = self.initial_cov.expand(x0.shape + (3, 3))
+        return self._update(x0, mean, cov)
+
+    @torch.jit.export
+    def step(
+        self, x: Tensor, mean: Tensor, cov: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """Predict one sample ahead and update with the new sample.
+
+        Args:
+            x: new sample, shape ``(*batch, n)``.
+            mean: previous state mean, shape ``(*batch, n, 3)``.
+            cov: previous state covariance, shape ``(*batch, n, 3, 3)``.
+
+        Returns:
+            ``(position, velocity, acceleration)``, each ``(*batch, n)``, then the new
+            ``mean (*batch, n, 3)`` and ``cov (*batch, n, 3, 3)``.
+        """
+        if not torch.jit.is_scripting():
+            self._check_step(x, mean, cov)
+        mean = mean @ self.transition.transpose(0, 1)
+        cov = self.transition @ cov @ self.transition.transpose(0, 1) + self.process_noise
+        mean, cov = self._update(x, mean, cov)
+        return mean[..., 0], mean[..., 1], mean[..., 2], mean, cov
+
+    def forward(
+        self, x: Tensor, mean: Tensor, cov: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """Same as :meth:`step`."""
+        return self.step(x, mean, cov)
+
+    @torch.jit.unused
+    def _check_step(self, x: Tensor, mean: Tensor, cov: Tensor) -> None:
+        check_trailing("x", x, tuple(x.shape[-1:]), "(*batch, n)")
+        check_trailing("mean", mean, tuple(x.shape) + (3,), f"{tuple(x.shape)} + (3,)")
+        check_trailing("cov", cov, tuple(x.shape) + (3, 3), f"{tuple(x.shape)} + (3, 3)")
+        if x.dtype != self.transition.dtype:
+            raise ValueError(f"x has dtype {x.dtype}, the filter {self.transition.dtype}")
