@@ -23,6 +23,7 @@ import math
 
 import torch
 from torch import Tensor, nn
+from torch.nn.utils import skip_init
 from tqdm.auto import tqdm
 
 from ._base import BaseRegressor, RegressorConfig
@@ -91,6 +92,7 @@ def validation_split(episode_index: Tensor, fraction: float,
 
     Holds out ``round(fraction * n_episodes)`` random whole episodes if that is at least one and
     leaves one for training; otherwise the last ``ceil(fraction * length)`` samples of each episode.
+    :class:`NeuralNetworkRegressor` calls it first with ``Generator().manual_seed(config.seed)``.
 
     Args:
         episode_index: ``(N,)`` contiguous int episode ids.
@@ -124,16 +126,19 @@ class NeuralNetworkRegressor(BaseRegressor):
 
     def _build(self, n_features: int, n_outputs: int, extra: dict) -> None:
         h1, h2 = self.config.hidden_sizes
-        self.network = nn.Sequential(
-            nn.Linear(n_features, h1), nn.Tanh(), nn.Linear(h1, h2), nn.ReLU(),
-            nn.Linear(h2, n_outputs), nn.Sigmoid(),
-        ).to(self.dtype_)
+
+        def linear(n_in: int, n_out: int) -> nn.Linear:  # values come from fit or load
+            return skip_init(nn.Linear, n_in, n_out, dtype=self.dtype_)
+
+        self.network = nn.Sequential(linear(n_features, h1), nn.Tanh(), linear(h1, h2), nn.ReLU(),
+                                     linear(h2, n_outputs), nn.Sigmoid())
         self.register_buffer("target_min", torch.zeros(n_outputs, dtype=self.dtype_))
         self.register_buffer("target_span", torch.ones(n_outputs, dtype=self.dtype_))
 
     def _fit_scaled(self, z: Tensor, y: Tensor, episode_index: Tensor) -> None:
         cfg = self.config
         generator = torch.Generator().manual_seed(cfg.seed)
+        train, val = validation_split(episode_index, cfg.validation_fraction, generator)
         for layer in self.network:
             if isinstance(layer, nn.Linear):
                 nn.init.xavier_uniform_(layer.weight, generator=generator)
@@ -143,7 +148,6 @@ class NeuralNetworkRegressor(BaseRegressor):
         self.target_span.copy_(torch.where(span > 0, span, torch.ones_like(span)))
         lo, hi = cfg.target_range
         target = lo + (hi - lo) * (y - self.target_min) / self.target_span
-        train, val = validation_split(episode_index, cfg.validation_fraction, generator)
         z_train, t_train = z[train], target[train]
         params = list(self.network.parameters())
         if cfg.optimizer == "adam":
