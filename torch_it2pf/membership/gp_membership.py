@@ -1,0 +1,223 @@
+"""Gaussian-process interval type-2 membership functions (paper eq 15-20).
+
+Each rule j has a GP over the z-scored input space whose prior mean is the FCM grade w_j (eq 6,
+15), with a squared-exponential kernel (eq 16) and Gaussian observation noise sigma_eps (eq 17).
+The posterior (eq 18) gives the lower and upper membership functions
+``clamp(mean -/+ alpha * std, 0, 1)`` (eq 19-20).
+
+What the GP observes. If the observed grades were computed by the same function, at the same
+points, as the prior mean, the posterior mean would equal the prior mean. Following DESIGN.md
+(section 1, step 7), the m observations are the grades of the *measured* (noisy) inputs, placed at
+the *filtered* inputs where the prior mean and all queries are evaluated: the GP learns how
+measurement noise and filter lag perturb the grades, and its posterior standard deviation grows
+away from the observed data, so the footprint of uncertainty widens out of distribution.
+
+Hyperparameters (sigma_kappa^2, eta_kappa per rule; optionally sigma_eps) are fitted by GPyTorch's
+``ExactMarginalLogLikelihood``; inference then runs on cached Cholesky factors in plain torch
+(:mod:`torch_it2pf.membership.posterior`), scriptable and independent of GPyTorch.
+"""
+
+from __future__ import annotations
+
+import gpytorch
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from torch_it2pf.clustering import fcm_membership
+from torch_it2pf.membership._gpytorch_model import MembershipExactGP
+from torch_it2pf.membership.posterior import (
+    cholesky_with_jitter,
+    interval_bounds,
+    rbf_kernel,
+    rbf_posterior,
+)
+
+__all__ = ["GPMembership"]
+
+
+def _inverse_softplus(value: Tensor) -> Tensor:
+    return value + torch.log(-torch.expm1(-value))
+
+
+class GPMembership(nn.Module):
+    """Interval type-2 membership functions of ``l`` rules from a batched GP (eq 15-20).
+
+    Constrained hyperparameters are stored raw: ``chi = 1 + softplus(raw_chi)``,
+    ``alpha = softplus(raw_alpha)``, and softplus for the kernel variance, length scale and noise
+    standard deviation, so gradient tuning stays in the valid set.
+
+    Args:
+        centers: ``(l, n)`` FCM centres in z-score space (eq 5).
+        chi: FCM exponent (> 1).
+        alpha: confidence coefficient of eq 19.
+        outputscale: initial kernel variance sigma_kappa^2.
+        lengthscale: initial length scale eta_kappa (z-score units).
+        noise_std: observation noise sigma_eps of eq 17.
+        n_observations: m, only to size the buffers before ``load_state_dict``; :meth:`fit` sets
+            it from the data.
+    """
+
+    def __init__(self, centers: Tensor, chi: float = 2.0, *, alpha: float = 1.96,
+                 outputscale: float = 0.01, lengthscale: float = 0.5, noise_std: float = 0.1,
+                 n_observations: int = 0):
+        super().__init__()
+        if centers.dim() != 2:
+            raise ValueError(f"centers must be (l, n), got shape {tuple(centers.shape)}")
+        if chi <= 1.0:
+            raise ValueError(f"chi must be > 1, got {chi}")
+        l, n = centers.shape
+        like = centers.new_ones(l)
+        self.register_buffer("centers", centers.clone())
+        self.raw_chi = nn.Parameter(_inverse_softplus(centers.new_tensor(chi - 1.0)))
+        self.raw_alpha = nn.Parameter(_inverse_softplus(centers.new_tensor(alpha)))
+        self.raw_outputscale = nn.Parameter(_inverse_softplus(like * outputscale))
+        self.raw_lengthscale = nn.Parameter(_inverse_softplus(like * lengthscale))
+        self.raw_noise_std = nn.Parameter(_inverse_softplus(like * noise_std))
+        m = n_observations
+        self.register_buffer("train_x", centers.new_zeros(m, n))
+        self.register_buffer("train_y", centers.new_zeros(l, m))
+        self.register_buffer("chol", centers.new_zeros(l, m, m))
+        self.register_buffer("weights", centers.new_zeros(l, m))
+
+    @property
+    def n_rules(self) -> int:
+        return self.centers.shape[0]
+
+    @property
+    def chi(self) -> Tensor:
+        return 1.0 + F.softplus(self.raw_chi)
+
+    @property
+    def alpha(self) -> Tensor:
+        return F.softplus(self.raw_alpha)
+
+    @property
+    def outputscale(self) -> Tensor:
+        return F.softplus(self.raw_outputscale)
+
+    @property
+    def lengthscale(self) -> Tensor:
+        return F.softplus(self.raw_lengthscale)
+
+    @property
+    def noise_std(self) -> Tensor:
+        return F.softplus(self.raw_noise_std)
+
+    def prior(self, z: Tensor) -> Tensor:
+        """FCM grades mu_omega(z) (eq 6), ``(*batch, n) -> (*batch, l)``."""
+        return fcm_membership(z, self.centers, self.chi)
+
+    def fit(self, z_filtered: Tensor, z_measured: Tensor, *, n_observations: int = 256,
+            seed: int = 0, learn_hyperparameters: bool = True, learn_noise: bool = False,
+            n_iter: int = 100, lr: float = 0.05) -> GPMembership:
+        """Draws the m observations (eq 17) and fits the hyperparameters by marginal likelihood.
+
+        Args:
+            z_filtered: ``(N, n)`` filtered z-scores (observation inputs Z*).
+            z_measured: ``(N, n)`` measured z-scores whose grades are the observations Omega*.
+            n_observations: m; all N samples are used when ``m >= N``.
+            seed: seed of the random choice of observations.
+            learn_hyperparameters: maximise the marginal log-likelihood over the kernel variance and
+                length scale (else keep the current values, e.g. the paper's fixed ones).
+            learn_noise: also learn sigma_eps (else it stays fixed, as in the paper).
+            n_iter: Adam iterations on the marginal log-likelihood.
+            lr: Adam learning rate.
+        """
+        if z_filtered.shape != z_measured.shape or z_filtered.dim() != 2:
+            raise ValueError("z_filtered and z_measured must both be (N, n) with equal shapes, got "
+                             f"{tuple(z_filtered.shape)} and {tuple(z_measured.shape)}")
+        if n_observations < 1:
+            raise ValueError(f"n_observations must be >= 1, got {n_observations}")
+        n_total = z_filtered.shape[0]
+        generator = torch.Generator().manual_seed(seed)
+        if n_observations >= n_total:
+            index = torch.arange(n_total)
+        else:
+            index = torch.randperm(n_total, generator=generator)[:n_observations].sort().values
+        with torch.no_grad():
+            self.train_x = z_filtered[index].detach().clone()
+            self.train_y = self.prior(z_measured[index]).detach().transpose(0, 1).contiguous()
+        if learn_hyperparameters:
+            self._fit_marginal_likelihood(learn_noise, n_iter, lr)
+        self.refresh()
+        return self
+
+    def _fit_marginal_likelihood(self, learn_noise: bool, n_iter: int, lr: float) -> None:
+        l = self.n_rules
+        batch = torch.Size([l])
+        likelihood = gpytorch.likelihoods.GaussianLikelihood(batch_shape=batch)
+        train_x = self.train_x.unsqueeze(0).expand(l, -1, -1)
+        with torch.no_grad():
+            chi = float(self.chi)
+        model = MembershipExactGP(train_x, self.train_y, self.centers, chi, likelihood)
+        model = model.to(self.centers.dtype)
+        with torch.no_grad():
+            model.covar_module.outputscale = self.outputscale.detach().clone()
+            model.covar_module.base_kernel.lengthscale = self.lengthscale.detach().reshape(l, 1, 1)
+            likelihood.noise = self.noise_std.detach().pow(2).reshape(l, 1)
+        likelihood.raw_noise.requires_grad_(learn_noise)
+        params = [p for p in model.parameters() if p.requires_grad]
+        optimizer = torch.optim.Adam(params, lr=lr)
+        mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
+        model.train()
+        likelihood.train()
+        for _ in range(n_iter):
+            optimizer.zero_grad()
+            loss = -mll(model(train_x), self.train_y).sum()
+            loss.backward()
+            optimizer.step()
+        with torch.no_grad():
+            self.raw_outputscale.copy_(_inverse_softplus(model.covar_module.outputscale))
+            lengthscale = model.covar_module.base_kernel.lengthscale.reshape(l)
+            self.raw_lengthscale.copy_(_inverse_softplus(lengthscale))
+            noise_std = likelihood.noise.reshape(l).sqrt()
+            self.raw_noise_std.copy_(_inverse_softplus(noise_std))
+
+    def factorize(self) -> tuple[Tensor, Tensor]:
+        """Cholesky factor of ``K + sigma_eps^2 I`` and the posterior weights, differentiably.
+
+        Returns:
+            ``(chol (l, m, m), weights (l, m))`` with
+            ``weights = (K + sigma_eps^2 I)^-1 (Omega* - mu(Z*))`` (eq 18).
+        """
+        if self.train_x.shape[0] == 0:
+            raise ValueError("GPMembership has no observations: call fit() first")
+        gram = rbf_kernel(self.train_x, self.train_x, self.outputscale, self.lengthscale)
+        eye = torch.eye(gram.shape[-1], dtype=gram.dtype, device=gram.device)
+        gram = gram + self.noise_std.pow(2).reshape(-1, 1, 1) * eye
+        chol = cholesky_with_jitter(gram)
+        residual = self.train_y - self.prior(self.train_x).transpose(0, 1)
+        weights = torch.cholesky_solve(residual.unsqueeze(-1), chol).squeeze(-1)
+        return chol, weights
+
+    def refresh(self) -> None:
+        """Recomputes the cached factors after the hyperparameters changed."""
+        with torch.no_grad():
+            chol, weights = self.factorize()
+        self.chol = chol
+        self.weights = weights
+
+    def posterior(self, z: Tensor, *, refactorize: bool = False) -> tuple[Tensor, Tensor]:
+        """Posterior mean and std of every rule's grade (eq 18).
+
+        Args:
+            z: ``(*batch, n)`` filtered z-scores.
+            refactorize: recompute the factors from the current hyperparameters, so gradients
+                reach the kernel parameters (tuning); otherwise use the cached ones (inference).
+
+        Returns:
+            ``(mean, std)`` each ``(*batch, l)``.
+        """
+        chol, weights = self.factorize() if refactorize else (self.chol, self.weights)
+        flat = z.reshape(-1, z.shape[-1])
+        correction, std = rbf_posterior(flat, self.train_x, chol, weights, self.outputscale,
+                                        self.lengthscale)
+        mean = self.prior(flat) + correction
+        shape = z.shape[:-1] + (self.n_rules,)
+        return mean.reshape(shape), std.reshape(shape)
+
+    def forward(self, z: Tensor, refactorize: bool = False) -> tuple[Tensor, Tensor]:
+        """Lower and upper membership functions (eq 19-20), each ``(*batch, l)``."""
+        mean, std = self.posterior(z, refactorize=refactorize)
+        return interval_bounds(mean, std, self.alpha)
