@@ -22,6 +22,7 @@ from torch_it2pf.type_reduction import (
     karnik_mendel,
     reduce_exact,
     reduce_soft,
+    type_reduce,
 )
 
 F64 = torch.float64
@@ -201,6 +202,24 @@ def test_scripted_cores_equal_eager():
         for got, expected in zip(scripted(y, w_lower, w_upper, *extra),
                                  core(y, w_lower, w_upper, *extra), strict=True):
             torch.testing.assert_close(got, expected, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("method", TYPE_REDUCTION_METHODS)
+def test_blocked_batches_equal_one_pass(method):
+    generator = torch.Generator().manual_seed(13)
+    y, w_lower, w_upper = (t.reshape(5, 60, 3) for t in random_cases(300, 3, generator))
+    y = y.requires_grad_()
+    temperature = None
+    if method == "soft":  # one temperature per sample, which the blocks must slice along
+        temperature = 0.01 + torch.rand(5, 60, generator=generator, dtype=F64)
+    one_pass = type_reduce(method, y, w_lower, w_upper, temperature, block_elements=10**9)
+    blocked = type_reduce(method, y, w_lower, w_upper, temperature, block_elements=21)
+    for got, expected in zip(blocked, one_pass, strict=True):
+        assert got.shape == (5, 60)
+        torch.testing.assert_close(got, expected, rtol=0, atol=0)
+    gradient, = torch.autograd.grad(blocked[0].sum() + blocked[1].sum(), y)
+    expected_gradient, = torch.autograd.grad(one_pass[0].sum() + one_pass[1].sum(), y)
+    torch.testing.assert_close(gradient, expected_gradient, rtol=0, atol=1e-15)
 
 
 def test_module_returns_crisp_midpoint():

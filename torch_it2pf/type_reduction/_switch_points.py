@@ -16,9 +16,7 @@ Conventions shared by all reducers:
   sample's weights with ones, so ``y_l = y_r = mean_j y_j`` and no NaN appears.
 """
 
-
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 
 __all__ = ["admissible_range", "sort_rules", "switch_point_candidates", "vertex_average"]
@@ -37,11 +35,24 @@ def sort_rules(y: Tensor, w_lower: Tensor, w_upper: Tensor) -> tuple[Tensor, Ten
     """
     y, w_lower, w_upper = torch.broadcast_tensors(y, w_lower, w_upper)
     fires = (w_upper > 0).any(dim=-1, keepdim=True)
-    ones = torch.ones_like(w_upper)
-    w_lower = torch.where(fires, w_lower, ones)
-    w_upper = torch.where(fires, w_upper, ones)
+    if not bool(fires.all()):
+        w_lower = torch.where(fires, w_lower, 1.0)
+        w_upper = torch.where(fires, w_upper, 1.0)
     y_sorted, order = torch.sort(y, dim=-1)
     return y_sorted, w_lower.gather(-1, order), w_upper.gather(-1, order)
+
+
+def _prefix_suffix_matrix(n_rules: int, like: Tensor) -> Tensor:
+    """``(2R, 2(R + 1))`` 0/1 matrix ``[[L, U], [U, L]]`` with ``L[i, k] = i < k``, ``U = 1 - L``.
+
+    ``[a, b] @ [[L, U], [U, L]] = [a L + b U, b L + a U]``: for every switch point ``k``, the sum of
+    ``a`` over the rules before ``k`` plus ``b`` over the rest, and the mirror image.
+    """
+    index = torch.arange(n_rules, device=like.device)
+    switch = torch.arange(n_rules + 1, device=like.device)
+    before = (index.unsqueeze(-1) < switch).to(like.dtype)
+    after = 1.0 - before
+    return torch.cat([torch.cat([before, after], -1), torch.cat([after, before], -1)], 0)
 
 
 def switch_point_candidates(
@@ -49,10 +60,13 @@ def switch_point_candidates(
 ) -> tuple[Tensor, Tensor]:
     """Left and right endpoint candidates for every switch point ``k = 0..R`` (eq 21-22).
 
-    Each numerator and denominator is a prefix sum plus a suffix sum of the terms the vertex
-    actually uses (never a total minus a prefix), so a denominator is a sum of non-negative
-    numbers: it is exactly zero only when every weight it uses is zero, and a candidate carries a
-    relative error of a few ``R * eps`` whatever the magnitude of the other rules' weights.
+    All numerators and denominators come from one matrix product with a 0/1 prefix/suffix matrix
+    (no cumulative sums, flips or totals minus prefixes): each is a sum of exactly the terms its
+    vertex uses, so a denominator is a sum of non-negative numbers, exactly zero only when every
+    weight it uses is zero, and a candidate carries a relative error of a few ``R * eps`` whatever
+    the magnitude of the other rules' weights. (On a GPU, keep TF32 matmuls off for float32
+    inputs, ``torch.backends.cuda.matmul.allow_tf32 = False``, the default: TF32 would round the
+    sums to about 1e-3.)
 
     Args:
         y_sorted: ``(*batch, R)`` rule outputs in ascending order.
@@ -63,18 +77,16 @@ def switch_point_candidates(
         ``(candidates, admissible)``, each ``(*batch, 2, R + 1)``: row 0 holds the left candidates
         (first ``k`` rules at their upper weight), row 1 the right candidates (first ``k`` at their
         lower weight); ``admissible`` is False where the denominator is zero, and there the
-        candidate is set to 0 (finite, so that masking it costs no NaN in the backward pass).
+        candidate is 0 (finite, so that masking it costs no NaN in the backward pass).
     """
-    terms = torch.stack([w_upper * y_sorted, w_lower * y_sorted, w_upper, w_lower], dim=-2)
-    prefix = F.pad(torch.cumsum(terms, dim=-1), [1, 0])  # sum over i < k
-    suffix = F.pad(torch.cumsum(terms.flip(-1), dim=-1).flip(-1), [0, 1])  # sum over i >= k
-    # flip(-2) swaps the upper/lower rows: left = upper prefix + lower suffix, right the reverse
-    numerator = prefix[..., 0:2, :] + suffix[..., 0:2, :].flip(-2)
-    denominator = prefix[..., 2:4, :] + suffix[..., 2:4, :].flip(-2)
+    n_rules = y_sorted.shape[-1]
+    terms = torch.cat([w_upper * y_sorted, w_lower * y_sorted, w_upper, w_lower], dim=-1)
+    terms = terms.reshape(y_sorted.shape[:-1] + (2, 2 * n_rules))
+    sums = torch.matmul(terms, _prefix_suffix_matrix(n_rules, y_sorted))
+    sums = sums.reshape(y_sorted.shape[:-1] + (2, 2, n_rules + 1))
+    numerator, denominator = sums[..., 0, :, :], sums[..., 1, :, :]
     admissible = denominator > 0
-    safe = torch.where(admissible, denominator, torch.ones_like(denominator))
-    candidates = torch.where(admissible, numerator / safe, torch.zeros_like(numerator))
-    return candidates, admissible
+    return numerator / torch.where(admissible, denominator, 1.0), admissible
 
 
 def admissible_range(w_lower: Tensor, w_upper: Tensor) -> tuple[Tensor, Tensor]:

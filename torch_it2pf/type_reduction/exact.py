@@ -39,7 +39,6 @@ def reduce_exact(y: Tensor, w_lower: Tensor, w_upper: Tensor) -> tuple[Tensor, T
     """
     y_sorted, lower, upper = sort_rules(y, w_lower, w_upper)
     candidates, admissible = switch_point_candidates(y_sorted, lower, upper)
-    inf = torch.full_like(candidates, float("inf"))
-    y_l = torch.where(admissible[..., 0, :], candidates[..., 0, :], inf[..., 0, :]).amin(-1)
-    y_r = torch.where(admissible[..., 1, :], candidates[..., 1, :], -inf[..., 1, :]).amax(-1)
+    y_l = torch.where(admissible[..., 0, :], candidates[..., 0, :], float("inf")).amin(-1)
+    y_r = torch.where(admissible[..., 1, :], candidates[..., 1, :], float("-inf")).amax(-1)
     return y_l, y_r

@@ -1,6 +1,6 @@
 """Public functional entry point for centre-of-sets type reduction (paper eq 21-23)."""
 
-
+import torch
 from torch import Tensor
 
 from ._validation import check_rule_tensors, check_temperature
@@ -9,26 +9,20 @@ from .exact import reduce_exact
 from .km import reduce_km
 from .soft import reduce_soft
 
-__all__ = ["TYPE_REDUCTION_METHODS", "crisp_output", "karnik_mendel", "type_reduce"]
+__all__ = [
+    "TYPE_REDUCTION_METHODS",
+    "crisp_output",
+    "karnik_mendel",
+    "type_reduce",
+]
 
 TYPE_REDUCTION_METHODS = ("km", "ekm", "exact", "soft")
 
 
-def type_reduce(
+def _reduce_block(
     method: str, y: Tensor, w_lower: Tensor, w_upper: Tensor, temperature: Tensor | None
 ) -> tuple[Tensor, Tensor]:
-    """Dispatches to a reducer core by name without validation (TorchScript-compatible).
-
-    Args:
-        method: one of :data:`TYPE_REDUCTION_METHODS`.
-        y: ``(*batch, R)`` crisp rule outputs.
-        w_lower: ``(*batch, R)`` lower firing strengths, broadcastable with ``y``.
-        w_upper: ``(*batch, R)`` upper firing strengths, broadcastable with ``y``.
-        temperature: positive temperature tensor, required by ``"soft"`` only.
-
-    Returns:
-        ``(y_l, y_r)``, each of shape ``(*batch,)``.
-    """
+    """Runs one reducer core on a block of samples."""
     if method == "exact":
         return reduce_exact(y, w_lower, w_upper)
     if method == "soft":
@@ -41,6 +35,57 @@ def type_reduce(
         return reduce_ekm(y, w_lower, w_upper)
     raise ValueError("unknown type-reduction method " + method
                      + "; valid methods: km, ekm, exact, soft")
+
+
+def type_reduce(
+    method: str,
+    y: Tensor,
+    w_lower: Tensor,
+    w_upper: Tensor,
+    temperature: Tensor | None,
+    block_elements: int = 65536,
+) -> tuple[Tensor, Tensor]:
+    """Dispatches to a reducer core by name without validation (TorchScript-compatible).
+
+    Large batches are flattened and processed in blocks of about ``block_elements`` rule entries,
+    which keeps every intermediate small enough to stay in cache (about 2 times faster at
+    ``N = 1e6`` than one pass over the whole batch, see ``benchmarks/type_reduction.py``); each
+    sample is reduced independently, so blocking does not change the result.
+
+    Args:
+        method: one of :data:`TYPE_REDUCTION_METHODS`.
+        y: ``(*batch, R)`` crisp rule outputs.
+        w_lower: ``(*batch, R)`` lower firing strengths, broadcastable with ``y``.
+        w_upper: ``(*batch, R)`` upper firing strengths, broadcastable with ``y``.
+        temperature: positive temperature tensor broadcastable to ``(*batch,)``, required by
+            ``"soft"`` only.
+        block_elements: block size in rule entries (``rows * R``).
+
+    Returns:
+        ``(y_l, y_r)``, each of shape ``(*batch,)``.
+    """
+    y, w_lower, w_upper = torch.broadcast_tensors(y, w_lower, w_upper)
+    n_rules = y.shape[-1]
+    rows = max(1, block_elements // n_rules)
+    if y.numel() <= rows * n_rules:
+        return _reduce_block(method, y, w_lower, w_upper, temperature)
+    batch_shape = y.shape[:-1]
+    y = y.reshape(-1, n_rules)
+    w_lower = w_lower.reshape(-1, n_rules)
+    w_upper = w_upper.reshape(-1, n_rules)
+    if temperature is not None and temperature.dim() > 0:
+        temperature = temperature.expand(batch_shape).reshape(-1)
+    lefts: list[Tensor] = []
+    rights: list[Tensor] = []
+    for start in range(0, y.shape[0], rows):
+        block_temperature = temperature
+        if temperature is not None and temperature.dim() > 0:
+            block_temperature = temperature[start:start + rows]
+        y_l, y_r = _reduce_block(method, y[start:start + rows], w_lower[start:start + rows],
+                                 w_upper[start:start + rows], block_temperature)
+        lefts.append(y_l)
+        rights.append(y_r)
+    return torch.cat(lefts).reshape(batch_shape), torch.cat(rights).reshape(batch_shape)
 
 
 def karnik_mendel(

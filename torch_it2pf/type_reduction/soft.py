@@ -57,8 +57,6 @@ def reduce_soft(
     candidates, admissible = switch_point_candidates(y_sorted, lower, upper)
     sign = torch.tensor([-1.0, 1.0], dtype=candidates.dtype, device=candidates.device)
     scale = sign.unsqueeze(-1) / temperature.unsqueeze(-1).unsqueeze(-1)
-    logits = torch.where(
-        admissible, candidates * scale, torch.full_like(candidates, float("-inf"))
-    )
+    logits = torch.where(admissible, candidates * scale, float("-inf"))
     endpoints = (torch.softmax(logits, dim=-1) * candidates).sum(-1)
     return endpoints[..., 0], endpoints[..., 1]
