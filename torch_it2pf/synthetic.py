@@ -5,17 +5,18 @@ phases; a *follower* limb (the hand-driven left arm, outputs ``y``) coordinates 
 squeezing the object between their contact plates (paper, section III). Positions are in metres in
 a world frame with y pointing left; the optional 4th channel is a gripper/jaw angle in rad.
 
-Leader, per episode (object size and placement, timing and waypoints all randomised):
-    0 reach: from a start pose to the object's right face; 1 grasp: squeeze it by a few mm and lift
-    it off the table; 2 transport: carry it to a place pose over a lifting arc; 3 release: back
-    off, out and up. Each phase is a minimum-jerk movement (then a hold), so p and v are smooth.
+Leader, per episode (object size, placement within the start/pick/place areas, timing and
+waypoints all randomised): 0 reach: from a start pose on the right to the object's right face;
+1 grasp: squeeze it by a few mm and lift it off the table; 2 transport: carry it 10 cm to the left
+and up to the place area over a lifting arc; 3 release: back off, out and up. Each phase is a
+minimum-jerk movement (then a hold), so p and v are smooth.
 
 Follower: a phase-dependent coordination law gives a target ``q*(p, v)`` from the leader's intended
 position ``p`` and velocity ``v`` (``M`` mirrors across the object's midplane ``y = c``):
     reach     q* = M(p - tau_r v)                      mirrors the leader, lagging by tau_r;
     grasp     q* = M(p + tau_g v)                      mirrors the squeeze, leading by tau_g;
-    transport q* = p + R_z(psi) w e_y - d |v|^2 e_z     rigid carry: the object yaws by
-              psi = psi_max tanh(v_x / v0) when dragged along x and sags with speed;
+    transport q* = p + R_z(psi) w e_y - d |v|^2 e_z     rigid carry at plate separation w: the
+              object yaws by psi = psi_max tanh(v_x / v0) when dragged along x, sags with speed;
     release   q* = M(p - tau_r v), c = the placed object's midplane.
 The laws agree at the phase boundaries (where v = 0); the follower arm tracks q* through
 critically damped second-order dynamics (natural frequency f_n ~ 3 Hz), so regime switches stay
@@ -41,6 +42,14 @@ from torch import Tensor
 __all__ = ["CoupledLimbData", "make_coupled_limb_benchmark"]
 
 _CHANNELS = ("x", "y", "z", "theta")
+_V0 = 0.25  # m/s, speed scale of the speed-dependent couplings
+# (centre, half-width) of the start, pick and place areas in m: fixed like the marked areas of the
+# paper's tasks, the placement inside them varying per episode.
+_AREAS = tuple((np.array(c), np.array(h)) for c, h in [
+    ((0.33, -0.30, 0.29), (0.03, 0.03, 0.03)),
+    ((0.51, 0.00, 0.10), (0.04, 0.02, 0.02)),
+    ((0.44, 0.10, 0.14), (0.04, 0.02, 0.02)),
+])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,56 +117,60 @@ def _min_jerk(a: np.ndarray, b: np.ndarray, tau: np.ndarray, duration: float,
     return pos, vel
 
 
-def _episode(rng: np.random.Generator, n: int, dt: float) -> dict[str, np.ndarray]:
-    """Leader and follower motions (no tremor or noise) of one episode of ``n`` samples."""
-    width = rng.uniform(0.12, 0.16)
-    squeeze = rng.uniform(0.005, 0.015)
-    obj = np.array([rng.uniform(0.45, 0.6), rng.uniform(-0.03, 0.03), rng.uniform(0.05, 0.15)])
-    place = np.array([rng.uniform(0.35, 0.6), rng.uniform(-0.15, 0.15), rng.uniform(0.05, 0.2)])
-    start = np.array([rng.uniform(0.3, 0.4), rng.uniform(-0.35, -0.25), rng.uniform(0.25, 0.35)])
+def _leader(rng: np.random.Generator, n: int, dt: float) -> dict[str, np.ndarray]:
+    """Leader motion of one episode of ``n`` samples: position/velocity ``p, v (n, 3)``, jaw angle
+    and rate ``th, om (n, 1)``, ``phase (n,)``, and the task geometry the follower couples to."""
+    width, squeeze = rng.uniform(0.12, 0.16), rng.uniform(0.005, 0.015)
+    start, obj, place = (rng.uniform(centre - half, centre + half) for centre, half in _AREAS)
     held = width - 2 * squeeze  # plate separation while holding
-    waypoints = [start, obj - [0, width / 2, 0], obj + [0, squeeze - width / 2, rng.uniform(0.01,
-                 0.03)], place - [0, held / 2, 0]]
-    waypoints.append(waypoints[-1] + [rng.uniform(-0.03, 0.03), -rng.uniform(0.05, 0.1),
-                                      rng.uniform(0.04, 0.1)])
-    lift = np.array([0, 0, rng.uniform(0.05, 0.12)])
+    grasped = obj + [0, squeeze - width / 2, rng.uniform(0.01, 0.03)]
+    placed = place - [0, held / 2, 0]
+    retreat = [rng.uniform(-0.02, 0.02), -rng.uniform(0.05, 0.08), rng.uniform(0.04, 0.08)]
+    waypoints = [start, obj - [0, width / 2, 0], grasped, placed, placed + retreat]
+    lift = np.array([0, 0, rng.uniform(0.05, 0.1)])
     angles = [0.0, rng.uniform(0.5, 0.8), rng.uniform(0.05, 0.15)]
     angles += [angles[2], rng.uniform(0.4, 0.7)]
     shares = np.array([0.3, 0.15, 0.35, 0.2]) * np.exp(rng.uniform(-0.2, 0.2, 4))
     bounds = np.round(np.concatenate([[0], np.cumsum(shares) / shares.sum()]) * n).astype(int)
-    moving = rng.uniform(0.7, 0.95, 4)
-    tau_r, tau_g, psi_max = rng.uniform(0.1, 0.25), rng.uniform(0.05, 0.15), rng.uniform(0.2, 0.4)
-    sag, f_n, tighten = rng.uniform(0.05, 0.15), rng.uniform(2.5, 4.0), rng.uniform(0.3, 0.6)
-
-    p, v, th, om, phase = (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 1)), np.zeros((n, 1)),
-                           np.zeros(n, dtype=np.int64))
+    moving = rng.uniform(0.7, 0.95, 4)  # share of each phase spent moving, then a hold
+    out = {"p": np.zeros((n, 3)), "v": np.zeros((n, 3)), "th": np.zeros((n, 1)),
+           "om": np.zeros((n, 1)), "phase": np.zeros(n, dtype=np.int64)}
     for k in range(4):
-        rows = slice(bounds[k], bounds[k + 1])
-        length = bounds[k + 1] - bounds[k]
+        rows, length = slice(bounds[k], bounds[k + 1]), bounds[k + 1] - bounds[k]
         duration = max(moving[k] * length, 1.0) * dt
         tau = np.clip(np.arange(length) * dt / duration, 0.0, 1.0)
-        p[rows], v[rows] = _min_jerk(waypoints[k], waypoints[k + 1], tau, duration,
-                                     lift if k == 2 else None)
-        th[rows], om[rows] = _min_jerk(np.array(angles[k:k + 1]), np.array(angles[k + 1:k + 2]),
-                                       tau, duration)
-        phase[rows] = k
+        out["p"][rows], out["v"][rows] = _min_jerk(waypoints[k], waypoints[k + 1], tau, duration,
+                                                   lift if k == 2 else None)
+        out["th"][rows], out["om"][rows] = _min_jerk(
+            np.array(angles[k:k + 1]), np.array(angles[k + 1:k + 2]), tau, duration)
+        out["phase"][rows] = k
+    # mirror plane: the object's midplane, at the pick area before transport, then the place area
+    out["mirror_y"] = np.where(out["phase"] < 2, obj[1], place[1])[:, None]
+    out["held"] = held
+    return out
+
+
+def _follower_target(rng: np.random.Generator, leader: dict[str, np.ndarray]) -> np.ndarray:
+    """The coordination law ``q* (n, 4)`` (xyz, jaw) of the module docstring, with per-episode
+    style constants (lag, lead, yaw gain, sag, grip tightening)."""
+    tau_r, tau_g, psi_max = rng.uniform(0.1, 0.25), rng.uniform(0.05, 0.15), rng.uniform(0.2, 0.4)
+    sag, tighten = rng.uniform(0.05, 0.15), rng.uniform(0.3, 0.6)
+    p, v, th, om, phase = (leader[k] for k in ("p", "v", "th", "om", "phase"))
     speed = np.linalg.norm(v, axis=1, keepdims=True)
-    mirror_y = np.where(phase[:, None] < 2, obj[1], place[1])  # midplane y = c per phase
 
     def mirrored(q: np.ndarray) -> np.ndarray:
-        return np.column_stack([q[:, 0], 2 * mirror_y[:, 0] - q[:, 1], q[:, 2]])
+        return np.hstack([q[:, :1], 2 * leader["mirror_y"] - q[:, 1:2], q[:, 2:]])
 
-    psi = psi_max * np.tanh(v[:, :1] / 0.25)
-    carry = p + held * np.column_stack([-np.sin(psi[:, 0]), np.cos(psi[:, 0]), 0 * psi[:, 0]])
-    carry[:, 2] -= sag * speed[:, 0] ** 2
-    target = np.select([phase[:, None] == k for k in range(4)],
-                       [mirrored(p - tau_r * v), mirrored(p + tau_g * v), carry,
-                        mirrored(p - tau_r * v)])
-    theta_target = np.select([phase[:, None] < 2, phase[:, None] == 2],
-                             [th + tau_g * om, th * (1 - tighten * np.tanh(speed / 0.25))],
-                             np.maximum(th - tau_r * om, 0.0))
-    return {"leader": np.hstack([p, th]), "phase": phase,
-            "follower": _track(np.hstack([target, theta_target]), 2 * np.pi * f_n, dt)}
+    psi = psi_max * np.tanh(v[:, :1] / _V0)
+    held = leader["held"]
+    carry = p + np.hstack([-held * np.sin(psi), held * np.cos(psi), -sag * speed**2])
+    by_phase = [phase[:, None] == k for k in range(4)]
+    target = np.select(by_phase, [mirrored(p - tau_r * v), mirrored(p + tau_g * v), carry,
+                                  mirrored(p - tau_r * v)])
+    jaw = np.select(by_phase[:3], [th + tau_g * om, th + tau_g * om,
+                                   th * (1 - tighten * np.tanh(speed / _V0))],
+                    np.maximum(th - tau_r * om, 0.0))
+    return np.hstack([target, jaw])
 
 
 def _track(target: np.ndarray, omega: float, dt: float) -> np.ndarray:
@@ -209,13 +222,15 @@ def make_coupled_limb_benchmark(
         raise ValueError(f"noise_std and tremor_std must be >= 0, got {noise_std}, {tremor_std}")
     parts = []
     for rng in map(np.random.default_rng, np.random.SeedSequence(seed).spawn(n_episodes)):
-        ep = _episode(rng, samples_per_episode, dt)
-        x_clean = ep["leader"] + tremor[0] * _tremor(rng, samples_per_episode, 4, dt)
-        y_clean = ep["follower"] + tremor[1] * _tremor(rng, samples_per_episode, 4, dt)
+        leader = _leader(rng, samples_per_episode, dt)
+        follower = _track(_follower_target(rng, leader), 2 * np.pi * rng.uniform(2.5, 4.0), dt)
+        x_clean = np.hstack([leader["p"], leader["th"]]) + tremor[0] * _tremor(
+            rng, samples_per_episode, 4, dt)
+        y_clean = follower + tremor[1] * _tremor(rng, samples_per_episode, 4, dt)
         x = x_clean + noise[0] * rng.standard_normal(x_clean.shape)
         y = y_clean + noise[1] * rng.standard_normal(y_clean.shape)
         parts.append((x[:, :n_inputs], y[:, :n_outputs], x_clean[:, :n_inputs],
-                      y_clean[:, :n_outputs], ep["phase"]))
+                      y_clean[:, :n_outputs], leader["phase"]))
     x, y, x_clean, y_clean, phase = (np.concatenate(column) for column in zip(*parts, strict=True))
     return CoupledLimbData(
         x=torch.from_numpy(x), y=torch.from_numpy(y), x_clean=torch.from_numpy(x_clean),
