@@ -167,6 +167,13 @@ def test_nn_architecture(models):
     assert [(m.in_features, m.out_features) for m in layers[::2]] == [(3, 40), (40, 20), (20, 3)]
 
 
+def test_nn_network_is_torchscript(models, problem):
+    nn_model = models["nn_adam"]
+    z = nn_model._scale(problem["x_test"])
+    scripted = torch.jit.script(nn_model.network)
+    torch.testing.assert_close(scripted(z), nn_model.network(z), rtol=0, atol=0)
+
+
 def test_nn_xavier_initialisation(problem):
     cfg = NeuralNetworkConfig(progress=False, max_epochs=1, learning_rate=1e-12,
                               validation_fraction=0.0)
