@@ -1,0 +1,258 @@
+"""Tests of RLS with dynamic forgetting factor against closed forms and a NumPy transcription."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from torch_it2pf.optim import RLSDFF, RLSState
+
+F64 = torch.float64
+
+
+def _problem(seed: int, n: int, l: int, p: int, d: int, zero_weights: bool = True):
+    rng = np.random.default_rng(seed)
+    z = rng.standard_normal((n, d))
+    truth = rng.standard_normal((l, p, d))
+    w = rng.uniform(0.0, 1.0, (n, l))
+    if zero_weights:
+        w[rng.uniform(size=(n, l)) < 0.2] = 0.0
+    y = np.einsum("nj,jpd,nd->np", w / np.maximum(w.sum(1, keepdims=True), 1e-12), truth, z)
+    y += 0.1 * rng.standard_normal((n, p))
+    return z, y, w
+
+
+def _numpy_rls_dff(z, y, w, beta0, beta_star, delta, cap):
+    """Eq 12-14 with sample weights, rule by rule and sample by sample; also returns the betas."""
+    n, d = z.shape
+    l, p = w.shape[1], y.shape[1]
+    h, cov = np.zeros((l, p, d)), np.stack([delta * np.eye(d)] * l)
+    betas = np.zeros((n, l))
+    for i in range(n):
+        for j in range(l):
+            e = y[i] - h[j] @ z[i]
+            beta = 1.0 - w[i, j] * (1.0 - beta0) * np.tanh(beta_star * e @ e)
+            pz = cov[j] @ z[i]
+            den = beta + w[i, j] * pz @ z[i]
+            h[j] = h[j] + np.outer(e, w[i, j] * pz / den)
+            new = (cov[j] - w[i, j] * np.outer(pz, pz) / den) / beta
+            cov[j] = new * min(1.0, cap / np.trace(new))
+            betas[i, j] = beta
+    return h, cov, betas
+
+
+def _fit(module: RLSDFF, z, y, w) -> RLSState:
+    t = torch.from_numpy
+    with torch.no_grad():
+        return module.fit(t(z), t(y), t(w))
+
+
+def test_plain_rls_equals_weighted_batch_least_squares():
+    z, y, w = _problem(0, n=80, l=3, p=3, d=6)
+    delta = 50.0
+    state = _fit(RLSDFF(3, 6, 3, beta_star=0.0, delta=delta), z, y, w)
+    for j in range(3):
+        sw = np.sqrt(w[:, j])[:, None]
+        a = np.concatenate([sw * z, np.eye(6) / math.sqrt(delta)])
+        b = np.concatenate([sw * y, np.zeros((6, 3))])
+        expected = np.linalg.lstsq(a, b, rcond=None)[0].T
+        np.testing.assert_allclose(state.H[j].numpy(), expected, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(
+            state.P[j].numpy(), np.linalg.inv(a.T @ a), rtol=1e-8, atol=1e-12
+        )
+
+
+def test_saturated_forgetting_equals_exponentially_weighted_least_squares():
+    """beta* -> inf saturates eq 14 at beta = beta0 (beta* = 0 would give beta = 1)."""
+    n, d, p, beta0, delta = 60, 5, 2, 0.9, 10.0
+    z, y, _ = _problem(1, n=n, l=1, p=p, d=d)
+    w = np.ones((n, 1))
+    module = RLSDFF(1, d, p, beta0=beta0, beta_star=1e12, delta=delta, max_trace_ratio=1e6)
+    state = _fit(module, z, y, w)
+    _, _, betas = _numpy_rls_dff(z, y, w, beta0, 1e12, delta, np.inf)
+    assert np.all(betas == beta0)  # the innovations are large enough to saturate tanh
+    decay = beta0 ** np.arange(n - 1, -1, -1.0)
+    info = (decay[:, None] * z).T @ z + beta0**n * np.eye(d) / delta  # prior forgotten too
+    expected = np.linalg.solve(info, (decay[:, None] * z).T @ y).T
+    np.testing.assert_allclose(state.H[0].numpy(), expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(state.P[0].numpy(), np.linalg.inv(info), rtol=1e-9, atol=1e-12)
+
+
+def test_dynamic_forgetting_matches_transcription_and_weighted_closed_form():
+    n, l, p, d, beta0, beta_star, delta = 70, 3, 2, 4, 0.8, 0.7, 20.0
+    z, y, w = _problem(2, n=n, l=l, p=p, d=d)
+    module = RLSDFF(l, d, p, beta0=beta0, beta_star=beta_star, delta=delta, max_trace_ratio=1e6)
+    state = _fit(module, z, y, w)
+    h, cov, betas = _numpy_rls_dff(z, y, w, beta0, beta_star, delta, 1e6 * d * delta)
+    np.testing.assert_allclose(state.H.numpy(), h, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(state.P.numpy(), cov, rtol=1e-10, atol=1e-12)
+    assert betas.min() < 0.95  # forgetting was really active
+    for j in range(l):  # RLS = argmin of sum_i (prod_{k>i} beta_k) w_i |y_i - H z_i|^2 + prior
+        later = np.append(np.cumprod(betas[::-1, j])[::-1][1:], 1.0)
+        info = (later * w[:, j])[:, None] * z
+        info = info.T @ z + np.prod(betas[:, j]) * np.eye(d) / delta
+        rhs = ((later * w[:, j])[:, None] * z).T @ y
+        np.testing.assert_allclose(state.H[j].numpy(), np.linalg.solve(info, rhs).T, atol=1e-8)
+
+
+def test_trace_bound_prevents_wind_up_where_nothing_excites():
+    rng = np.random.default_rng(3)
+    n, d = 5000, 3
+    z = rng.standard_normal((n, d))
+    z[:, 2] = 0.0  # a regressor direction that is never excited
+    y = z[:, :1] * 2.0 + 0.5 * rng.standard_normal((n, 1))
+    w = np.ones((n, 1))
+    kwargs = {"beta0": 0.9, "beta_star": 10.0, "delta": 100.0}
+    unbounded = _fit(RLSDFF(1, d, 1, max_trace_ratio=1e300, **kwargs), z, y, w)
+    bounded = _fit(RLSDFF(1, d, 1, **kwargs), z, y, w)
+    assert not bool(torch.isfinite(unbounded.P).all()) or float(unbounded.P[0, 2, 2]) > 1e100
+    assert float(torch.trace(bounded.P[0])) <= 100.0 * d * (1 + 1e-12)
+    assert abs(float(bounded.H[0, 0, 0]) - 2.0) < 0.5
+
+
+def test_inactive_rule_keeps_its_estimate_and_covariance():
+    z, y, w = _problem(4, n=50, l=2, p=2, d=3)
+    module = RLSDFF(2, 3, 2, beta0=0.7, beta_star=5.0, delta=10.0)
+    first = _fit(module, z, y, w)
+    later_w = w.copy()
+    later_w[:, 1] = 0.0
+    second = module.fit(*(torch.from_numpy(a) for a in (z, y, later_w)), state=first)
+    torch.testing.assert_close(second.H[1], first.H[1], rtol=0, atol=0)
+    torch.testing.assert_close(second.P[1], first.P[1], rtol=0, atol=0)
+
+
+def test_million_step_stream_stays_finite_symmetric_and_bounded():
+    n, l, p, d = 1_000_000, 2, 2, 4
+    gen = torch.Generator().manual_seed(5)
+    z = torch.randn(n, d, generator=gen, dtype=F64)
+    z[:, 3] = 0.0
+    z[n // 2 :, 0] *= 1e-3  # excitation collapses half way
+    truth = torch.tensor([[1.0, -2.0, 0.5, 0.0], [0.0, 1.0, 1.0, 0.0]], dtype=F64)
+    y = z @ truth.T + 0.3 * torch.randn(n, p, generator=gen, dtype=F64)
+    y[::1000] += 50.0  # outliers drive beta down to beta0
+    w = torch.rand(n, l, generator=gen, dtype=F64)
+    w[: n // 2, 1] = 0.0  # rule 1 silent for the first half
+    module = RLSDFF(l, d, p, beta0=0.95, beta_star=1.0, delta=100.0)
+    with torch.inference_mode():
+        state = module.fit(z, y, w)
+    assert bool(torch.isfinite(state.H).all()) and bool(torch.isfinite(state.P).all())
+    assert bool((state.P == state.P.transpose(-1, -2)).all())
+    eig = torch.linalg.eigvalsh(state.P)
+    assert bool((eig > 0).all())
+    assert float(eig.max()) <= 100.0 * d * (1 + 1e-9)
+    # the well-excited coefficients are still estimated
+    assert float((state.H[:, :, 1:3] - truth[:, 1:3]).abs().max()) < 0.2
+
+
+def test_gradients_match_finite_differences():
+    z, y, w = (torch.from_numpy(a) for a in _problem(6, n=12, l=2, p=2, d=3))
+    module = RLSDFF(2, 3, 2, beta0=0.85, beta_star=0.5, delta=5.0)
+    gen = torch.Generator().manual_seed(0)
+    rh, rp = (
+        torch.randn(2, 2, 3, generator=gen, dtype=F64),
+        torch.randn(2, 3, 3, generator=gen, dtype=F64),
+    )
+
+    def loss() -> torch.Tensor:
+        state = module.fit(z, y, w)
+        return (state.H * rh).sum() + (state.P * rp).sum()
+
+    params = [module.raw_beta0, module.raw_beta_star, module.raw_delta]
+    grads = torch.autograd.grad(loss(), params)
+    step = 1e-6
+    for param, grad in zip(params, grads, strict=True):
+        with torch.no_grad():
+            param += step
+            up = float(loss())
+            param -= 2 * step
+            down = float(loss())
+            param += step
+        assert float(grad) == pytest.approx((up - down) / (2 * step), rel=1e-6, abs=1e-8)
+        assert float(grad) != 0.0
+
+
+def test_state_dict_round_trip_and_continuation():
+    z, y, w = (torch.from_numpy(a) for a in _problem(7, n=40, l=2, p=3, d=4))
+    module = RLSDFF(2, 4, 3, beta0=0.93, beta_star=2.0, delta=30.0)
+    whole = module.fit(z, y, w)
+    resumed = module.fit(z[20:], y[20:], w[20:], state=module.fit(z[:20], y[:20], w[:20]))
+    torch.testing.assert_close(resumed.H, whole.H, rtol=0, atol=0)
+    module.store_state(whole)
+    loaded = RLSDFF(2, 4, 3)
+    loaded.load_state_dict(module.state_dict())
+    for name in ("beta0", "beta_star", "delta"):
+        assert float(getattr(loaded, name).detach()) == float(getattr(module, name).detach())
+    torch.testing.assert_close(loaded.stored_state().H, whole.H, rtol=0, atol=0)
+    torch.testing.assert_close(loaded.stored_state().P, whole.P, rtol=0, atol=0)
+    expected = torch.einsum("jpd,nd->njp", whole.H, z)
+    torch.testing.assert_close(loaded.predict(z), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_step_equals_fit_of_one_sample_and_boundaries_are_exact():
+    z, y, w = (torch.from_numpy(a) for a in _problem(8, n=5, l=2, p=2, d=3))
+    module = RLSDFF(2, 3, 2, beta0=1.0, beta_star=0.0)
+    assert float(module.beta0.detach()) == 1.0 and float(module.beta_star.detach()) == 0.0
+    state = module.init_state()
+    for i in range(5):
+        state = module.step(state, z[i], y[i], w[i])
+    torch.testing.assert_close(state.H, module.fit(z, y, w).H, rtol=0, atol=0)
+    grads = torch.autograd.grad(state.H.sum(), [module.raw_beta0, module.raw_beta_star])
+    assert all(float(g) == 0.0 for g in grads)  # closed ends of the domains stay fixed
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    n=st.integers(1, 12),
+    l=st.integers(1, 4),
+    p=st.integers(1, 4),
+    d=st.integers(1, 7),
+    dtype=st.sampled_from([torch.float32, torch.float64]),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_fit_matches_transcription_over_shapes(n, l, p, d, dtype, seed):
+    z, y, w = _problem(seed, n=n, l=l, p=p, d=d)
+    module = RLSDFF(l, d, p, beta0=0.9, beta_star=0.3, delta=3.0, dtype=dtype)
+    with torch.no_grad():
+        state = module.fit(*(torch.from_numpy(a).to(dtype) for a in (z, y, w)))
+    assert state.H.shape == (l, p, d) and state.P.shape == (l, d, d) and state.H.dtype == dtype
+    h, cov, _ = _numpy_rls_dff(z, y, w, 0.9, 0.3, 3.0, 3.0 * d)
+    tol = 1e-9 if dtype == F64 else 2e-3
+    np.testing.assert_allclose(state.H.double().numpy(), h, rtol=tol, atol=tol)
+    np.testing.assert_allclose(state.P.double().numpy(), cov, rtol=tol, atol=tol)
+    assert bool((state.P == state.P.transpose(-1, -2)).all())
+
+
+@pytest.mark.parametrize(
+    ("z", "y", "w", "match"),
+    [
+        (torch.zeros(5, 4), torch.zeros(5, 2), torch.zeros(5, 2), r"Z must have shape \(5, 3\)"),
+        (torch.zeros(5, 3), torch.zeros(4, 2), torch.zeros(5, 2), r"y must have shape \(5, 2\)"),
+        (torch.zeros(5, 3), torch.zeros(5, 2), torch.zeros(5, 3), r"weights must have shape"),
+        (torch.full((5, 3), float("nan")), torch.zeros(5, 2), torch.zeros(5, 2), "NaN or inf"),
+        (torch.zeros(5, 3), torch.zeros(5, 2), torch.full((5, 2), 1.5), r"in \[0, 1\]"),
+        (torch.zeros(5, 3), torch.zeros(5, 2, dtype=F64), torch.zeros(5, 2), "dtype"),
+        (torch.zeros(3), torch.zeros(5, 2), torch.zeros(5, 2), r"shape \(N, 3\)"),
+    ],
+)
+def test_fit_rejects_bad_input(z, y, w, match):
+    module = RLSDFF(2, 3, 2, dtype=torch.float32)
+    with pytest.raises(ValueError, match=match):
+        module.fit(z, y, w)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"beta0": 0.0}, r"beta0 must be in \(0, 1\]"),
+        ({"beta0": 1.2}, r"beta0 must be in \(0, 1\]"),
+        ({"beta_star": -1.0}, "beta_star"),
+        ({"delta": 0.0}, "delta"),
+        ({"max_trace_ratio": float("inf")}, "max_trace_ratio"),
+    ],
+)
+def test_constructor_rejects_bad_hyperparameters(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        RLSDFF(2, 3, 2, **kwargs)
