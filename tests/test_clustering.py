@@ -130,6 +130,60 @@ def test_subtractive_merges_close_blobs_at_default_radius():
     assert subtractive_clustering(x).shape[0] < 4
 
 
+def _numpy_subclust(x, ra, squash, accept, reject):
+    """Loop transcription of Chiu's procedure as MATLAB subclust runs it; counts grey-zone calls."""
+    u = (x - x.min(0)) / (x.max(0) - x.min(0))
+    alpha, beta = 4.0 / ra**2, 4.0 / (squash * ra) ** 2
+    pot = np.array([sum(np.exp(-alpha * np.sum((ui - uk) ** 2)) for uk in u) for ui in u])
+    first, centres, grey = pot.max(), [], {"accepted": 0, "rejected": 0}
+    while True:
+        k = int(np.argmax(pot))
+        ratio = pot[k] / first
+        if pot[k] <= 0 or ratio <= reject:
+            break
+        if ratio <= accept:
+            d_min = min(np.linalg.norm(u[k] - c) for c in centres) / ra
+            if ratio + d_min < 1:
+                grey["rejected"] += 1
+                pot[k] = 0.0
+                continue
+            grey["accepted"] += 1
+        centres.append(u[k].copy())
+        pot = np.maximum(pot - pot[k] * np.exp(-beta * np.sum((u - u[k]) ** 2, axis=1)), 0.0)
+    return np.array(centres) * (x.max(0) - x.min(0)) + x.min(0), grey
+
+
+@pytest.mark.parametrize(("ra", "squash"), [(0.3, 1.25), (0.5, 1.25), (0.4, 2.0), (0.25, 1.0)])
+def test_subtractive_matches_loop_transcription(ra, squash):
+    rng = np.random.default_rng(5)
+    means = rng.uniform(0, 10, (6, 2))
+    x = np.concatenate(
+        [
+            m + rng.standard_normal((k, 2))
+            for m, k in zip(means, (40, 30, 25, 20, 12, 8), strict=True)
+        ]
+    )
+    centres = subtractive_clustering(torch.from_numpy(x), radius=ra, squash=squash)
+    expected, grey = _numpy_subclust(x, ra, squash, 0.5, 0.15)
+    assert grey["accepted"] + grey["rejected"] > 0  # the grey-zone rule was exercised
+    np.testing.assert_allclose(centres.numpy(), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_subtractive_grey_zone_rejects_close_and_accepts_far_candidates():
+    # Blobs at 0 (100 points), 0.3 (60) and 1 (30) of the unit range. After the first centre, the
+    # blob at 0.3 keeps a potential ratio of about 0.33 (grey zone) but lies only 0.6 ra away:
+    # 0.33 + 0.6 < 1, rejected. The blob at 1 has ratio 0.26 (grey zone) and is 2 ra away: accepted.
+    rng = np.random.default_rng(6)
+    parts = [(0.0, 100), (0.3, 60), (1.0, 30)]
+    x = np.concatenate([c + 0.005 * rng.standard_normal(k) for c, k in parts])[:, None]
+    centres = subtractive_clustering(torch.from_numpy(x), radius=0.5)
+    expected, grey = _numpy_subclust(x, 0.5, 1.25, 0.5, 0.15)
+    assert grey["rejected"] > 0 and grey["accepted"] > 0
+    assert centres.shape == (2, 1)
+    np.testing.assert_allclose(centres.numpy().ravel(), [0.0, 1.0], atol=0.02)
+    np.testing.assert_allclose(centres.numpy(), expected, rtol=1e-12)
+
+
 def test_subtractive_is_affine_equivariant_and_uses_bounds():
     x = _blobs(np.array([[0.0, 0.0], [10.0, 0.0], [5.0, 9.0]]), 40, 0.5, seed=3)
     scale, shift = torch.tensor([2.0, 0.01], dtype=F64), torch.tensor([-5.0, 100.0], dtype=F64)
