@@ -8,7 +8,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from torch_it2pf.optim import RLSDFF, RLSState
+from torch_it2pf.optim import RLSDFF, RLSState, global_regressor, split_global
 
 F64 = torch.float64
 
@@ -256,3 +256,28 @@ def test_fit_rejects_bad_input(z, y, w, match):
 def test_constructor_rejects_bad_hyperparameters(kwargs, match):
     with pytest.raises(ValueError, match=match):
         RLSDFF(2, 3, 2, **kwargs)
+
+
+def test_global_variant_regressor_split_and_batch_least_squares():
+    z, y, w = _problem(9, n=60, l=3, p=2, d=4)
+    w = w / np.maximum(w.sum(1, keepdims=True), 1e-12)
+    phi = global_regressor(torch.from_numpy(z), torch.from_numpy(w))
+    h_rules = torch.randn(3, 2, 4, generator=torch.Generator().manual_seed(1), dtype=F64)
+    blended = torch.einsum("nj,jpd,nd->np", torch.from_numpy(w), h_rules, torch.from_numpy(z))
+    flat = h_rules.transpose(0, 1).reshape(2, 12)  # [H^1, H^2, H^3] side by side
+    torch.testing.assert_close(phi @ flat.T, blended, rtol=1e-13, atol=1e-13)
+    torch.testing.assert_close(split_global(flat.unsqueeze(0), 3), h_rules, rtol=0, atol=0)
+    module = RLSDFF(1, 12, 2, beta_star=0.0, delta=100.0)
+    with torch.no_grad():
+        state = module.fit(phi, torch.from_numpy(y), torch.ones(60, 1, dtype=F64))
+    a = np.concatenate([phi.numpy(), np.eye(12) / 10.0])
+    expected = np.linalg.lstsq(a, np.concatenate([y, np.zeros((12, 2))]), rcond=None)[0].T
+    np.testing.assert_allclose(
+        split_global(state.H, 3).numpy(),
+        split_global(torch.from_numpy(expected), 3).numpy(),
+        atol=1e-8,
+    )
+    with pytest.raises(ValueError, match="same batch shape"):
+        global_regressor(torch.zeros(5, 4), torch.zeros(4, 3))
+    with pytest.raises(ValueError, match=r"\(1, p, l \* D\)"):
+        split_global(torch.zeros(2, 2, 12), 3)
