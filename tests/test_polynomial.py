@@ -53,6 +53,7 @@ def test_solo_operator_closed_forms(degree):
     solo = polynomial_operator(z, z, degree).reshape(7, 4, 4)
     # eq 10: the p-th element of <z, z_p> is d * z_p^(d-1)
     torch.testing.assert_close(torch.diagonal(solo, dim1=-2, dim2=-1), degree * z ** (degree - 1))
+    torch.testing.assert_close(solo, solo.transpose(-1, -2))  # symmetric in (p, g)
     # geometric sum: (z_g^d - alpha_p^d) / (z_g - alpha_p) off the diagonal z_g == alpha_p
     cross = polynomial_operator(z, alpha, degree).reshape(7, 4, 4)
     zg, ap = z.unsqueeze(-2), alpha.unsqueeze(-1)

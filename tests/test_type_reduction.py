@@ -262,6 +262,14 @@ def test_invalid_input_raises_value_error(mutate, kwargs, message):
         karnik_mendel(*args, **kwargs)
 
 
+def test_finiteness_check_is_exact_when_the_sum_overflows():
+    weights = torch.ones(3, dtype=F64)
+    overflowing = torch.tensor([1e308, 1e308, -1e308], dtype=F64)  # finite, but the sum is inf
+    karnik_mendel(overflowing, weights, weights)  # accepted: no entry is NaN or inf
+    with pytest.raises(ValueError, match="y contains NaN or inf"):
+        karnik_mendel(torch.tensor([math.inf, -math.inf, 0.0], dtype=F64), weights, weights)
+
+
 def test_empty_rule_dimension_and_module_errors():
     empty = torch.zeros(2, 0)
     with pytest.raises(ValueError, match="at least one rule"):

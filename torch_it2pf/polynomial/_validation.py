@@ -3,9 +3,15 @@
 import torch
 from torch import Tensor
 
-__all__ = ["POLYNOMIAL_TERMS", "check_degree", "check_terms", "check_vectors"]
+__all__ = ["POLYNOMIAL_TERMS", "all_finite", "check_degree", "check_terms", "check_vectors"]
 
 POLYNOMIAL_TERMS = ("za", "zv", "zz")
+
+
+def all_finite(tensor: Tensor) -> bool:
+    """Whether every entry is finite: a finite sum proves it in one reduction (a NaN or inf entry
+    always makes the sum non-finite); only a non-finite sum needs the entrywise test."""
+    return bool(torch.isfinite(tensor.sum())) or bool(torch.isfinite(tensor).all())
 
 
 def check_degree(degree: object) -> int:
@@ -47,7 +53,7 @@ def check_vectors(named: dict[str, Tensor | None]) -> None:
         if tensor.ndim == 0 or tensor.shape[-1] == 0:
             raise ValueError(f"{name} must have shape (*batch, n) with n >= 1, got "
                              f"{tuple(tensor.shape)}")
-        if not bool(torch.isfinite(tensor).all()):
+        if not all_finite(tensor.detach()):
             raise ValueError(f"{name} contains NaN or inf")
     shapes = {name: tuple(tensor.shape) for name, tensor in present.items()}
     if len(set(shapes.values())) > 1:

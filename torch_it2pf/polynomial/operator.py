@@ -8,7 +8,11 @@ For ``z, alpha in R^n`` and degree ``d >= 1`` the operator is the ``n x n`` arra
 ``col_p {<z, alpha_p>}``: block ``p`` (for ``alpha_p``) holds ``g = 1..n``, so with 0-based
 indices the flattened position of entry ``(p, g)`` is ``p * n + g``. The solo-polynomial operator
 ``<z, z>`` (eq 10) is the same map with ``alpha = z``; its diagonal entries are ``d * z_p^(d-1)``.
-Degree 1 gives an array of ones.
+
+The columns are far from independent, which least-squares/RLS users should know: degree 1 gives
+an array of ones; at degree 2 every entry is ``z_g + alpha_p``, so ``<z, alpha>`` spans only
+``2n - 1`` dimensions and ``<z, z>`` ``n``; and ``<z, z>`` is symmetric in ``(p, g)`` at every
+degree, so ``n (n - 1) / 2`` of its columns repeat others.
 """
 
 import torch

@@ -104,10 +104,12 @@ def karnik_mendel(
     both endpoints are the unweighted mean of that sample's rule outputs.
 
     Methods: ``"km"`` (iterative Karnik-Mendel), ``"ekm"`` (enhanced KM, Wu & Mendel 2009),
-    ``"exact"`` (sorted prefix sums over every switch point, no data-dependent loop) and ``"soft"``
-    (Boltzmann average over the same candidates at ``temperature``; each endpoint is within
-    ``temperature * log(R + 1)`` of the exact one, on the inner side, see :mod:`.soft`). The first
-    three agree to rounding.
+    ``"exact"`` (sort once, prefix/suffix sums give every switch point's candidate, min/max; no
+    data-dependent loop) and ``"soft"`` (Boltzmann average over the same candidates at
+    ``temperature``; each endpoint is within ``temperature * log(R + 1)`` of the exact one, on the
+    inner side, see :mod:`.soft`). The first three agree to rounding. Unlike eq 21-22 as printed
+    (``xi = 1..l-1``), the switch points run over ``0..R``: the ends are needed when lower weights
+    vanish (e.g. only the last rule fires).
 
     Args:
         y: ``(*batch, R)`` crisp rule outputs ``y^j``.

@@ -1,0 +1,108 @@
+"""Helpers shared by the benchmark scripts: timing, environment, tables and JSON results.
+
+Import it from a script in ``benchmarks/`` with ``from _common import ...`` (running
+``python benchmarks/<name>.py`` puts this folder on ``sys.path``). Running this file does nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+
+import torch
+
+__all__ = [
+    "RESULTS_DIR",
+    "base_parser",
+    "environment",
+    "print_table",
+    "time_call",
+    "write_json",
+]
+
+RESULTS_DIR = Path(__file__).resolve().parent / "results"
+
+
+def time_call(fn: Callable[[], object], *, repeats: int = 5, warmup: int = 1) -> dict[str, float]:
+    """Times ``fn()`` ``repeats`` times after ``warmup`` untimed calls.
+
+    Returns:
+        ``median_s``, ``p99_s`` (nearest-rank 99th percentile), ``min_s``, ``max_s`` in seconds and
+        ``repeats``.
+    """
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
+    for _ in range(warmup):
+        fn()
+    samples = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        samples.append(time.perf_counter() - start)
+    ordered = sorted(samples)
+    rank = max(0, min(len(ordered) - 1, -(-99 * len(ordered) // 100) - 1))
+    return {"median_s": statistics.median(ordered), "p99_s": ordered[rank],
+            "min_s": ordered[0], "max_s": ordered[-1], "repeats": repeats}
+
+
+def environment() -> dict[str, object]:
+    """Versions and machine facts that a timing depends on."""
+    return {
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "torch_threads": torch.get_num_threads(),
+        "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
+        "cpu_count": os.cpu_count(),
+        "machine": platform.machine(),
+        "processor": platform.processor() or platform.machine(),
+        "platform": platform.platform(),
+        "timestamp_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+
+
+def print_table(rows: Sequence[dict[str, object]], columns: Sequence[tuple[str, str, str]]) -> None:
+    """Prints ``rows`` as an aligned text table.
+
+    Args:
+        rows: one dict per row.
+        columns: ``(key, header, format_spec)`` per column, e.g. ``("rate", "samples/s", ".3g")``;
+            a missing or None value prints as ``-``.
+    """
+    cells = [[header for _, header, _ in columns]]
+    for row in rows:
+        cells.append(["-" if row.get(key) is None else format(row[key], spec)
+                      for key, _, spec in columns])
+    widths = [max(len(line[i]) for line in cells) for i in range(len(columns))]
+    for index, line in enumerate(cells):
+        print("  ".join(cell.rjust(width) for cell, width in zip(line, widths, strict=True)))
+        if index == 0:
+            print("  ".join("-" * width for width in widths))
+
+
+def write_json(path: str | Path, payload: dict[str, object]) -> Path:
+    """Writes ``payload`` plus an ``environment`` entry as indented JSON; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"environment": environment(), **payload}, indent=2) + "\n")
+    return path
+
+
+def base_parser(description: str) -> argparse.ArgumentParser:
+    """Argument parser with the options every benchmark takes: ``--quick``, ``--threads``,
+    ``--output``."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--quick", action="store_true",
+                        help="small sizes and few repeats (smoke test); writes JSON only with "
+                             "--output")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch.set_num_threads before timing (default: torch's choice)")
+    parser.add_argument("--output", type=Path, default=None,
+                        help="JSON path (default: benchmarks/results/<name>.json for full runs)")
+    return parser
