@@ -18,6 +18,7 @@ Run: ``python benchmarks/estimation.py [--quick] [--threads 1]``.
 
 from __future__ import annotations
 
+import os
 from functools import partial
 
 import torch
@@ -204,6 +205,7 @@ def main() -> None:
         batch_sizes, ukf_steps, filt_steps, repeats = (1, 16, 256, 4096), 200, 1000, 5
         compare_sizes, n_train, n_test = (10, 28), 4000, 1000
 
+    load_start = os.getloadavg()[0]
     rls = rls_rows(rule_counts, feature_sizes, rls_n, repeats)
     print("RLS-DFF fit (no autograd), p = 3, float64")
     print_table(
@@ -253,6 +255,12 @@ def main() -> None:
             ("target_std", "target std", ".3f"),
             ("steps_per_s", "steps/s", ".4g"),
         ],
+    )
+
+    load = {"start_1min": load_start, "end_1min": os.getloadavg()[0], "cpu_count": os.cpu_count()}
+    print(
+        f"\nload average (1 min) {load['start_1min']:.2f} -> {load['end_1min']:.2f} "
+        f"on {load['cpu_count']} CPUs: timings on a busy machine are slower"
     )
 
     output = args.output or (None if args.quick else RESULTS_DIR / "estimation.json")

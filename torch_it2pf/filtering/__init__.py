@@ -8,7 +8,7 @@ from .constant_acceleration import (
 )
 from .derivative_filter import DerivativeFilter
 from .derivatives import estimate_derivatives
-from .sigma_points import MerweSigmaPoints, unscented_transform
+from .sigma_points import MerweSigmaPoints, unscented_transform, weighted_outer
 from .ukf import UnscentedKalmanFilter
 
 __all__ = [
@@ -21,4 +21,5 @@ __all__ = [
     "constant_acceleration_model",
     "estimate_derivatives",
     "unscented_transform",
+    "weighted_outer",
 ]

@@ -109,8 +109,11 @@ class DerivativeFilter(nn.Module):
         """
         if not torch.jit.is_scripting():
             self._check_step(x, mean, cov)
-        mean = mean @ self.transition.transpose(0, 1)
-        cov = self.transition @ cov @ self.transition.transpose(0, 1) + self.process_noise
+        f_t = self.transition.transpose(0, 1)
+        mean = mean @ f_t
+        # F P F^T as (P F^T)^T F^T (P is symmetric): both products fold into one matrix product,
+        # where F @ P would broadcast F over the batch (several times slower at B = 1)
+        cov = (cov @ f_t).transpose(-1, -2) @ f_t + self.process_noise
         mean, cov = self._update(x, mean, cov)
         return mean[..., 0], mean[..., 1], mean[..., 2], mean, cov
 

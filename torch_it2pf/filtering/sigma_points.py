@@ -7,7 +7,7 @@ from torch import Tensor
 
 from ._linalg import robust_cholesky
 
-__all__ = ["MerweSigmaPoints", "unscented_transform"]
+__all__ = ["MerweSigmaPoints", "unscented_transform", "weighted_outer"]
 
 
 class MerweSigmaPoints:
@@ -53,6 +53,17 @@ class MerweSigmaPoints:
         return torch.cat([centre, centre + offsets, centre - offsets], dim=-2)
 
 
+def weighted_outer(weights: Tensor, a: Tensor, b: Tensor) -> Tensor:
+    """Weighted sum of outer products ``sum_s weights_s a_s b_s^T``, shape ``(*batch, i, j)``.
+
+    Args:
+        weights: per-point weights, shape ``(S,)``.
+        a: first factors, shape ``(*batch, S, i)``.
+        b: second factors, shape ``(*batch, S, j)``.
+    """
+    return (a.transpose(-1, -2) * weights) @ b
+
+
 def unscented_transform(
     points: Tensor, wm: Tensor, wc: Tensor, noise: Tensor | None = None
 ) -> tuple[Tensor, Tensor, Tensor]:
@@ -67,9 +78,9 @@ def unscented_transform(
     Returns:
         ``(mean (*batch, k), cov (*batch, k, k), deviations (*batch, S, k))``.
     """
-    mean = torch.einsum("s,...sk->...k", wm, points)
+    mean = torch.matmul(wm, points)
     dev = points - mean.unsqueeze(-2)
-    cov = torch.einsum("s,...si,...sj->...ij", wc, dev, dev)
+    cov = weighted_outer(wc, dev, dev)
     if noise is not None:
         cov = cov + noise
     return mean, cov, dev

@@ -14,7 +14,7 @@ from torch import Tensor, nn
 
 from ._checks import check_finite, check_trailing
 from ._linalg import robust_cholesky, symmetrize
-from .sigma_points import MerweSigmaPoints, unscented_transform
+from .sigma_points import MerweSigmaPoints, unscented_transform, weighted_outer
 
 __all__ = ["UnscentedKalmanFilter"]
 
@@ -75,7 +75,7 @@ class UnscentedKalmanFilter(nn.Module):
             raise ValueError(f"fx must keep shape {tuple(points.shape)}, gave {tuple(moved.shape)}")
         wm, wc = self.sigma.weights(mean.dtype, mean.device)
         pred_mean, pred_cov, dev = unscented_transform(moved, wm, wc, self.process_noise)
-        cross = torch.einsum("s,...si,...sj->...ij", wc, points - mean.unsqueeze(-2), dev)
+        cross = weighted_outer(wc, points - mean.unsqueeze(-2), dev)
         return pred_mean, symmetrize(pred_cov), cross
 
     def _update(self, mean: Tensor, cov: Tensor, z: Tensor) -> tuple[Tensor, Tensor]:
@@ -87,7 +87,7 @@ class UnscentedKalmanFilter(nn.Module):
             )
         wm, wc = self.sigma.weights(mean.dtype, mean.device)
         z_mean, z_cov, z_dev = unscented_transform(predicted, wm, wc, self.measurement_noise)
-        cross = torch.einsum("s,...si,...sj->...ij", wc, points - mean.unsqueeze(-2), z_dev)
+        cross = weighted_outer(wc, points - mean.unsqueeze(-2), z_dev)
         gain = torch.cholesky_solve(cross.transpose(-1, -2), robust_cholesky(z_cov)).transpose(
             -1, -2
         )
