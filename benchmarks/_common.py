@@ -53,7 +53,8 @@ def time_call(fn: Callable[[], object], *, repeats: int = 5, warmup: int = 1) ->
 
 
 def environment() -> dict[str, object]:
-    """Versions and machine facts that a timing depends on."""
+    """Versions and machine facts that a timing depends on (the load average shows how busy a
+    shared machine was)."""
     return {
         "python": platform.python_version(),
         "torch": torch.__version__,
@@ -63,6 +64,7 @@ def environment() -> dict[str, object]:
         "machine": platform.machine(),
         "processor": platform.processor() or platform.machine(),
         "platform": platform.platform(),
+        "load_average_1_5_15_min": list(os.getloadavg()),
         "timestamp_utc": datetime.now(UTC).isoformat(timespec="seconds"),
     }
 

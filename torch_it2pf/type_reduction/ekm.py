@@ -16,7 +16,6 @@ The right endpoint is computed as the left endpoint of the negated outputs; in t
 order the initial right switch point ``round(R / 1.7)`` becomes ``R - round(R / 1.7)``.
 """
 
-
 import torch
 from torch import Tensor
 
@@ -61,7 +60,7 @@ def ekm_left(y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor, k_start: int) -
             break
         sign = torch.sign(k_next - k).to(y_sorted.dtype)
         band = (index >= torch.minimum(k, k_next)) & (index < torch.maximum(k, k_next))
-        moved = torch.where(band, width, torch.zeros_like(width))
+        moved = torch.where(band, width, 0.0)
         numerator = numerator + sign * (moved * y_sorted).sum(-1, keepdim=True)
         denominator = denominator + sign * moved.sum(-1, keepdim=True)
         k = k_next

@@ -7,7 +7,6 @@ There is no data-dependent loop, so the cost is a fixed ``O(R log R)`` per sampl
 compiles with ``torch.jit.script`` unchanged.
 """
 
-
 import torch
 from torch import Tensor
 

@@ -8,7 +8,6 @@ exact endpoint. Here every sample of the batch iterates in lock-step until none 
 endpoint is the left endpoint of the negated outputs, ``y_r(y) = -y_l(-y)``.
 """
 
-
 import torch
 from torch import Tensor
 

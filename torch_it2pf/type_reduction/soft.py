@@ -18,7 +18,6 @@ of ``y``. Each soft endpoint is an average of candidates, so it stays inside the
 ``[y_l, y_r]``; for an interval narrower than ``2 tau log(K)`` the two soft endpoints may cross.
 """
 
-
 import torch
 from torch import Tensor
 
