@@ -317,6 +317,7 @@ def test_streaming_filter_equals_batch_causal_and_scripts():
     [
         (torch.full((10, 2), float("nan"), dtype=F64), {}, "NaN or inf"),
         (torch.zeros(10, dtype=F64), {}, r"\(\*batch, T, n\)"),
+        (torch.zeros(0, 2, dtype=F64), {}, "T, n >= 1"),
         (torch.zeros(10, 2, dtype=F64), {"episode_starts": [5, 3]}, "strictly increasing"),
         (torch.zeros(10, 2, dtype=F64), {"episode_starts": [12]}, "strictly increasing"),
         (torch.zeros(10, 2, dtype=F64), {"episode_starts": [9]}, "at least 2 samples"),
@@ -339,6 +340,8 @@ def test_filters_reject_bad_state_shapes():
         ukf.predict(torch.full((4,), float("nan"), dtype=F64), torch.eye(4, dtype=F64))
     with pytest.raises(ValueError, match="not positive definite"):
         ukf.predict(torch.zeros(4, dtype=F64), -torch.eye(4, dtype=F64))
+    with pytest.raises(ValueError, match="filter's dtype"):
+        ukf.predict(torch.zeros(4), torch.eye(4))
     filt = DerivativeFilter(0.01)
     mean, cov = filt.init_state(torch.zeros(2, 3, dtype=F64))
     with pytest.raises(ValueError, match="mean must have shape"):

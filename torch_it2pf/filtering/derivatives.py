@@ -105,8 +105,8 @@ def estimate_derivatives(
         ValueError: on a wrong shape, NaN/inf, bad noise parameters or episode starts, or an
             episode shorter than 2 samples in the offline mode.
     """
-    if x.dim() < 2:
-        raise ValueError(f"x must have shape (*batch, T, n), got {tuple(x.shape)}")
+    if x.dim() < 2 or x.shape[-2] < 1 or x.shape[-1] < 1:
+        raise ValueError(f"x must have shape (*batch, T, n) with T, n >= 1, got {tuple(x.shape)}")
     check_trailing("x", x, tuple(x.shape[-2:]), "(*batch, T, n)")
     bounds = _segments(x.shape[-2], episode_starts)
     if not causal and min(b - a for a, b in zip(bounds[:-1], bounds[1:], strict=True)) < 2:

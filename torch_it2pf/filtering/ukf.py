@@ -66,6 +66,11 @@ class UnscentedKalmanFilter(nn.Module):
         s = self.n_state
         check_trailing("mean", mean, (s,), f"(*batch, {s})")
         check_trailing("cov", cov, (s, s), f"(*batch, {s}, {s})")
+        dtype = self.process_noise.dtype
+        if mean.dtype != dtype or cov.dtype != dtype:
+            raise ValueError(
+                f"mean ({mean.dtype}) and cov ({cov.dtype}) must have the filter's dtype {dtype}"
+            )
 
     def _propagate(self, mean: Tensor, cov: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """Predicted mean and covariance and the state/prediction cross-covariance."""
