@@ -281,3 +281,15 @@ def test_global_variant_regressor_split_and_batch_least_squares():
         global_regressor(torch.zeros(5, 4), torch.zeros(4, 3))
     with pytest.raises(ValueError, match=r"\(1, p, l \* D\)"):
         split_global(torch.zeros(2, 2, 12), 3)
+
+
+def test_step_rejects_bad_shapes():
+    module = RLSDFF(2, 3, 2)
+    state = module.init_state()
+    ok = (torch.zeros(3, dtype=F64), torch.zeros(2, dtype=F64), torch.zeros(2, dtype=F64))
+    with pytest.raises(ValueError, match=r"Z must be a tensor of shape \(3,\)"):
+        module.step(state, torch.zeros(1, 3, dtype=F64), *ok[1:])
+    with pytest.raises(ValueError, match=r"weights must be a tensor of shape \(2,\)"):
+        module.step(state, *ok[:2], torch.zeros(3, dtype=F64))
+    with pytest.raises(ValueError, match=r"state.P must have shape \(2, 3, 3\)"):
+        module.step(RLSState(state.H, state.P[:, :2]), *ok)

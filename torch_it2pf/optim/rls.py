@@ -21,7 +21,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ._checks import check_tensor
+from ._checks import check_config, check_tensor
 from ._rls_core import rls_dff_fit_loop
 
 __all__ = ["RLSDFF", "RLSState"]
@@ -79,19 +79,7 @@ class RLSDFF(nn.Module):
         dtype: torch.dtype = torch.float64,
     ):
         super().__init__()
-        if min(n_rules, n_features, n_outputs) < 1:
-            raise ValueError(
-                f"need n_rules, n_features, n_outputs >= 1, got "
-                f"{n_rules}, {n_features}, {n_outputs}"
-            )
-        if not 0.0 < beta0 <= 1.0:
-            raise ValueError(f"beta0 must be in (0, 1], got {beta0}")
-        if not 0.0 <= beta_star < float("inf"):
-            raise ValueError(f"beta_star must be finite and >= 0, got {beta_star}")
-        if not 0.0 < delta < float("inf") or not 0.0 < max_trace_ratio < float("inf"):
-            raise ValueError(
-                f"delta and max_trace_ratio must be finite and > 0, got {delta}, {max_trace_ratio}"
-            )
+        check_config(n_rules, n_features, n_outputs, beta0, beta_star, delta, max_trace_ratio)
         self.n_rules, self.n_features, self.n_outputs = n_rules, n_features, n_outputs
         self.max_trace_ratio = float(max_trace_ratio)
         logit = torch.logit(torch.tensor(beta0, dtype=torch.float64))  # +inf for beta0 = 1
@@ -167,26 +155,20 @@ class RLSDFF(nn.Module):
         if state.H.dtype != dtype:
             raise ValueError(f"state has dtype {state.H.dtype} but Z has {dtype}")
         inv_max_trace = 1.0 / (self.max_trace_ratio * self.n_features * self.delta.to(dtype))
-        h, p = rls_dff_fit_loop(
-            state.H,
-            state.P,
-            Z,
-            y,
-            weights,
-            self.beta0.to(dtype),
-            self.beta_star.to(dtype),
-            inv_max_trace,
-        )
+        beta0, beta_star = self.beta0.to(dtype), self.beta_star.to(dtype)
+        h, p = rls_dff_fit_loop(state.H, state.P, Z, y, weights, beta0, beta_star, inv_max_trace)
         return RLSState(h, p)
 
     def step(self, state: RLSState, Z: Tensor, y: Tensor, weights: Tensor) -> RLSState:
         """One update with one sample: ``Z (D,)``, ``y (p,)``, ``weights (l,)``."""
-        if (
-            not isinstance(Z, Tensor)
-            or not isinstance(y, Tensor)
-            or not isinstance(weights, Tensor)
-        ):
-            raise ValueError("Z, y and weights must be tensors")
+        sizes = {
+            "Z": (Z, self.n_features),
+            "y": (y, self.n_outputs),
+            "weights": (weights, self.n_rules),
+        }
+        for name, (value, size) in sizes.items():
+            if not isinstance(value, Tensor) or tuple(value.shape) != (size,):
+                raise ValueError(f"{name} must be a tensor of shape ({size},)")
         return self.fit(Z.unsqueeze(0), y.unsqueeze(0), weights.unsqueeze(0), state=state)
 
     def store_state(self, state: RLSState) -> None:
