@@ -1,5 +1,14 @@
-"""MuJoCo teleoperation scenes, pytorch-kinematics kinematics and IK, scripted operators."""
+"""MuJoCo teleoperation scenes, pytorch-kinematics kinematics and IK, scripted operators.
 
+Entry points: :func:`make_env` (a :class:`TeleopEnv` for one of :data:`TASKS`),
+:func:`make_operator` / :class:`ScriptedOperator` (seeded human-like operators) and
+:func:`record_episode` (one episode as NumPy arrays, an :class:`Episode`).
+"""
+
+from torch_it2pf.sim.env import CONTROL_DT, TASKS, TeleopEnv, make_env
+from torch_it2pf.sim.episode import Episode, record_episode
 from torch_it2pf.sim.kinematics import LimbKinematics
+from torch_it2pf.sim.operators import ScriptedOperator, make_operator
 
-__all__ = ["LimbKinematics"]
+__all__ = ["CONTROL_DT", "TASKS", "Episode", "LimbKinematics", "ScriptedOperator", "TeleopEnv",
+           "make_env", "make_operator", "record_episode"]

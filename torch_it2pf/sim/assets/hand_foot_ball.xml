@@ -27,7 +27,7 @@
     <body name="object" pos="0.52 -0.12 0.182">
       <freejoint name="object"/>
       <geom name="object" type="sphere" size="0.06" mass="0.15" rgba="0.9 0.3 0.2 1"
-            friction="1.2 0.02 0.005" condim="6" solref="0.03 0.8" solimp="0.4 0.95 0.03"
+            friction="1.2 0.02 0.005" condim="6" solref="0.015 0.9" solimp="0.6 0.95 0.02"
             solmix="100"/>
     </body>
   </worldbody>

@@ -19,7 +19,7 @@
   </visual>
   <asset>
     <model name="tool" file="rcm_tool.xml"/>
-    <material name="board" rgba="0.82 0.84 0.86 1"/>
+    <material name="board" rgba="0.22 0.24 0.26 1"/>
     <material name="peg" rgba="0.85 0.85 0.8 1"/>
     <material name="handle" rgba="1 0.6 0 0.35"/>
   </asset>
@@ -39,14 +39,15 @@
     <light pos="0.5 0 1.2" dir="0 0 -1" diffuse="0.7 0.7 0.7" castshadow="true"/>
     <geom name="board" type="plane" size="0.3 0.3 0.01" pos="0.5 0 0" material="board"/>
     <geom class="visual" type="box" size="0.3 0.3 0.01" pos="0.5 0 -0.0101"
-          rgba="0.3 0.3 0.32 1"/>
+          rgba="0.12 0.12 0.13 1"/>
     <geom name="peg_l0" class="peg" pos="0.46 0.06 0.0175"/>
     <geom name="peg_l1" class="peg" pos="0.54 0.06 0.0175"/>
     <geom name="peg_l2" class="peg" pos="0.50 0.11 0.0175"/>
     <geom name="peg_r0" class="peg" pos="0.46 -0.06 0.0175"/>
     <geom name="peg_r1" class="peg" pos="0.54 -0.06 0.0175"/>
     <geom name="peg_r2" class="peg" pos="0.50 -0.11 0.0175"/>
-    <camera name="overview" pos="0.95 0 0.45" xyaxes="0 1 0 -0.6 0 0.8" fovy="45"/>
+    <camera name="overview" pos="0.74 -0.2 0.2" xyaxes="0.640 0.768 0 -0.359 0.299 0.884"
+            fovy="45"/>
     <camera name="laparoscope" pos="0.5 0 0.42" xyaxes="0 1 0 -1 0 0" fovy="45"/>
     <camera name="side" pos="0.5 -0.55 0.2" xyaxes="1 0 0 0 0.35 0.94" fovy="45"/>
     <body name="object" pos="0.46 0.06 0.0075">
