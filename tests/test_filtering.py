@@ -307,6 +307,8 @@ def test_streaming_filter_equals_batch_causal_and_scripts():
         for k in range(3):
             stream = torch.stack([o[k] for o in outs], dim=1)
             torch.testing.assert_close(stream, batch[k], rtol=1e-10, atol=1e-10)
+        for k, whole in enumerate(module.filter(x)):
+            torch.testing.assert_close(whole, batch[k], rtol=1e-10, atol=1e-10)
     m0, c0 = eager.init_state(x[:, 0])
     m1, c1 = scripted.init_state(x[:, 0])
     torch.testing.assert_close(scripted(x[:, 1], m1, c1), eager(x[:, 1], m0, c0), rtol=0, atol=0)

@@ -123,6 +123,27 @@ class DerivativeFilter(nn.Module):
         """Same as :meth:`step`."""
         return self.step(x, mean, cov)
 
+    @torch.jit.export
+    def filter(self, xs: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Causal estimates over one episode: ``init_state`` on the first sample, then ``step``.
+
+        Equals ``estimate_derivatives(xs, dt, causal=True)`` (same defaults); a scripted module
+        runs the loop without Python overhead, which makes it the fast path for long sequences.
+
+        Args:
+            xs: samples, shape ``(*batch, T, n)`` with ``T >= 1``.
+
+        Returns:
+            ``(position, velocity, acceleration)``, each ``(*batch, T, n)``.
+        """
+        mean, cov = self.init_state(xs.select(-2, 0))
+        states = [mean]
+        for t in range(1, xs.shape[-2]):
+            _, _, _, mean, cov = self.step(xs.select(-2, t), mean, cov)
+            states.append(mean)
+        stacked = torch.stack(states, dim=-3)  # (*batch, T, n, 3)
+        return stacked[..., 0], stacked[..., 1], stacked[..., 2]
+
     @torch.jit.unused
     def _check_step(self, x: Tensor, mean: Tensor, cov: Tensor) -> None:
         check_trailing("x", x, tuple(x.shape[-1:]), "(*batch, n)")

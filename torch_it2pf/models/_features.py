@@ -1,0 +1,57 @@
+"""Per-episode kinematic features of the z-scored inputs (paper eq 7 and 11)."""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import torch
+from torch import Tensor
+
+from torch_it2pf.filtering import DerivativeFilter, estimate_derivatives
+
+__all__ = ["Kinematics", "episode_bounds", "kinematics"]
+
+
+class Kinematics(NamedTuple):
+    """Filtered position, velocity and acceleration of the z-scores, each ``(N, n)``."""
+
+    position: Tensor
+    velocity: Tensor
+    acceleration: Tensor
+
+
+def episode_bounds(episode_index: Tensor) -> list[int]:
+    """``[0, s_1, ..., N]``: the sample index where each episode starts, then ``N``."""
+    starts = torch.nonzero(episode_index[1:] != episode_index[:-1]).flatten() + 1
+    return [0, *starts.tolist(), int(episode_index.shape[0])]
+
+
+@functools.lru_cache(maxsize=8)
+def _scripted_filter(dt: float, process_noise: float, measurement_noise: float,
+                     dtype: torch.dtype) -> torch.jit.ScriptModule:
+    module = DerivativeFilter(dt, process_noise=process_noise,
+                              measurement_noise=measurement_noise, dtype=dtype)
+    return torch.jit.script(module)
+
+
+def kinematics(z: Tensor, dt: float, episode_index: Tensor, *, causal: bool,
+               process_noise: float, measurement_noise: float) -> Kinematics:
+    """Derivatives of ``z (N, n)`` by the constant-acceleration filter, restarted per episode.
+
+    Causal mode gives the forward filter's states, what a streaming predictor sees. The model is
+    linear, so the UKF equals the Kalman filter (tested); this mode runs the closed-form filter
+    of :class:`~torch_it2pf.filtering.DerivativeFilter` in a scripted loop, about 7x faster than
+    the generic UKF. Offline mode runs the UKF with the RTS smoother and the paper's
+    forward-difference acceleration (:func:`~torch_it2pf.filtering.estimate_derivatives`).
+    """
+    bounds = episode_bounds(episode_index)
+    if not causal:
+        position, velocity, acceleration = estimate_derivatives(
+            z, dt, causal=False, process_noise=process_noise,
+            measurement_noise=measurement_noise, episode_starts=bounds[1:-1])
+        return Kinematics(position, velocity, acceleration)
+    filt = _scripted_filter(float(dt), float(process_noise), float(measurement_noise), z.dtype)
+    parts = [filt.filter(z[start:stop]) for start, stop in zip(bounds[:-1], bounds[1:],
+                                                                 strict=True)]
+    return Kinematics(*(torch.cat([part[k] for part in parts]) for k in range(3)))

@@ -1,0 +1,147 @@
+"""Configuration of the GP-IT2PFL model (paper Algorithm 1), validated on construction."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+__all__ = ["GPIT2PFLConfig", "MEMBERSHIPS", "REGRESSORS", "DERIVATIVE_MODES", "RLS_MODES"]
+
+MEMBERSHIPS = ("gp", "type1")
+REGRESSORS = ("polynomial", "linear")
+DERIVATIVE_MODES = ("causal", "offline")
+RLS_MODES = ("local", "global")
+_TERMS = ("za", "zv", "zz")
+_REDUCERS = ("exact", "km", "ekm", "soft")
+
+
+@dataclass
+class GPIT2PFLConfig:
+    """Hyperparameters of GP-IT2PFL. Equation numbers refer to the paper.
+
+    Attributes:
+        n_rules: number of fuzzy rules l; ``None`` picks it by subtractive clustering (step 2).
+        cluster_radius: subtractive-clustering influence radius (used when ``n_rules is None``).
+        chi: FCM exponent of eq 1 (> 1).
+        fcm_max_iter: FCM iteration cap.
+        fcm_tol: FCM stopping tolerance on the centre change.
+        degree: polynomial-operator degree d (eq 9-10).
+        terms: which polynomial blocks form Z_i (eq 11): ``za``, ``zv``, ``zz``.
+        bias: append a constant column to Z_i (not in the paper; see README).
+        regressor: ``polynomial`` (eq 11) or ``linear`` (first-order TSK ablation).
+        membership: ``gp`` (eq 15-19) or ``type1`` (LMF = UMF = FCM grade, ablation).
+        alpha: confidence coefficient of eq 19.
+        sigma_eps: GP observation-noise std of eq 17.
+        kernel_outputscale: fixed sigma_kappa^2, or ``None`` to fit it by marginal likelihood.
+        kernel_lengthscale: fixed eta_kappa, or ``None`` to fit it by marginal likelihood.
+        learn_noise: also fit sigma_eps by marginal likelihood.
+        gp_observations: number m of GP observations per rule (eq 17).
+        gp_iterations: Adam iterations on the marginal log-likelihood.
+        beta0: base forgetting factor of eq 14, in (0, 1].
+        beta_star: innovation sensitivity of eq 14 (>= 0; 0 gives plain RLS).
+        rls_delta: RLS prior covariance scale, P0 = delta * I.
+        rls_mode: ``local`` (one membership-weighted RLS per rule) or ``global`` (one RLS on
+            the blended regressor ``[lambda_1 Z, ..., lambda_l Z]``).
+        type_reducer: ``exact``, ``km``, ``ekm`` or ``soft`` (eq 21-22).
+        temperature: soft type-reducer temperature (output z-score units).
+        derivatives: ``causal`` (filter states, streaming-compatible) or ``offline`` (smoothed,
+            the paper's forward-difference acceleration) for both fit and predict.
+        process_noise: derivative filter white-jerk intensity (z-score units / s^3).
+        measurement_noise: derivative filter measurement std (z-score units).
+        scale_outputs: z-score the outputs for fitting and undo it on predict.
+        seed: seed of FCM initialisation and GP observation sampling.
+        dtype: ``float64`` or ``float32``.
+        progress: show progress bars while fitting.
+    """
+
+    n_rules: int | None = 4
+    cluster_radius: float = 0.5
+    chi: float = 2.0
+    fcm_max_iter: int = 300
+    fcm_tol: float = 1e-6
+    degree: int = 2
+    terms: tuple[str, ...] = _TERMS
+    bias: bool = True
+    regressor: str = "polynomial"
+    membership: str = "gp"
+    alpha: float = 1.96
+    sigma_eps: float = 0.1
+    kernel_outputscale: float | None = None
+    kernel_lengthscale: float | None = None
+    learn_noise: bool = False
+    gp_observations: int = 256
+    gp_iterations: int = 100
+    beta0: float = 0.999
+    beta_star: float = 0.0
+    rls_delta: float = 1e3
+    rls_mode: str = "local"
+    type_reducer: str = "exact"
+    temperature: float | None = None
+    derivatives: str = "causal"
+    process_noise: float = 1000.0
+    measurement_noise: float = 0.05
+    scale_outputs: bool = True
+    seed: int = 0
+    dtype: str = "float64"
+    progress: bool = False
+
+    def __post_init__(self) -> None:
+        self.terms = tuple(self.terms)
+        if self.n_rules is not None and self.n_rules < 1:
+            raise ValueError(f"n_rules must be >= 1 or None, got {self.n_rules}")
+        _positive(self, "cluster_radius", "alpha", "sigma_eps", "rls_delta", "process_noise",
+                  "measurement_noise", "fcm_tol")
+        if self.chi <= 1.0:
+            raise ValueError(f"chi must be > 1, got {self.chi}")
+        if self.degree < 1:
+            raise ValueError(f"degree must be >= 1, got {self.degree}")
+        if not self.terms or any(t not in _TERMS for t in self.terms):
+            raise ValueError(f"terms must be a non-empty subset of {_TERMS}, got {self.terms}")
+        _choice(self, "regressor", REGRESSORS)
+        _choice(self, "membership", MEMBERSHIPS)
+        _choice(self, "type_reducer", _REDUCERS)
+        _choice(self, "derivatives", DERIVATIVE_MODES)
+        _choice(self, "rls_mode", RLS_MODES)
+        _choice(self, "dtype", ("float32", "float64"))
+        if not 0.0 < self.beta0 <= 1.0:
+            raise ValueError(f"beta0 must be in (0, 1], got {self.beta0}")
+        if self.beta_star < 0.0:
+            raise ValueError(f"beta_star must be >= 0, got {self.beta_star}")
+        for name in ("kernel_outputscale", "kernel_lengthscale"):
+            value = getattr(self, name)
+            if value is not None and value <= 0.0:
+                raise ValueError(f"{name} must be > 0 or None, got {value}")
+        if self.type_reducer == "soft" and (self.temperature is None or self.temperature <= 0):
+            raise ValueError("type_reducer='soft' needs a temperature > 0, got "
+                             f"{self.temperature}")
+        for name in ("gp_observations", "fcm_max_iter"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.gp_iterations < 0:
+            raise ValueError(f"gp_iterations must be >= 0, got {self.gp_iterations}")
+
+    def to_dict(self) -> dict:
+        """A JSON-friendly dict (tuples become lists)."""
+        out = dataclasses.asdict(self)
+        out["terms"] = list(self.terms)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> GPIT2PFLConfig:
+        """Inverse of :meth:`to_dict`; unknown keys raise ``ValueError``."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown GPIT2PFLConfig fields {unknown}; valid: {sorted(known)}")
+        return cls(**data)
+
+
+def _positive(config: GPIT2PFLConfig, *names: str) -> None:
+    for name in names:
+        if not getattr(config, name) > 0.0:
+            raise ValueError(f"{name} must be > 0, got {getattr(config, name)}")
+
+
+def _choice(config: GPIT2PFLConfig, name: str, valid: tuple[str, ...]) -> None:
+    if getattr(config, name) not in valid:
+        raise ValueError(f"{name} must be one of {valid}, got {getattr(config, name)!r}")

@@ -1,0 +1,363 @@
+"""GP-IT2PFL: Gaussian-process interval type-2 polynomial fuzzy learning (paper Algorithm 1).
+
+``fit`` runs Algorithm 1: z-score the leader-limb inputs (step 1), pick the rule count by
+subtractive clustering or take it from the config, fuzzy c-means on the filtered z-scores (eq 1-6),
+UKF derivatives per episode (eq 7), the polynomial regressor Z_i (eq 8-11), membership-weighted
+RLS with a dynamic forgetting factor for every rule's consequent H^j (eq 12-14), and the GP
+membership functions (eq 15-19). ``predict`` evaluates the rules, reduces the firing intervals
+(eq 21-22) and returns the crisp output (eq 23). ``step`` is the same computation one sample at a
+time with causal derivatives, for a control loop.
+
+Choices the paper leaves open (see README, "Deviations"):
+
+* outputs are z-scored as well and the scaling is undone on predict (``scale_outputs``);
+* the RLS weight of a sample for rule j is its FCM grade (eq 6) at the filtered input;
+* the derivative filter restarts at every episode boundary, the RLS continues (one model);
+* an optional constant column in Z_i (``bias``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import NamedTuple, Self
+
+import torch
+from torch import Tensor, nn
+from tqdm.auto import tqdm
+
+from torch_it2pf._checkpoint import (
+    CheckpointError,
+    check_tensor_shapes,
+    load_checkpoint,
+    save_checkpoint,
+)
+from torch_it2pf._validation import (
+    as_float_tensor,
+    check_matrix,
+    resolve_dtype,
+    validate_fit_data,
+    validate_predict_data,
+)
+from torch_it2pf.clustering import ZScore, fuzzy_c_means, subtractive_clustering
+from torch_it2pf.filtering import DerivativeFilter
+from torch_it2pf.membership import GPMembership
+from torch_it2pf.models._features import Kinematics, kinematics
+from torch_it2pf.models.config import GPIT2PFLConfig
+from torch_it2pf.optim import RLSDFF, RLSState, global_regressor, split_global
+from torch_it2pf.polynomial import linear_regressor, polynomial_regressor_core
+from torch_it2pf.type_reduction import TypeReducer
+
+__all__ = ["GPIT2PFL", "Prediction", "StreamState"]
+
+_RLS_CHUNK = 2000
+
+
+class Prediction(NamedTuple):
+    """Everything ``predict(..., details=True)`` returns, in output units.
+
+    Attributes:
+        y: ``(N, p)`` crisp prediction (eq 23).
+        y_lower: ``(N, p)`` left end of the type-reduced interval (eq 21).
+        y_upper: ``(N, p)`` right end (eq 22).
+        firing_lower: ``(N, l)`` lower membership grades (LMF, eq 19).
+        firing_upper: ``(N, l)`` upper membership grades (UMF, eq 19).
+        rule_outputs: ``(N, p, l)`` consequent of every rule, y^j = H^j Z_i (eq 11).
+    """
+
+    y: Tensor
+    y_lower: Tensor
+    y_upper: Tensor
+    firing_lower: Tensor
+    firing_upper: Tensor
+    rule_outputs: Tensor
+
+
+class StreamState(NamedTuple):
+    """Explicit streaming state: derivative-filter mean ``(B, n, 3)`` and cov ``(B, n, 3, 3)``,
+    and ``started`` ``(B,)`` (False until a stream has seen its first sample)."""
+
+    mean: Tensor
+    cov: Tensor
+    started: Tensor
+
+
+class GPIT2PFL(nn.Module):
+    """The GP-IT2PFL regressor: leader-limb samples ``x (N, n)`` to assisted-limb ``y (N, p)``.
+
+    Args:
+        config: hyperparameters; defaults to :class:`GPIT2PFLConfig()`.
+    """
+
+    kind = "gp_it2pfl"
+
+    def __init__(self, config: GPIT2PFLConfig | None = None) -> None:
+        super().__init__()
+        self.config = GPIT2PFLConfig() if config is None else config
+        if not isinstance(self.config, GPIT2PFLConfig):
+            raise ValueError(f"config must be a GPIT2PFLConfig, got {type(config).__name__}")
+        self.dtype_ = resolve_dtype(self.config.dtype)
+        self.n_inputs: int | None = None
+        self.n_outputs: int | None = None
+        self.dt: float | None = None
+
+    # ------------------------------------------------------------------ structure
+    def n_regressors(self, n: int) -> int:
+        """Width D of the regressor Z_i for ``n`` inputs."""
+        cfg = self.config
+        width = n if cfg.regressor == "linear" else len(cfg.terms) * n * n
+        return width + int(cfg.bias)
+
+    def _allocate(self, n: int, p: int, l: int, m: int, dt: float) -> None:
+        cfg, dtype = self.config, self.dtype_
+        self.n_inputs, self.n_outputs, self.dt = n, p, dt
+        self.input_scaler = ZScore(n, dtype=dtype)
+        self.register_buffer("output_mean", torch.zeros(p, dtype=dtype))
+        self.register_buffer("output_std", torch.ones(p, dtype=dtype))
+        self.membership = GPMembership(
+            torch.zeros(l, n, dtype=dtype), cfg.chi, alpha=cfg.alpha,
+            outputscale=cfg.kernel_outputscale or 0.01,
+            lengthscale=cfg.kernel_lengthscale or 0.5, noise_std=cfg.sigma_eps, n_observations=m)
+        width = self.n_regressors(n)
+        rls_rules, rls_width = (1, l * width) if cfg.rls_mode == "global" else (l, width)
+        self.rls = RLSDFF(rls_rules, rls_width, p, beta0=cfg.beta0, beta_star=cfg.beta_star,
+                          delta=cfg.rls_delta, dtype=dtype)
+        self.derivative_filter = DerivativeFilter(
+            dt, process_noise=cfg.process_noise, measurement_noise=cfg.measurement_noise,
+            dtype=dtype)
+        self.type_reducer = TypeReducer(cfg.type_reducer, cfg.temperature).to(dtype)
+
+    @property
+    def n_rules(self) -> int:
+        self._require_fitted()
+        return self.membership.n_rules
+
+    def _require_fitted(self) -> None:
+        if self.n_inputs is None:
+            raise RuntimeError("GPIT2PFL is not fitted; call fit() first")
+
+    # ------------------------------------------------------------------ features
+    def _kinematics(self, z: Tensor, dt: float, episodes: Tensor, causal: bool) -> Kinematics:
+        cfg = self.config
+        return kinematics(z, dt, episodes, causal=causal, process_noise=cfg.process_noise,
+                          measurement_noise=cfg.measurement_noise)
+
+    def regressor(self, kin: Kinematics) -> Tensor:
+        """Z_i of eq 11 (or ``[z, 1]`` for the linear ablation), ``(N, D)``."""
+        cfg = self.config
+        if cfg.regressor == "linear":
+            return linear_regressor(kin.position, bias=cfg.bias)
+        return polynomial_regressor_core(kin.position, kin.velocity, kin.acceleration,
+                                         cfg.degree, cfg.bias, list(cfg.terms))
+
+    def firing_interval(self, z_filtered: Tensor, refactorize: bool = False) -> tuple[Tensor,
+                                                                                      Tensor]:
+        """LMF and UMF ``(N, l)`` at filtered z-scores (eq 19); equal for the type-1 ablation."""
+        if self.config.membership == "type1":
+            grade = self.membership.prior(z_filtered)
+            return grade, grade
+        return self.membership(z_filtered, refactorize=refactorize)
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, x: object, y: object, dt: float, episode_index: object = None) -> Self:
+        """Algorithm 1 end to end.
+
+        Args:
+            x: ``(N, n)`` leader-limb samples.
+            y: ``(N, p)`` assisted-limb samples.
+            dt: sample time in s.
+            episode_index: ``(N,)`` integer episode ids (episodes contiguous), or None.
+
+        Returns:
+            ``self``.
+        """
+        cfg = self.config
+        x_t, y_t, dt, episodes = validate_fit_data(x, y, dt, episode_index, self.dtype_)
+        n, p = x_t.shape[1], y_t.shape[1]
+        width = self.n_regressors(n)
+        if x_t.shape[0] < width:
+            raise ValueError(f"too few samples for the regressor: got {x_t.shape[0]}, need at "
+                             f"least D = {width} (the width of Z_i for n = {n} inputs)")
+        with tqdm(total=4, desc="GP-IT2PFL fit", disable=not cfg.progress) as bar:
+            scaler = ZScore(n, dtype=self.dtype_).fit(x_t)
+            z = scaler.transform(x_t)
+            kin = self._kinematics(z, dt, episodes, causal=cfg.derivatives == "causal")
+            centers = self._cluster(kin.position)
+            bar.set_postfix_str(f"{centers.shape[0]} rules")
+            bar.update()
+            m = min(cfg.gp_observations, x_t.shape[0])
+            self._allocate(n, p, centers.shape[0], m, dt)
+            self.input_scaler.load_state_dict(scaler.state_dict())
+            self.membership.centers.copy_(centers)
+            self._fit_output_scaling(y_t)
+            self._fit_membership(kin.position, z)
+            bar.update()
+            regressors = self.regressor(kin)
+            targets = (y_t - self.output_mean) / self.output_std
+            weights = self.membership.prior(kin.position)
+            bar.update()
+            self.rls.store_state(self._fit_consequents(regressors, targets, weights, bar))
+            bar.update()
+        return self
+
+    def _cluster(self, z: Tensor) -> Tensor:
+        cfg = self.config
+        init = None
+        n_rules = cfg.n_rules
+        if n_rules is None:
+            init = subtractive_clustering(z, radius=cfg.cluster_radius)
+            n_rules = init.shape[0]
+        if n_rules > z.shape[0]:
+            raise ValueError(f"n_rules = {n_rules} exceeds the number of samples {z.shape[0]}")
+        result = fuzzy_c_means(z, n_rules, chi=cfg.chi, max_iter=cfg.fcm_max_iter,
+                               tol=cfg.fcm_tol, init=init, seed=cfg.seed)
+        return result.centers
+
+    def _fit_output_scaling(self, y: Tensor) -> None:
+        if not self.config.scale_outputs:
+            return
+        std = y.std(dim=0, correction=1) if y.shape[0] > 1 else torch.ones_like(y[0])
+        self.output_mean.copy_(y.mean(dim=0))
+        # A constant output column (e.g. a gripper that never moves) keeps unit scale.
+        self.output_std.copy_(torch.where(std > 0, std, torch.ones_like(std)))
+
+    def _fit_membership(self, z_filtered: Tensor, z_measured: Tensor) -> None:
+        cfg = self.config
+        if cfg.membership == "type1":
+            return
+        learn = cfg.kernel_outputscale is None or cfg.kernel_lengthscale is None
+        self.membership.fit(z_filtered, z_measured, n_observations=cfg.gp_observations,
+                            seed=cfg.seed, learn_hyperparameters=learn and cfg.gp_iterations > 0,
+                            learn_noise=cfg.learn_noise, n_iter=cfg.gp_iterations)
+
+    def consequents(self) -> Tensor:
+        """The fitted rule consequents H^j stacked, ``(l, p, D)`` (eq 11)."""
+        if self.config.rls_mode == "global":
+            return split_global(self.rls.H, self.membership.n_rules)
+        return self.rls.H
+
+    def _fit_consequents(self, regressors: Tensor, targets: Tensor, weights: Tensor,
+                         bar: tqdm | None = None) -> RLSState:
+        """Runs RLS-DFF over the whole sequence (eq 12-14), in chunks for the progress bar.
+
+        Local mode: rule j's RLS sees every sample weighted by its FCM grade. Global mode: one
+        RLS on ``[lambda_1 Z, ..., lambda_l Z]`` with unit weights, fitting the blended output.
+        """
+        if self.config.rls_mode == "global":
+            regressors = global_regressor(regressors, weights)
+            weights = torch.ones_like(weights[:, :1])
+        state = self.rls.init_state()
+        for start in range(0, regressors.shape[0], _RLS_CHUNK):
+            stop = start + _RLS_CHUNK
+            state = self.rls.fit(regressors[start:stop], targets[start:stop],
+                                 weights[start:stop], state=state)
+            if bar is not None:
+                bar.set_postfix_str(f"RLS {min(stop, regressors.shape[0])}/{regressors.shape[0]}")
+        return state
+
+    # ------------------------------------------------------------------ inference
+    def infer(self, kin: Kinematics, consequents: Tensor | None = None,
+              refactorize: bool = False) -> Prediction:
+        """Rules, firing intervals and type reduction on precomputed kinematics, in output units.
+
+        Args:
+            kin: filtered z-scores and their derivatives, each ``(N, n)``.
+            consequents: ``(l, p, D)`` H to use instead of the fitted ones (tuning).
+            refactorize: recompute the GP factors so gradients reach its hyperparameters.
+        """
+        h = self.consequents() if consequents is None else consequents
+        rule_outputs = torch.einsum("nd,lpd->npl", self.regressor(kin), h)
+        lower, upper = self.firing_interval(kin.position, refactorize=refactorize)
+        crisp, y_l, y_r = self.type_reducer(rule_outputs, lower.unsqueeze(-2),
+                                            upper.unsqueeze(-2))
+        scale, shift = self.output_std, self.output_mean
+        return Prediction(crisp * scale + shift, y_l * scale + shift, y_r * scale + shift,
+                          lower, upper, rule_outputs * scale.unsqueeze(-1) + shift.unsqueeze(-1))
+
+    def features(self, x: object, dt: float, episode_index: object = None,
+                 causal: bool | None = None) -> Kinematics:
+        """Validated z-scores and their per-episode derivatives, each ``(N, n)``."""
+        self._require_fitted()
+        x_t, dt, episodes = validate_predict_data(x, dt, episode_index, self.n_inputs,
+                                                  self.dtype_)
+        causal = self.config.derivatives == "causal" if causal is None else causal
+        return self._kinematics(self.input_scaler.transform(x_t), dt, episodes, causal)
+
+    @torch.no_grad()
+    def predict(self, x: object, dt: float, episode_index: object = None, *,
+                causal: bool | None = None, details: bool = False) -> Tensor | Prediction:
+        """Predicts the assisted limb.
+
+        Args:
+            x: ``(N, n)`` leader-limb samples.
+            dt: sample time in s.
+            episode_index: ``(N,)`` episode ids (derivatives restart at boundaries), or None.
+            causal: derivative mode; default the config's ``derivatives``.
+            details: return a :class:`Prediction` (interval, firing bounds, rule outputs).
+
+        Returns:
+            ``(N, p)`` predictions, or a :class:`Prediction` when ``details``.
+        """
+        prediction = self.infer(self.features(x, dt, episode_index, causal))
+        return prediction if details else prediction.y
+
+    # ------------------------------------------------------------------ streaming
+    def init_state(self, batch_size: int) -> StreamState:
+        """Streaming state for ``batch_size`` independent streams, before their first sample."""
+        self._require_fitted()
+        n, dtype = self.n_inputs, self.dtype_
+        device = self.rls.H.device
+        return StreamState(torch.zeros(batch_size, n, 3, dtype=dtype, device=device),
+                           torch.zeros(batch_size, n, 3, 3, dtype=dtype, device=device),
+                           torch.zeros(batch_size, dtype=torch.bool, device=device))
+
+    @torch.no_grad()
+    def step(self, x_t: object, state: StreamState) -> tuple[Tensor, StreamState]:
+        """One control-loop step with causal derivatives; equals ``predict(..., causal=True)``.
+
+        Args:
+            x_t: ``(B, n)`` current leader-limb samples.
+            state: from :meth:`init_state` or the previous step.
+
+        Returns:
+            ``(y_t (B, p), new_state)``.
+        """
+        self._require_fitted()
+        x_t = as_float_tensor(x_t, "x_t", self.dtype_).to(self.rls.H.device)
+        check_matrix(x_t, "x_t", n_columns=self.n_inputs)
+        if state.mean.shape != (x_t.shape[0], self.n_inputs, 3):
+            raise ValueError(f"state is for a batch of {tuple(state.mean.shape[:2])} but x_t is "
+                             f"{tuple(x_t.shape)}; call init_state({x_t.shape[0]})")
+        z = self.input_scaler.transform(x_t)
+        fresh_mean, fresh_cov = self.derivative_filter.init_state(z)
+        pos, vel, acc, mean, cov = self.derivative_filter.step(z, state.mean, state.cov)
+        started = state.started.reshape(-1, 1, 1)
+        mean = torch.where(started, mean, fresh_mean)
+        cov = torch.where(started.unsqueeze(-1), cov, fresh_cov)
+        kin = Kinematics(mean[..., 0], mean[..., 1], mean[..., 2])
+        y_t = self.infer(kin).y
+        return y_t, StreamState(mean, cov, torch.ones_like(state.started))
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self, path: str | Path) -> Path:
+        """Writes ``model.safetensors`` and ``config.json`` into directory ``path``."""
+        self._require_fitted()
+        extra = {"n_inputs": self.n_inputs, "n_outputs": self.n_outputs, "dt": self.dt,
+                 "n_rules": self.n_rules, "n_observations": self.membership.train_x.shape[0]}
+        return save_checkpoint(path, self.kind, self.config.to_dict(), dict(self.state_dict()),
+                               extra)
+
+    @classmethod
+    def load(cls, path: str | Path) -> GPIT2PFL:
+        """Restores a model written by :meth:`save`; raises ``CheckpointError`` if it cannot."""
+        _, config, tensors, extra = load_checkpoint(path, expected_kind=cls.kind)
+        try:
+            model = cls(GPIT2PFLConfig.from_dict(config))
+            model._allocate(int(extra["n_inputs"]), int(extra["n_outputs"]),
+                            int(extra["n_rules"]), int(extra["n_observations"]),
+                            float(extra["dt"]))
+        except (TypeError, ValueError, KeyError) as err:
+            raise CheckpointError(f"checkpoint {path} has an invalid config: {err!r}") from err
+        expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
+        check_tensor_shapes(tensors, expected, path)
+        model.load_state_dict(tensors)
+        return model
