@@ -32,6 +32,7 @@ def test_posterior_matches_direct_eq18():
         mean, std = gp.posterior(query)
         chi = float(gp.chi)
         outputscale, lengthscale, noise_std = gp.outputscale, gp.lengthscale, gp.noise_std
+        train_y = gp.train_y
     zs = gp.train_x.numpy()
     q = query.numpy()
     centers = gp.centers.numpy()
@@ -51,7 +52,7 @@ def test_posterior_matches_direct_eq18():
 
         gram = k(zs, zs) + noise * np.eye(len(zs))
         k_star = k(zs, q)
-        residual = gp.train_y[j].numpy() - grade(zs)[:, j]
+        residual = train_y[j].numpy() - grade(zs)[:, j]
         mean_ref = grade(q)[:, j] + k_star.T @ np.linalg.solve(gram, residual)
         var_ref = s2 - np.einsum("ij,ij->j", k_star, np.linalg.solve(gram, k_star))
         np.testing.assert_allclose(mean[:, j].numpy(), mean_ref, atol=1e-9)
@@ -63,7 +64,9 @@ def test_posterior_matches_gpytorch():
     l = gp.n_rules
     likelihood = gpytorch.likelihoods.GaussianLikelihood(batch_shape=torch.Size([l]))
     train_x = gp.train_x.unsqueeze(0).expand(l, -1, -1)
-    model = MembershipExactGP(train_x, gp.train_y, gp.centers, float(gp.chi.detach()), likelihood)
+    with torch.no_grad():
+        train_y = gp.train_y
+    model = MembershipExactGP(train_x, train_y, gp.centers, float(gp.chi.detach()), likelihood)
     model = model.double()
     model.covar_module.outputscale = gp.outputscale.detach()
     model.covar_module.base_kernel.lengthscale = gp.lengthscale.detach().reshape(l, 1, 1)

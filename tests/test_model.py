@@ -76,8 +76,10 @@ def test_episode_boundaries_restart_the_filter(data, model):
 
 
 def test_save_load_round_trip(tmp_path, data, model):
+    model.metadata = {"input_names": ["x", "y", "z"], "fps": 100}
     model.save(tmp_path / "ckpt")
     loaded = GPIT2PFL.load(tmp_path / "ckpt")
+    assert loaded.metadata == model.metadata
     torch.testing.assert_close(loaded.predict(data.x, DT), model.predict(data.x, DT), rtol=0,
                                atol=0)
     assert loaded.config == model.config

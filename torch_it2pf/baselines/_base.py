@@ -78,6 +78,9 @@ class BaseRegressor(nn.Module):
         self.n_inputs: int | None = None
         self.n_outputs: int | None = None
         self.dt: float | None = None
+        #: JSON-serialisable facts about the data (feature names, fps, workspace bounds); saved
+        #: with the checkpoint and carried into exported modules.
+        self.metadata: dict = {}
 
     def _build(self, n_features: int, n_outputs: int, extra: dict) -> None:
         """Registers the subclass's parameters and buffers (shapes only)."""
@@ -178,7 +181,7 @@ class BaseRegressor(nn.Module):
         """Writes ``model.safetensors`` and ``config.json`` into directory ``path``."""
         self._require_fitted()
         extra = {"n_inputs": self.n_inputs, "n_outputs": self.n_outputs, "dt": self.dt,
-                 **self.extra_}
+                 "metadata": self.metadata, **self.extra_}
         return save_checkpoint(path, self.kind, dataclasses.asdict(self.config),
                                dict(self.state_dict()), extra)
 
@@ -189,6 +192,7 @@ class BaseRegressor(nn.Module):
         try:
             model = cls(cls.config_class(**config))
             dims = {k: extra.pop(k) for k in ("n_inputs", "n_outputs", "dt")}
+            metadata = dict(extra.pop("metadata", {}))
             model._allocate(int(dims["n_inputs"]), int(dims["n_outputs"]), float(dims["dt"]),
                             extra)
         except (TypeError, ValueError, KeyError) as err:
@@ -196,4 +200,5 @@ class BaseRegressor(nn.Module):
         expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
         check_tensor_shapes(tensors, expected, path)
         model.load_state_dict(tensors)
+        model.metadata = metadata
         return model

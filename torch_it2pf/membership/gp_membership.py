@@ -76,7 +76,7 @@ class GPMembership(nn.Module):
         self.raw_noise_std = nn.Parameter(_inverse_softplus(like * noise_std))
         m = n_observations
         self.register_buffer("train_x", centers.new_zeros(m, n))
-        self.register_buffer("train_y", centers.new_zeros(l, m))
+        self.register_buffer("observed_x", centers.new_zeros(m, n))
         self.register_buffer("chol", centers.new_zeros(l, m, m))
         self.register_buffer("weights", centers.new_zeros(l, m))
 
@@ -137,11 +137,19 @@ class GPMembership(nn.Module):
             index = torch.randperm(n_total, generator=generator)[:n_observations].sort().values
         with torch.no_grad():
             self.train_x = z_filtered[index].detach().clone()
-            self.train_y = self.prior(z_measured[index]).detach().transpose(0, 1).contiguous()
+            self.observed_x = z_measured[index].detach().clone()
         if learn_hyperparameters:
             self._fit_marginal_likelihood(learn_noise, n_iter, lr)
         self.refresh()
         return self
+
+    @property
+    def train_y(self) -> Tensor:
+        """Observed grades Omega* ``(l, m)``: the FCM grades of the measured inputs (eq 17).
+
+        Computed from ``observed_x`` with the current chi, so tuning chi moves them consistently.
+        """
+        return self.prior(self.observed_x).transpose(0, 1)
 
     def _fit_marginal_likelihood(self, learn_noise: bool, n_iter: int, lr: float) -> None:
         l = self.n_rules
@@ -150,7 +158,9 @@ class GPMembership(nn.Module):
         train_x = self.train_x.unsqueeze(0).expand(l, -1, -1)
         with torch.no_grad():
             chi = float(self.chi)
-        model = MembershipExactGP(train_x, self.train_y, self.centers, chi, likelihood)
+        with torch.no_grad():
+            train_y = self.train_y
+        model = MembershipExactGP(train_x, train_y, self.centers, chi, likelihood)
         model = model.to(self.centers.dtype)
         with torch.no_grad():
             model.covar_module.outputscale = self.outputscale.detach().clone()
@@ -164,7 +174,7 @@ class GPMembership(nn.Module):
         likelihood.train()
         for _ in range(n_iter):
             optimizer.zero_grad()
-            loss = -mll(model(train_x), self.train_y).sum()
+            loss = -mll(model(train_x), train_y).sum()
             loss.backward()
             optimizer.step()
         with torch.no_grad():

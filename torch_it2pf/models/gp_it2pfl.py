@@ -99,6 +99,9 @@ class GPIT2PFL(nn.Module):
         self.n_inputs: int | None = None
         self.n_outputs: int | None = None
         self.dt: float | None = None
+        #: JSON-serialisable facts about the data (feature names, fps, workspace bounds); saved
+        #: with the checkpoint and carried into exported modules.
+        self.metadata: dict = {}
 
     # ------------------------------------------------------------------ structure
     def n_regressors(self, n: int) -> int:
@@ -342,7 +345,8 @@ class GPIT2PFL(nn.Module):
         """Writes ``model.safetensors`` and ``config.json`` into directory ``path``."""
         self._require_fitted()
         extra = {"n_inputs": self.n_inputs, "n_outputs": self.n_outputs, "dt": self.dt,
-                 "n_rules": self.n_rules, "n_observations": self.membership.train_x.shape[0]}
+                 "n_rules": self.n_rules, "n_observations": self.membership.train_x.shape[0],
+                 "metadata": self.metadata}
         return save_checkpoint(path, self.kind, self.config.to_dict(), dict(self.state_dict()),
                                extra)
 
@@ -360,4 +364,5 @@ class GPIT2PFL(nn.Module):
         expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
         check_tensor_shapes(tensors, expected, path)
         model.load_state_dict(tensors)
+        model.metadata = dict(extra.get("metadata", {}))
         return model
