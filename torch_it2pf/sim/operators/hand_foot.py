@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from torch_it2pf.sim.operators.base import Obs, Phase, Plan
-from torch_it2pf.sim.operators.motion import LimbNoise
+from torch_it2pf.sim.operators.motion import LimbNoise, phase_timer
 
 __all__ = ["ball_plan", "block_plan", "conveyor_plan"]
 
@@ -26,11 +26,6 @@ _HAND = LimbNoise(tremor=np.full(3, 0.0008), sensor=np.full(3, 0.0003))
 _HALF_WIDTH = 0.06  # half size of the ball and of the block along the squeeze axis (m)
 _MIN_LENGTH = 10.5  # s; a script ends with a rest that brings it to at least this length
 Centre = np.ndarray | Callable[[Obs, np.ndarray], np.ndarray]
-
-
-def _timer(rng: np.random.Generator) -> Callable[[float], float]:
-    tempo = rng.uniform(0.9, 1.1)
-    return lambda base: float(base * tempo * rng.uniform(0.85, 1.15))
 
 
 def _shift(c: Centre, d) -> Centre:
@@ -92,7 +87,7 @@ def _finish(phases: list[Phase], rng: np.random.Generator) -> Plan:
 
 def ball_plan(obs: Obs, layout: dict[str, np.ndarray], rng: np.random.Generator) -> Plan:
     """Squeeze the ball off its pedestal, carry it over the basin and drop it in."""
-    dur = _timer(rng)
+    dur = phase_timer(rng)
     ball = _object(obs)
     drop = layout["basin"] + [rng.uniform(-0.02, 0.02), rng.uniform(-0.02, 0.02),
                               rng.uniform(0.13, 0.15)]
@@ -103,7 +98,7 @@ def ball_plan(obs: Obs, layout: dict[str, np.ndarray], rng: np.random.Generator)
 
 def block_plan(obs: Obs, layout: dict[str, np.ndarray], rng: np.random.Generator) -> Plan:
     """Block from the right area to the left one, put down, picked again and brought back."""
-    dur = _timer(rng)
+    dur = phase_timer(rng)
     rest_z = layout["start"][2]
     left = layout["area_left"] + [rng.uniform(-0.01, 0.01), rng.uniform(-0.01, 0.01),
                                   rest_z + rng.uniform(0.0, 0.004)]
@@ -123,7 +118,7 @@ def conveyor_plan(obs: Obs, layout: dict[str, np.ndarray], rng: np.random.Genera
     The operator reacts to the object: the pursuit starts when the block passes a trigger line,
     and the plates aim at where the block will be ``lead`` seconds ahead (observed velocity).
     """
-    dur = _timer(rng)
+    dur = phase_timer(rng)
     start = layout["start"]
     h_open, squeeze = _HALF_WIDTH + rng.uniform(0.05, 0.07), _HALF_WIDTH - rng.uniform(0.008, 0.014)
     trigger, lead = rng.uniform(0.78, 0.84), rng.uniform(0.25, 0.4)

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LimbNoise", "Tremor", "min_jerk"]
+__all__ = ["LimbNoise", "Tremor", "min_jerk", "phase_timer"]
 
 
 def min_jerk(s: np.ndarray | float) -> np.ndarray | float:
@@ -17,6 +18,19 @@ def min_jerk(s: np.ndarray | float) -> np.ndarray | float:
     """
     s = np.clip(s, 0.0, 1.0)
     return s**3 * (10.0 + s * (-15.0 + 6.0 * s))
+
+
+def phase_timer(rng: np.random.Generator, tempo: tuple[float, float] = (0.9, 1.1),
+                spread: tuple[float, float] = (0.85, 1.15)) -> Callable[[float], float]:
+    """Per-episode timing variation: ``base -> base * tempo * u`` with a fresh ``u`` per call.
+
+    Args:
+        rng: generator; ``tempo`` is drawn once here, ``u`` at every call.
+        tempo: range of the episode's overall speed factor.
+        spread: range of the per-phase factor.
+    """
+    speed = rng.uniform(*tempo)
+    return lambda base: float(base * speed * rng.uniform(*spread))
 
 
 class Tremor:

@@ -11,11 +11,11 @@ sensor noise are small (motion-scaled surgical teleoperation); the assistant lag
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from torch_it2pf.sim.operators.base import Obs, Phase, Plan
-from torch_it2pf.sim.operators.hand_foot import _timer
-from torch_it2pf.sim.operators.motion import LimbNoise
+from torch_it2pf.sim.operators.motion import LimbNoise, phase_timer
 
 __all__ = ["peg_transfer_plan"]
 
@@ -30,12 +30,9 @@ _SHAFT_COS = 0.77  # cosine of the shafts' tilt from vertical near the board
 
 def _ring_point(obs: Obs, x: float, dz: float) -> np.ndarray:
     """World position of the ring-frame point ``(x, 0, top + dz)``."""
-    pos, q = obs["object_pose"][:3], obs["object_pose"][3:]
-    w, a, b, c = q
-    rot = np.array([[1 - 2 * (b * b + c * c), 2 * (a * b - w * c), 2 * (a * c + w * b)],
-                    [2 * (a * b + w * c), 1 - 2 * (a * a + c * c), 2 * (b * c - w * a)],
-                    [2 * (a * c - w * b), 2 * (b * c + w * a), 1 - 2 * (a * a + b * b)]])
-    return pos + rot @ np.array([x, 0.0, _RING_TOP]) + [0.0, 0.0, dz]
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, obs["object_pose"][3:])
+    return obs["object_pose"][:3] + rot.reshape(3, 3) @ [x, 0.0, _RING_TOP] + [0.0, 0.0, dz]
 
 
 def _roll(obs: Obs) -> float:
@@ -65,7 +62,7 @@ def _ring_to(centre: np.ndarray):
 def peg_transfer_plan(obs: Obs, layout: dict[str, np.ndarray],
                       rng: np.random.Generator) -> Plan:
     """Main grasps, lifts, hands over; assistant takes the ring to the target peg."""
-    dur = _timer(rng)
+    dur = phase_timer(rng)
     open_main, open_assist = rng.uniform(0.85, 0.95, size=2)
     squeeze_main, squeeze_assist = rng.uniform(-0.35, -0.25, size=2)
     handover = np.array([0.5 + rng.uniform(-0.015, 0.015), rng.uniform(-0.01, 0.01),

@@ -51,7 +51,11 @@ class HandFootTask(Task):
 
 
 class BallTask(HandFootTask):
-    """Pick the soft ball from its pedestal and drop it into the basin."""
+    """Pick the soft ball from its pedestal and drop it into the basin.
+
+    Per episode the pedestal (with the ball) and the basin move by up to +-3 cm in x and +-2 cm
+    in y.
+    """
 
     name = "ball"
 
@@ -77,7 +81,11 @@ class BallTask(HandFootTask):
 
 
 class BlockTask(HandFootTask):
-    """Move the block from the right area to the left area and back."""
+    """Move the block from the right area to the left area and back.
+
+    Per episode both areas move by up to +-2 cm in x and +-1.5 cm in y; the block starts within
+    +-1 cm of the right area's centre, turned by up to +-0.05 rad.
+    """
 
     name = "block"
 
@@ -113,7 +121,12 @@ class BlockTask(HandFootTask):
 
 
 class ConveyorTask(HandFootTask):
-    """Catch the block riding the conveyor belt and put it in the target area."""
+    """Catch the block riding the conveyor belt and put it in the target area.
+
+    Per episode the block starts at x in [0.92, 1.0] m, within +-1 cm of the belt's centre line,
+    turned by up to +-0.05 rad; the belt runs towards the arms at 4-6 cm/s; the target area
+    moves by up to +-2 cm.
+    """
 
     name = "conveyor"
 

@@ -22,8 +22,10 @@ _PEG_TOP = 0.035
 class PegTransferTask(Task):
     """Leader = main tool (left), follower = assistant tool (right).
 
-    Targets and poses are ``(x, y, z, roll, theta)``: tip position (m), roll (rad), jaw opening
-    angle (rad).
+    Targets and poses are ``(x, y, z, roll, theta)``: jaw-centre position (m), jaw roll (rad),
+    jaw opening angle (rad). Per episode the start peg (one of the three left pegs) and the
+    target peg (one of the three right pegs) are drawn, and the ring is turned by up to
+    +-0.15 rad.
     """
 
     name = "peg_transfer"

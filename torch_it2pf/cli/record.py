@@ -1,0 +1,164 @@
+"""``it2pf-record``: record scripted (or interactive) teleoperation episodes as a LeRobot dataset.
+
+Example::
+
+    it2pf-record --task ball --episodes 5 --seed 0 --root datasets/hand_foot_ball \\
+        --repo-id torch-it2pf/hand_foot_ball --evaluate 20 \\
+        --render-image docs/images/hand_foot_ball.png
+
+Episode ``i`` is the ``i``-th reset of an environment and an operator both seeded with ``--seed``,
+so a command re-creates its data exactly. ``--evaluate N`` runs ``N`` episodes of the same seed
+stream (the recorded ones first) and reports the operator's success rate, episode length and
+tracking error in the summary and the dataset card. ``--interactive`` opens the MuJoCo viewer:
+drag the orange handles (double-click, then Ctrl + right mouse; Ctrl + left mouse turns a tool's
+roll), keypad 7/4 and 9/6 open/close the leader's and follower's jaws, keypad Enter or End ends
+the episode.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from torch_it2pf.data.recording import EpisodeStats, create_dataset, write_card
+from torch_it2pf.sim.env import CONTROL_DT, TASKS, TeleopEnv, make_env
+
+__all__ = ["build_parser", "main"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface."""
+    p = argparse.ArgumentParser(prog="it2pf-record", description=__doc__.split("\n")[0])
+    p.add_argument("--task", required=True, choices=TASKS)
+    p.add_argument("--episodes", type=int, default=5, help="episodes to write (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="seed of placements and operator")
+    p.add_argument("--root", type=Path, help="dataset directory (must not exist)")
+    p.add_argument("--repo-id", help="LeRobot repo id (default torch-it2pf/<task>)")
+    p.add_argument("--max-frames", type=int, default=None, help="cap on frames per episode")
+    p.add_argument("--evaluate", type=int, default=0, metavar="N",
+                   help="report the operator's statistics over N episodes (N >= --episodes)")
+    p.add_argument("--interactive", action="store_true",
+                   help="drive the targets with the mouse in the MuJoCo viewer")
+    p.add_argument("--render-image", type=Path, default=None,
+                   help="write a PNG of the scene (start, grasp, end) here")
+    p.add_argument("--no-save", action="store_true", help="run without writing a dataset")
+    return p
+
+
+def _check(args: argparse.Namespace) -> None:
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise ValueError(f"--max-frames must be >= 1, got {args.max_frames}")
+    if args.evaluate and args.evaluate < args.episodes:
+        raise ValueError(f"--evaluate ({args.evaluate}) must be >= --episodes ({args.episodes})")
+    if args.evaluate and args.interactive:
+        raise ValueError("--evaluate runs the scripted operator; drop it with --interactive")
+    if not args.no_save and args.root is None:
+        raise ValueError("--root is required unless --no-save is given")
+    if not args.no_save and args.root.exists():
+        raise ValueError(f"--root {args.root} already exists; choose a new directory")
+
+
+def _scripted(args: argparse.Namespace, env: TeleopEnv, dataset) -> list[EpisodeStats]:
+    from tqdm import tqdm
+
+    from torch_it2pf.data.recording import episode_frames
+    from torch_it2pf.sim.episode import record_episode
+    from torch_it2pf.sim.operators import make_operator
+
+    operator = make_operator(env, args.seed)
+    stats = []
+    for i in tqdm(range(max(args.episodes, args.evaluate)), desc=f"it2pf-record {args.task}",
+                  unit="episode"):
+        episode = record_episode(env, operator, max_frames=args.max_frames)
+        stats.append(EpisodeStats.of(episode, recorded=i < args.episodes))
+        if dataset is not None and i < args.episodes:
+            for frame in episode_frames(episode):
+                dataset.add_frame(frame)
+            dataset.save_episode()
+    return stats
+
+
+def _interactive(args: argparse.Namespace, env: TeleopEnv, dataset) -> list[EpisodeStats]:
+    import mujoco
+    import mujoco.viewer
+
+    from torch_it2pf.data.recording import TASK_TEXT, make_frame
+    from torch_it2pf.sim.handles import JawKeys, handle_target
+
+    keys, stats = JawKeys(), []
+    with mujoco.viewer.launch_passive(env.model, env.data, key_callback=keys.on_key) as viewer:
+        for _ in range(args.episodes):
+            obs, keys.finished, errors, success = env.reset(), False, [], False
+            while viewer.is_running() and not keys.finished and (
+                    args.max_frames is None or len(errors) < args.max_frames):
+                start = time.perf_counter()
+                with viewer.lock():
+                    # move a dragged handle (mocap body) to the mouse pose, then follow it
+                    mujoco.mjv_applyPerturbPose(env.model, env.data, viewer.perturb, 0)
+                    nxt = env.step(handle_target(env, "leader", keys),
+                                   handle_target(env, "follower", keys))
+                    success = env.success()
+                lt, ft = env.last_targets
+                if dataset is not None:
+                    dataset.add_frame(make_frame(obs, lt, ft, success, TASK_TEXT[args.task]))
+                errors.append(0.5 * (np.linalg.norm(lt[:3] - nxt["leader_pose"][:3])
+                                     + np.linalg.norm(ft[:3] - nxt["follower_pose"][:3])))
+                obs = nxt
+                viewer.sync()
+                time.sleep(max(0.0, CONTROL_DT - (time.perf_counter() - start)))
+            if not errors:
+                break
+            if dataset is not None:
+                dataset.save_episode()
+            err = float(np.mean(errors))
+            stats.append(EpisodeStats(len(errors), success, err, float("nan")))
+    return stats
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``it2pf-record``."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        _check(args)
+    except ValueError as err:
+        parser.error(str(err))
+    repo_id = args.repo_id or f"torch-it2pf/{args.task}"
+    env = make_env(args.task, args.seed)
+    dataset = None if args.no_save else create_dataset(env, repo_id, args.root)
+    stats = (_interactive if args.interactive else _scripted)(args, env, dataset)
+    if dataset is not None:
+        dataset.finalize()
+    if args.render_image is not None:
+        from torch_it2pf.sim.operators import make_operator
+        from torch_it2pf.sim.snapshot import episode_snapshots, save_png
+
+        shots = make_env(args.task, args.seed)
+        save_png(episode_snapshots(shots, make_operator(shots, args.seed)), args.render_image)
+    rec = [s for s in stats if s.recorded]
+    wins = sum(s.success for s in rec)
+    print(f"it2pf-record {args.task}: {len(rec)} episodes, {sum(s.frames for s in rec)} frames, "
+          f"success {wins}/{len(rec)} ({100.0 * wins / max(len(rec), 1):.0f}%), mean tracking "
+          f"error {1e3 * np.mean([s.tracking_error for s in rec] or [np.nan]):.2f} mm"
+          + ("" if dataset is None else f" -> {args.root}"))
+    if len(stats) > len(rec):
+        print(f"evaluation over {len(stats)} episodes: success "
+              f"{sum(s.success for s in stats)}/{len(stats)}, mean length "
+              f"{np.mean([s.frames for s in stats]):.0f} frames, mean tracking error "
+              f"{1e3 * np.mean([s.tracking_error for s in stats]):.2f} mm")
+    if dataset is not None:
+        command = "it2pf-record " + shlex.join(sys.argv[1:] if argv is None else argv)
+        write_card(args.root, env, repo_id, args.seed, stats, command, args.render_image,
+                   how="interactive operator" if args.interactive else "scripted operator")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
