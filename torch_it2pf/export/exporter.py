@@ -1,0 +1,109 @@
+"""Build, script and save the TorchScript predictor of a fitted model.
+
+``export_model(model, "model.pt")`` writes a file that needs only torch to run:
+``torch.jit.load("model.pt")`` in Python or ``torch::jit::load("model.pt")`` in C++ (see
+``docs/deployment.md``). The module is compiled by ``torch.jit.script`` (no tracing: the type
+reducer, the GP branch and the streaming restart are data-dependent control flow that a trace
+would freeze). ``metadata.json`` rides along as an extra file with the model's config and
+metadata (``torch.jit.load(path, _extra_files={"metadata.json": ""})``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from torch_it2pf.baselines import GPRegressor, NeuralNetworkRegressor
+from torch_it2pf.models import GPIT2PFL
+from torch_it2pf.registry import load_model, model_name
+
+from ._metadata import collect_metadata
+from .base import Predictor
+from .baselines import GPRegressionPredictor, NeuralNetworkPredictor
+from .fuzzy import FuzzyPredictor
+
+__all__ = ["EXPORTABLE", "build_predictor", "export_checkpoint", "export_model", "metadata_of"]
+
+_PREDICTORS: tuple[tuple[type, type[Predictor]], ...] = (
+    (GPIT2PFL, FuzzyPredictor),
+    (NeuralNetworkRegressor, NeuralNetworkPredictor),
+    (GPRegressor, GPRegressionPredictor),
+)
+#: Model classes :func:`build_predictor` accepts (every registry model is one of them).
+EXPORTABLE = tuple(model_class for model_class, _ in _PREDICTORS)
+_METHODS = ("forward", "init_state", "step")
+_DETAIL_METHODS = ("forward_details", "step_details")
+
+
+def build_predictor(model: nn.Module) -> Predictor:
+    """The eager, scriptable predictor of a fitted model (see :mod:`torch_it2pf.export.base`).
+
+    Raises:
+        ValueError: if the model is not fitted, of a kind that cannot be exported, or its
+            metadata is malformed.
+    """
+    predictor_class = next((p for m, p in _PREDICTORS if isinstance(model, m)), None)
+    if predictor_class is None:
+        names = ", ".join(m.__name__ for m in EXPORTABLE)
+        raise ValueError(f"cannot export a {type(model).__name__}; exportable models: {names}")
+    if getattr(model, "n_inputs", None) is None:
+        raise ValueError(f"{type(model).__name__} is not fitted; fit or load it before export")
+    config = model.config
+    config = config.to_dict() if hasattr(config, "to_dict") else dataclasses.asdict(config)
+    target_range = None
+    if isinstance(model, NeuralNetworkRegressor):
+        low = model.target_min.tolist()
+        target_range = (low, (model.target_min + model.target_span).tolist())
+    meta = collect_metadata(model_name(model), config, dict(model.metadata), model.n_inputs,
+                            model.n_outputs, model.dt, target_range)
+    return predictor_class(model, meta).eval()
+
+
+def export_model(model: nn.Module, path: str | Path, *, freeze: bool = False
+                 ) -> torch.jit.ScriptModule:
+    """Scripts the predictor of a fitted model and saves it to ``path``.
+
+    Args:
+        model: a fitted registry model (GP-IT2PFL, an ablation, a baseline).
+        path: output file, conventionally ``*.pt``.
+        freeze: apply ``torch.jit.freeze`` (buffers become constants; the metadata attributes
+            and the interface methods are preserved). It brings no measurable gain on the
+            streaming step (``benchmarks/streaming.py``), so it is off by default.
+
+    Returns:
+        The scripted module (as saved).
+    """
+    predictor = build_predictor(model)
+    scripted = torch.jit.script(predictor)
+    if freeze:
+        methods = _METHODS + (_DETAIL_METHODS if isinstance(predictor, FuzzyPredictor) else ())
+        attributes = [name for name in type(predictor).__annotations__ if hasattr(scripted, name)]
+        buffers = [name for name, _ in predictor.named_buffers() if "." not in name]
+        scripted = torch.jit.freeze(scripted, preserved_attrs=[*methods[1:], *attributes,
+                                                               *buffers])
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.jit.save(scripted, str(path),
+                   _extra_files={"metadata.json": predictor.metadata_json.encode()})
+    return scripted
+
+
+def export_checkpoint(checkpoint: str | Path, path: str | Path, *, freeze: bool = False
+                      ) -> torch.jit.ScriptModule:
+    """Loads a checkpoint written by a model's ``save`` and exports it (see :func:`export_model`).
+
+    Raises:
+        torch_it2pf._checkpoint.CheckpointError: if the checkpoint cannot be read.
+    """
+    return export_model(load_model(checkpoint), path, freeze=freeze)
+
+
+def metadata_of(path: str | Path) -> dict:
+    """The ``metadata.json`` saved with an exported file (model name, config, metadata)."""
+    extra = {"metadata.json": ""}
+    torch.jit.load(str(path), _extra_files=extra)
+    return json.loads(extra["metadata.json"])
