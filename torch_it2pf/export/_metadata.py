@@ -87,7 +87,7 @@ def _bounds(value: object, key: str, width: int) -> tuple[list[float], list[floa
                      if a in value and b in value), None)
     else:
         pair = tuple(value) if isinstance(value, list | tuple) and len(value) == 2 else None
-    if pair is None:
+    if pair is None or not all(isinstance(side, list | tuple) for side in pair):
         raise ValueError(f"metadata[{key!r}] must be {{'lower': [...], 'upper': [...]}}, "
                          f"{{'min': [...], 'max': [...]}} or [lower, upper], got {value!r}")
     try:
