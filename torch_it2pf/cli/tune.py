@@ -1,0 +1,39 @@
+"""``it2pf-tune``: fine-tune a GP-IT2PFL checkpoint's hyperparameters by gradient.
+
+Example::
+
+    it2pf-tune --checkpoint outputs/ball/checkpoint --validation 0.25 --steps 40 \\
+        --output_dir outputs/ball_tuned
+
+Validation episodes are carved from the checkpoint's training episodes; the objective is the
+validation MSE of the model with its consequents re-fitted by the differentiable RLS
+(:mod:`torch_it2pf.training.tuning`). Options are the fields of
+:class:`~torch_it2pf.training.config.TuneConfig`; the dataset, selections and split default to the
+checkpoint's. Errors print one ``error: ...`` line and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+from torch_it2pf.training.config import TuneConfig
+from torch_it2pf.training.overrides import parse_args, run_cli
+from torch_it2pf.training.tuner import tune
+
+__all__ = ["main"]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console entry point; returns the exit status."""
+    args = sys.argv[1:] if argv is None else list(argv)
+
+    def run() -> int:
+        tune(parse_args(TuneConfig, args, "it2pf-tune", __doc__.split("\n")[0]))
+        return 0
+
+    return run_cli(run)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,202 @@
+"""Validated config dataclasses of ``it2pf-train``, ``it2pf-eval`` and ``it2pf-tune``.
+
+Each nests the same pieces: where the data is (:class:`DatasetConfig`), what to learn
+(``input`` / ``output`` selection specs, :mod:`torch_it2pf.data.selection`), optional derived
+forward-kinematics features (:class:`ForwardKinematicsConfig`), how to split
+(:class:`SplitConfig`) and which model (:class:`ModelConfig`). They are built from a config file
+plus dotted command-line overrides by :mod:`torch_it2pf.training.overrides`; ``__post_init__``
+checks every field, so a bad value fails before any data is read.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from torch_it2pf.data.selection import split_specs
+
+__all__ = ["DataConfig", "DatasetConfig", "EvalConfig", "ForwardKinematicsConfig",
+           "ModelConfig", "SplitConfig", "TrainConfig", "TuneConfig", "config_to_dict"]
+
+
+@dataclass
+class DatasetConfig:
+    """A LeRobot dataset on disk: ``root`` directory and optional ``repo_id`` label."""
+
+    root: str = ""
+    repo_id: str | None = None
+
+
+@dataclass
+class ForwardKinematicsConfig:
+    """A derived end-effector position feature (:mod:`torch_it2pf.data.derived`).
+
+    Attributes:
+        model: MJCF (.xml) or URDF (.urdf) file.
+        joints: selection spec of the joint columns, e.g. ``observation.state[0:7]``.
+        end_link: link, body or site where the chain ends.
+    """
+
+    model: str = ""
+    joints: str = ""
+    end_link: str = "ee"
+
+    def __post_init__(self) -> None:
+        if not self.model or not self.joints:
+            raise ValueError("a derived feature needs model (an MJCF/URDF path) and joints (e.g. "
+                             f"'observation.state[0:7]'), got model={self.model!r}, "
+                             f"joints={self.joints!r}")
+
+
+@dataclass
+class SplitConfig:
+    """Episode split (:func:`torch_it2pf.data.splits.split_dataset`): fractions or lists."""
+
+    test: float = 0.2
+    val: float = 0.0
+    seed: int = 0
+    train_episodes: list[int] | None = None
+    val_episodes: list[int] | None = None
+    test_episodes: list[int] | None = None
+    gap_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        for name in ("test", "val"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ValueError(f"split.{name} must be a fraction in [0, 1), got "
+                                 f"{getattr(self, name)}")
+        if self.test + self.val >= 1.0:
+            raise ValueError(f"empty split: split.test + split.val = {self.test + self.val} "
+                             "leaves nothing to train on; make their sum < 1")
+        if self.gap_s < 0:
+            raise ValueError(f"split.gap_s must be >= 0, got {self.gap_s}")
+
+
+@dataclass
+class ModelConfig:
+    """A registry model by ``name`` with config-field overrides ``params``
+    (``--model.name gp_it2pfl --model.n_rules 4``)."""
+
+    name: str = "gp_it2pfl"
+    params: dict = field(default_factory=dict)
+
+
+@dataclass
+class DataConfig:
+    """Dataset, selections, derived features and split: what a run learns from."""
+
+    dataset: DatasetConfig = field(default_factory=DatasetConfig)
+    input: list[str] = field(default_factory=list)
+    output: list[str] = field(default_factory=list)
+    derived: dict[str, ForwardKinematicsConfig] = field(default_factory=dict)
+    split: SplitConfig = field(default_factory=SplitConfig)
+
+    def __post_init__(self) -> None:
+        self.input = split_specs(self.input) if self.input else []
+        self.output = split_specs(self.output) if self.output else []
+
+
+@dataclass
+class TrainConfig(DataConfig):
+    """``it2pf-train``: fit one model and write checkpoint, resolved config, metrics, plots."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    output_dir: str = "outputs/train"
+    plots: bool = True
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.dataset.root:
+            raise ValueError("dataset.root is required: --dataset.root DIR (a LeRobot dataset)")
+        if not self.input or not self.output:
+            raise ValueError("input and output are required, e.g. --input "
+                             "observation.leader_ee --output observation.follower_ee")
+
+
+@dataclass
+class EvalConfig(DataConfig):
+    """``it2pf-eval``: checkpoints on a split part. Empty data fields default to the first
+    checkpoint's recorded dataset, selections, derived features and split."""
+
+    checkpoints: list[str] = field(default_factory=list)
+    labels: list[str] | None = None
+    split: SplitConfig | None = None
+    part: str = "test"
+    output_dir: str = "outputs/eval"
+    plots: bool = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.checkpoints:
+            raise ValueError("give at least one checkpoint: --checkpoints DIR[,DIR...]")
+        if self.labels is not None and len(self.labels) != len(self.checkpoints):
+            raise ValueError(f"labels has {len(self.labels)} entries for "
+                             f"{len(self.checkpoints)} checkpoints")
+        if self.part not in ("train", "val", "test"):
+            raise ValueError(f"part must be train, val or test, got {self.part!r}")
+
+
+@dataclass
+class TuneConfig(DataConfig):
+    """``it2pf-tune``: gradient tuning of a GP-IT2PFL checkpoint's hyperparameters on validation
+    episodes carved from its training episodes (:mod:`torch_it2pf.training.tuner`).
+
+    Attributes:
+        checkpoint: the GP-IT2PFL checkpoint directory to tune.
+        folds: cross-validation folds, each holding out one training episode (at most one per
+            episode); the objective is their mean.
+        validation: with one training episode, the fraction of its frames validated on.
+        seed, gap_s: seed of the held-out episodes; gap in s before a time split's validation.
+        steps, lr: Adam steps and learning rate on the raw hyperparameters.
+        max_fit_samples: cap on each fold's unrolled RLS sequence (every k-th sample).
+        temperature: initial soft type-reducer temperature (output z-score units) when the model
+            uses another reducer.
+        parameters: hyperparameters to tune (default all, see ``tuning.TUNABLE``).
+    """
+
+    checkpoint: str = ""
+    split: SplitConfig | None = None
+    folds: int = 4
+    validation: float = 0.25
+    seed: int = 0
+    gap_s: float = 3.0
+    steps: int = 40
+    lr: float = 0.05
+    max_fit_samples: int = 1000
+    temperature: float = 0.05
+    parameters: list[str] | None = None
+    output_dir: str = "outputs/tune"
+    plots: bool = True
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.checkpoint:
+            raise ValueError("give the checkpoint to tune: --checkpoint DIR")
+        if not 0.0 < self.validation < 1.0:
+            raise ValueError(f"validation must be a fraction in (0, 1), got {self.validation}")
+        for name in ("folds", "steps", "max_fit_samples"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("lr", "temperature"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+
+
+def config_to_dict(config: object) -> dict:
+    """JSON-friendly dict of a config dataclass (tuples become lists); a :class:`ModelConfig`
+    becomes the flat ``{"name": ..., **params}`` that config files use."""
+    return _plain(config)
+
+
+def _plain(value: object) -> object:
+    if isinstance(value, ModelConfig):
+        return {"name": value.name, **_plain(value.params)}
+    if dataclasses.is_dataclass(value):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value

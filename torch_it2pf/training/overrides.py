@@ -1,0 +1,228 @@
+"""Config dataclasses from a JSON/YAML file plus LeRobot-style dotted command-line overrides.
+
+``--config FILE`` loads a nested dict; then every ``--a.b.c VALUE`` (or ``--a.b.c=VALUE``) sets
+``a -> b -> c``; the merged dict is turned into the config dataclass field by field, converting
+command-line strings to the annotated types (``int``, ``float``, ``bool``, ``X | None``, lists as
+``a,b`` or ``[a, b]``, ``dict[str, Dataclass]``). The ``model`` section is flat: ``name`` picks a
+registry model and every other key is a field of that model's config class
+(:func:`torch_it2pf.registry.config_class`), converted to its annotated type.
+
+draccus (lerobot's parser) keys polymorphic sections on ``--x.type`` and needs one registered
+dataclass per choice; the model fields here depend on ``--model.name`` and are checked against the
+registry's own config classes, so this small parser is used instead. Unknown options, wrong types
+and missing values raise ``ValueError`` naming the valid options; :func:`run_cli` prints any
+``ValueError`` as one ``error: ...`` line and returns exit status 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import types
+import typing
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import yaml
+
+from torch_it2pf.data.selection import split_top_level
+from torch_it2pf.registry import config_class
+from torch_it2pf.training.config import ModelConfig
+
+__all__ = ["build_config", "load_config_file", "parse_args", "run_cli"]
+
+_TRUE, _FALSE = ("true", "1", "yes", "on"), ("false", "0", "no", "off")
+
+
+def load_config_file(path: str | Path) -> dict:
+    """The nested dict of a ``.json``, ``.yaml`` or ``.yml`` config file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"config file {path} does not exist")
+    try:
+        data = json.loads(path.read_text()) if path.suffix == ".json" else \
+            yaml.safe_load(path.read_text())
+    except (json.JSONDecodeError, yaml.YAMLError) as err:
+        raise ValueError(f"config file {path} does not parse: {' '.join(str(err).split())}") \
+            from err
+    if not isinstance(data, dict):
+        raise ValueError(f"config file {path} must hold a mapping of options")
+    return data
+
+
+def _options(cls: type, prefix: str = "") -> list[str]:
+    out = []
+    for f in dataclasses.fields(cls):
+        hint = _strip_none(typing.get_type_hints(cls)[f.name])
+        if dataclasses.is_dataclass(hint) and hint is not ModelConfig:
+            out += _options(hint, f"{prefix}{f.name}.")
+        else:
+            out.append(f"--{prefix}{f.name}")
+    return out
+
+
+def _strip_none(hint: object) -> object:
+    args = typing.get_args(hint)
+    if typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in args:
+        rest = [a for a in args if a is not type(None)]
+        return rest[0] if len(rest) == 1 else hint
+    return hint
+
+
+def _coerce(value: object, hint: object, where: str) -> object:
+    stripped = _strip_none(hint)
+    if stripped is not hint:
+        if value is None or (isinstance(value, str) and value.lower() in ("none", "null")):
+            return None
+        return _coerce(value, stripped, where)
+    if dataclasses.is_dataclass(hint):
+        if not isinstance(value, dict):
+            raise ValueError(f"--{where} is a section; set its fields as --{where}.FIELD VALUE")
+        return build_config(hint, value, prefix=f"{where}.")
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (list, tuple):
+        if isinstance(value, str):
+            items = split_top_level(value)
+            wants_str = args and args[0] is str
+            value = items if wants_str or not value.strip().startswith("[") else \
+                yaml.safe_load(value)
+        if not isinstance(value, list | tuple):
+            raise ValueError(f"--{where} must be a list, got {value!r}")
+        if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
+            if len(value) != len(args):
+                raise ValueError(f"--{where} needs {len(args)} values, got {len(value)}")
+            return tuple(_coerce(v, a, where) for v, a in zip(value, args, strict=True))
+        item = args[0] if args else str
+        out = [_coerce(v, item, where) for v in value]
+        return tuple(out) if origin is tuple else out
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ValueError(f"--{where} must be a mapping, set as --{where}.KEY.FIELD VALUE")
+        return {k: _coerce(v, args[1], f"{where}.{k}") for k, v in value.items()}
+    return _scalar(value, hint, where)
+
+
+def _scalar(value: object, hint: object, where: str) -> object:
+    try:
+        if hint is bool:
+            if isinstance(value, bool):
+                return value
+            if isinstance(value, str) and value.lower() in _TRUE + _FALSE:
+                return value.lower() in _TRUE
+            raise ValueError
+        if hint is int:
+            if isinstance(value, bool) or isinstance(value, float) and not value.is_integer():
+                raise ValueError
+            return int(value)
+        if hint is float:
+            if isinstance(value, bool):
+                raise ValueError
+            return float(value)
+        if hint is str:
+            if not isinstance(value, str):
+                raise ValueError
+            return value
+    except (TypeError, ValueError):
+        name = getattr(hint, "__name__", str(hint))
+        raise ValueError(f"--{where} must be {name}, got {value!r}") from None
+    return value
+
+
+def _model_config(data: dict, where: str) -> ModelConfig:
+    data = dict(data)
+    name = data.pop("name", ModelConfig().name)
+    cls = config_class(name)
+    hints = typing.get_type_hints(cls)
+    unknown = sorted(set(data) - set(hints))
+    if unknown:
+        raise ValueError(f"unknown option --{where}.{unknown[0]} for model {name!r}; valid: "
+                         + ", ".join(f"--{where}.{k}" for k in ("name", *hints)))
+    return ModelConfig(name, {k: _coerce(v, hints[k], f"{where}.{k}") for k, v in data.items()})
+
+
+def build_config(cls: type, data: dict, prefix: str = "") -> object:
+    """An instance of config dataclass ``cls`` from a nested dict of (possibly string) values.
+
+    Raises:
+        ValueError: on an unknown option (listing the valid ones) or a value of the wrong type,
+            or from the dataclass's own validation.
+    """
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = [k for k in data if k not in names]
+    if unknown:
+        raise ValueError(f"unknown option --{prefix}{unknown[0]}; valid options: "
+                         + ", ".join(_options(cls, prefix)))
+    kwargs = {}
+    for key, value in data.items():
+        if hints[key] is ModelConfig:
+            if not isinstance(value, dict):
+                raise ValueError(f"--{prefix}{key} is a section: use --{prefix}{key}.name NAME")
+            kwargs[key] = _model_config(value, f"{prefix}{key}")
+        else:
+            kwargs[key] = _coerce(value, hints[key], f"{prefix}{key}")
+    return cls(**kwargs)
+
+
+def _help(cls: type, prog: str, description: str) -> str:
+    lines = [f"usage: {prog} [--config FILE] [--OPTION VALUE ...]", "", description, "",
+             "options (dotted, as in LeRobot; lists as a,b or [a, b]):",
+             "  --config FILE   JSON or YAML file of options; later options override it"]
+    lines += [f"  {option}" for option in _options(cls)]
+    lines.append("  --model.FIELD   any field of the chosen model's config (see registry)")
+    return "\n".join(lines)
+
+
+def parse_args(cls: type, argv: Sequence[str], prog: str, description: str) -> object:
+    """Config ``cls`` from ``argv``; ``-h``/``--help`` prints the options and exits 0."""
+    argv = list(argv)
+    if "-h" in argv or "--help" in argv:
+        print(_help(cls, prog, description))
+        raise SystemExit(0)
+    data: dict = {}
+    pairs = []
+    i = 0
+    while i < len(argv):
+        token = argv[i]
+        if not token.startswith("--") or token == "--":
+            raise ValueError(f"unexpected argument {token!r}; options are --KEY VALUE (see "
+                             f"{prog} --help)")
+        key, eq, value = token[2:].partition("=")
+        if not eq:
+            has_value = i + 1 < len(argv) and not argv[i + 1].startswith("--")
+            value = argv[i + 1] if has_value else "true"
+            i += has_value
+        pairs.append((key, value))
+        i += 1
+    for key, value in pairs:
+        if key == "config":
+            data = _merge(data, load_config_file(value))
+    for key, value in pairs:
+        if key != "config":
+            node = data
+            *parents, leaf = key.split(".")
+            for part in parents:
+                node = node.setdefault(part, {})
+                if not isinstance(node, dict):
+                    raise ValueError(f"--{key}: {part} is not a section")
+            node[leaf] = value
+    return build_config(cls, data)
+
+
+def _merge(base: dict, new: dict) -> dict:
+    out = dict(base)
+    for key, value in new.items():
+        both = isinstance(value, dict) and isinstance(out.get(key), dict)
+        out[key] = _merge(out[key], value) if both else value
+    return out
+
+
+def run_cli(main: Callable[[], int]) -> int:
+    """Runs ``main``; a ``ValueError`` or ``OSError`` becomes one ``error: ...`` line on stderr
+    and exit status 2 (no traceback)."""
+    try:
+        return main()
+    except (ValueError, OSError) as err:
+        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
+        return 2

@@ -1,0 +1,186 @@
+"""Learning arrays from a LeRobot dataset: selected inputs and outputs, split into parts.
+
+:func:`prepare_data` opens the dataset (:class:`~torch_it2pf.data.source.LeRobotSource`), adds the
+derived forward-kinematics features, resolves the ``input`` / ``output`` selections, reads the
+needed columns once and splits the episodes; :class:`PreparedData` then hands out each part as
+arrays and writes the ``metadata`` a checkpoint carries (feature names, fps, dataset, split,
+workspace bounds), which :func:`config_from_metadata` reads back for evaluation and tuning.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from torch_it2pf.data.derived import ForwardKinematicsFeature
+from torch_it2pf.data.selection import (
+    ColumnSelection,
+    column_labels,
+    resolve_selection,
+    select_columns,
+)
+from torch_it2pf.data.source import LeRobotSource
+from torch_it2pf.data.splits import DatasetSplit, Segment, split_dataset
+from torch_it2pf.training.config import (
+    DataConfig,
+    DatasetConfig,
+    ForwardKinematicsConfig,
+    SplitConfig,
+)
+
+__all__ = ["Part", "PreparedData", "config_from_metadata", "prepare_data"]
+
+
+@dataclass(frozen=True)
+class Part:
+    """One split part: ``x (N, n)``, ``y (N, p)`` float64, ``episode_index (N,)`` int64."""
+
+    x: np.ndarray
+    y: np.ndarray
+    episode_index: np.ndarray
+    segments: tuple[Segment, ...]
+
+    def __len__(self) -> int:
+        return self.x.shape[0]
+
+    def pieces(self) -> list[slice]:
+        """Row slices of the part's segments (one per episode, or per time segment)."""
+        bounds = np.cumsum([0, *(len(s) for s in self.segments)])
+        return [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+@dataclass
+class PreparedData:
+    """A dataset's selected columns and its split (see the module docstring)."""
+
+    source: LeRobotSource
+    inputs: list[ColumnSelection]
+    outputs: list[ColumnSelection]
+    derived: dict[str, ForwardKinematicsFeature]
+    split: DatasetSplit
+    x_all: np.ndarray
+    y_all: np.ndarray
+
+    @property
+    def fps(self) -> float:
+        return self.source.fps
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.source.fps
+
+    @property
+    def input_names(self) -> list[str]:
+        return column_labels(self.inputs)
+
+    @property
+    def output_names(self) -> list[str]:
+        return column_labels(self.outputs)
+
+    def part(self, name: str) -> Part:
+        """The arrays of part ``name`` (``train``, ``val`` or ``test``); may be empty."""
+        segments = self.split.part(name)
+        rows = np.concatenate([np.arange(s.start, s.stop) for s in segments]) if segments else \
+            np.zeros(0, dtype=np.int64)
+        ids = np.concatenate([np.full(len(s), s.episode) for s in segments]) if segments else \
+            np.zeros(0, dtype=np.int64)
+        return Part(self.x_all[rows], self.y_all[rows], ids.astype(np.int64), segments)
+
+    def with_split(self, split: DatasetSplit) -> PreparedData:
+        """The same columns with another split (e.g. validation carved from training)."""
+        return dataclasses.replace(self, split=split)
+
+    def metadata(self, model_name: str) -> dict:
+        """The JSON ``model.metadata`` a checkpoint carries (keys listed in the trainer docs)."""
+        y_train = self.part("train").y
+        x_train = self.part("train").x
+        return {
+            "model_name": model_name,
+            "input_features": list(dict.fromkeys(s.key for s in self.inputs)),
+            "output_features": list(dict.fromkeys(s.key for s in self.outputs)),
+            "input_spec": [s.spec for s in self.inputs],
+            "output_spec": [s.spec for s in self.outputs],
+            "input_names": self.input_names,
+            "output_names": self.output_names,
+            "fps": self.fps,
+            "dt": self.dt,
+            "dataset": {"root": str(self.source.root), "repo_id": self.source.repo_id},
+            "derived": {k: v.to_dict() for k, v in self.derived.items()},
+            "split": self.split.to_dict(),
+            **{f"{n}_episodes": self.split.episodes(n) for n in ("train", "val", "test")},
+            "workspace_bounds": {"lower": y_train.min(0).tolist(),
+                                 "upper": y_train.max(0).tolist()},
+            "input_bounds": {"lower": x_train.min(0).tolist(), "upper": x_train.max(0).tolist()},
+        }
+
+
+def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> PreparedData:
+    """Opens, selects, derives and splits as ``config`` says (or with the given ``split``).
+
+    Raises:
+        ValueError: naming the problem (path, feature, slice, derived model, split, overlap).
+    """
+    if not config.dataset.root:
+        raise ValueError("dataset.root is required: --dataset.root DIR (a LeRobot dataset)")
+    if not config.input or not config.output:
+        raise ValueError("input and output selections are required, e.g. --input "
+                         "observation.leader_ee --output observation.follower_ee")
+    source = LeRobotSource(config.dataset.root, config.dataset.repo_id)
+    features = dict(source.features)
+    derived = {}
+    for name, fk in config.derived.items():
+        derived[name] = ForwardKinematicsFeature(name, fk.model, fk.joints, fk.end_link,
+                                                 source.features)
+        features[name] = derived[name].spec()
+    inputs = resolve_selection(config.input, features)
+    outputs = resolve_selection(config.output, features)
+    shared = {(s.key, i) for s in inputs for i in s.indices} & \
+        {(s.key, i) for s in outputs for i in s.indices}
+    if shared:
+        raise ValueError(f"input and output share element(s) {sorted(shared)}: the model would "
+                         "learn the identity; select disjoint columns")
+    keys = {s.key for s in inputs + outputs if s.key not in derived}
+    keys |= {k for name, d in derived.items() for k in d.keys}
+    columns = source.read(sorted(keys))
+    for name, feature in derived.items():
+        columns[name] = feature.compute(columns)
+    if split is None:
+        s = config.split or SplitConfig()
+        split = split_dataset(source.episodes, source.fps, test=s.test, val=s.val, seed=s.seed,
+                              train_episodes=s.train_episodes, val_episodes=s.val_episodes,
+                              test_episodes=s.test_episodes, gap_s=s.gap_s)
+    return PreparedData(source, inputs, outputs, derived, split,
+                        select_columns(columns, inputs), select_columns(columns, outputs))
+
+
+def config_from_metadata(metadata: dict, config: DataConfig) -> tuple[DataConfig,
+                                                                      DatasetSplit | None]:
+    """The data config of a checkpoint: fields left empty in ``config`` come from the
+    checkpoint's recorded ``metadata``; so does the split, unless ``config.split`` is set or the
+    dataset differs from the recorded one.
+
+    Returns:
+        ``(config, split)``, ``split`` None when it is to be computed from ``config.split``.
+    """
+    recorded = metadata.get("dataset", {})
+    if not recorded and not config.dataset.root:
+        raise ValueError("the checkpoint records no dataset (it was not written by it2pf-train);"
+                         " pass --dataset.root, --input and --output")
+    dataset = config.dataset if config.dataset.root else DatasetConfig(
+        recorded.get("root", ""), recorded.get("repo_id"))
+    derived = config.derived or {k: ForwardKinematicsConfig(**v)
+                                 for k, v in metadata.get("derived", {}).items()}
+    merged = DataConfig(dataset=dataset, input=config.input or metadata.get("input_spec", []),
+                        output=config.output or metadata.get("output_spec", []),
+                        derived=derived, split=config.split or SplitConfig())
+    same = bool(recorded) and str(Path(dataset.root).expanduser().resolve()) == \
+        recorded.get("root")
+    if config.split is None and not same:
+        raise ValueError(f"the checkpoint's recorded split belongs to {recorded.get('root')}; "
+                         f"for {dataset.root} give a split, e.g. --split.test 0.2")
+    split = DatasetSplit.from_dict(metadata["split"]) if config.split is None else None
+    return merged, split
+

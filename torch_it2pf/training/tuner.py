@@ -1,0 +1,199 @@
+"""``it2pf-tune`` as a function: gradient tuning of a GP-IT2PFL checkpoint on validation episodes.
+
+:func:`tune` loads the checkpoint and its recorded data (dataset, selections, split) and carves
+validation folds out of the training episodes (:func:`~torch_it2pf.data.splits.validation_folds`:
+leave one episode out, up to ``folds`` times; one training episode is split in time). It switches
+the model to the soft type reducer, moves hyperparameters that sit on a closed end of their domain
+(``beta* = 0`` or ``beta0 = 1``: infinite raw values, no gradient) just inside it, and runs Adam on
+the raw hyperparameters against the mean of the folds'
+:func:`~torch_it2pf.training.tuning.tuning_objective`, keeping the best iterate. The tuned model
+then refits H on the whole training part and is saved with ``report.json``: validation and test
+RMSE before and after, the loss history and the hyperparameters. "Validation" RMSE pools the
+folds' held-out predictions, each from H fitted on that fold's other episodes (full sequence).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from torch_it2pf.data.splits import DatasetSplit, validation_folds
+from torch_it2pf.models import GPIT2PFL, GPIT2PFLConfig
+from torch_it2pf.registry import load_model
+from torch_it2pf.training.config import TuneConfig
+from torch_it2pf.training.evaluation import part_metrics, predict_part, prediction_metrics
+from torch_it2pf.training.prepared import PreparedData, config_from_metadata, prepare_data
+from torch_it2pf.training.trainer import write_json, write_plots
+from torch_it2pf.training.tuning import (
+    TuningData,
+    hyperparameters,
+    refit_consequents,
+    tunable_parameters,
+    tuning_data,
+    tuning_objective,
+    use_soft_reducer,
+)
+
+__all__ = ["TuneResult", "optimize", "tune"]
+
+_OFF_BOUNDARY = 1e-4
+
+
+@dataclass
+class TuneResult:
+    """The tuned model, the report written to ``output_dir/report.json`` and the checkpoint."""
+
+    model: GPIT2PFL
+    report: dict
+    output_dir: Path
+    checkpoint: Path
+
+
+def optimize(model: GPIT2PFL, data: TuningData | list[TuningData], names: list[str] | None = None,
+             steps: int = 40, lr: float = 0.05, progress: bool = False) -> dict:
+    """Adam on the raw hyperparameters ``names`` (default all applicable); best iterate kept.
+
+    Returns:
+        ``{"history", "initial_loss", "best_loss", "best_step", "stopped"}``: ``history[i]`` is
+        the objective before step ``i`` (the last entry after the final step); ``stopped`` says
+        why the loop ended early, or is None.
+    """
+    params = tunable_parameters(model, names)
+    frozen = {p: p.requires_grad for p in model.parameters()}
+    for p in model.parameters():
+        p.requires_grad_(any(p is q for q in params.values()))
+    # Adam moves each raw value by about lr per step. A softplus parameter far above 1 (delta =
+    # 1000 has raw ~ 1000) would then change by 0.005 % per step: its rate is scaled by its raw
+    # size, so every hyperparameter moves by roughly a fraction lr of its value per step.
+    optimizer = torch.optim.Adam([{"params": [p], "lr": lr * max(1.0, float(p.detach().max()))}
+                                  for p in params.values()])
+    history, best, stopped = [], (math.inf, -1, {}), None
+    try:
+        for step in tqdm(range(steps + 1), desc="tuning", disable=not progress):
+            optimizer.zero_grad()
+            try:
+                loss = tuning_objective(model, data)
+            except ValueError as err:  # e.g. a GP covariance that is no longer PD
+                stopped = f"step {step}: {err}"
+                break
+            if not torch.isfinite(loss):
+                stopped = f"step {step}: non-finite objective"
+                break
+            history.append(float(loss.detach()))
+            if history[-1] < best[0]:
+                best = (history[-1], step, {n: p.detach().clone() for n, p in params.items()})
+            if step < steps:
+                loss.backward()
+                optimizer.step()
+    finally:
+        for p, flag in frozen.items():
+            p.requires_grad_(flag)
+    if not history:
+        raise ValueError(f"the tuning objective fails at the initial hyperparameters ({stopped})")
+    with torch.no_grad():
+        for name, value in best[2].items():
+            params[name].copy_(value)
+    return {"history": history, "initial_loss": history[0], "best_loss": best[0],
+            "best_step": best[1], "stopped": stopped}
+
+
+def _move_off_boundary(model: GPIT2PFL) -> list[str]:
+    notes = []
+    with torch.no_grad():
+        if float(model.rls.beta_star) == 0.0:
+            model.rls.raw_beta_star.fill_(math.log(math.expm1(_OFF_BOUNDARY)))
+            notes.append(f"beta_star 0 -> {_OFF_BOUNDARY} (off the boundary so it can move)")
+        if float(model.rls.beta0) == 1.0:
+            model.rls.raw_beta0.fill_(math.log((1 - _OFF_BOUNDARY) / _OFF_BOUNDARY))
+            notes.append(f"beta0 1 -> {1 - _OFF_BOUNDARY}")
+    return notes
+
+
+def _sync_config(model: GPIT2PFL) -> None:
+    """Copies the tuned scalar hyperparameters into the config (the per-rule GP values live in
+    the state dict)."""
+    values = hyperparameters(model)
+    update = {"chi": values["chi"], "alpha": values["alpha"], "beta0": values["beta0"],
+              "beta_star": values["beta_star"], "rls_delta": values["delta"],
+              "temperature": values.get("temperature", model.config.temperature)}
+    model.config = GPIT2PFLConfig.from_dict({**model.config.to_dict(), **update})
+
+
+def _cross_validated(model: GPIT2PFL, data: PreparedData, folds: list[DatasetSplit]) -> dict:
+    """Pooled held-out metrics: per fold, H refitted on its training episodes (full sequence)."""
+    y_true, y_pred, lower, upper = [], [], [], []
+    for fold in folds:
+        fit, val = data.with_split(fold).part("train"), data.with_split(fold).part("val")
+        trial = refit_consequents(copy.deepcopy(model), fit.x, fit.y, data.dt, fit.episode_index)
+        pred, details = predict_part(trial, val, data.dt)
+        y_true.append(val.y)
+        y_pred.append(pred)
+        lower.append(details.firing_lower)
+        upper.append(details.firing_upper)
+    return prediction_metrics(np.concatenate(y_true), np.concatenate(y_pred), data.output_names,
+                              (torch.cat(lower), torch.cat(upper)))
+
+
+def tune(config: TuneConfig, log: Callable[[str], None] = print) -> TuneResult:
+    """Tunes ``config.checkpoint``; writes the tuned checkpoint, ``report.json`` and plots.
+
+    Raises:
+        ValueError: if the checkpoint is not a GP-IT2PFL model, or on a data/split problem.
+    """
+    original = load_model(config.checkpoint)
+    if not isinstance(original, GPIT2PFL):
+        raise ValueError(f"it2pf-tune tunes GP-IT2PFL models; {config.checkpoint} holds a "
+                         f"{original.kind} model")
+    data = prepare_data(*config_from_metadata(original.metadata, config))
+    folds = validation_folds(data.split, data.fps, folds=config.folds,
+                             fraction=config.validation, seed=config.seed, gap_s=config.gap_s)
+    for fold in folds:
+        log(f"fold: {fold.describe(data.fps)}")
+    before = {"val": _cross_validated(original, data, folds)}
+    if data.split.test:
+        before["test"] = part_metrics(original, data.part("test"), data.dt, data.output_names)
+    model = copy.deepcopy(original)
+    use_soft_reducer(model, config.temperature)
+    notes = _move_off_boundary(model)
+    initial = hyperparameters(model)
+    fold_data = []
+    for fold in folds:
+        fit, val = data.with_split(fold).part("train"), data.with_split(fold).part("val")
+        fold_data.append(tuning_data(model, (fit.x, fit.y, fit.episode_index),
+                                     (val.x, val.y, val.episode_index), data.dt,
+                                     config.max_fit_samples))
+    strides = [d.stride for d in fold_data]
+    log(f"{len(folds)} fold(s); unrolled RLS on every {strides}-th fit sample")
+    result = optimize(model, fold_data, config.parameters, config.steps, config.lr,
+                      config.progress)
+    after = {"val": _cross_validated(model, data, folds)}
+    train_part = data.part("train")
+    refit_consequents(model, train_part.x, train_part.y, data.dt, train_part.episode_index)
+    _sync_config(model)
+    model.metadata = {**original.metadata, "tuned": {
+        "validation_episodes": [f.episodes("val") for f in folds], "steps": config.steps,
+        "lr": config.lr, "fit_strides": strides}}
+    if data.split.test:
+        after["test"] = part_metrics(model, data.part("test"), data.dt, data.output_names)
+    out = Path(config.output_dir)
+    checkpoint = model.save(out / "checkpoint")
+    report = {"checkpoint": str(config.checkpoint), "folds": [f.describe(data.fps) for f in folds],
+              "fit_strides": strides, "notes": notes, **result,
+              "hyperparameters_before": initial, "hyperparameters_after": hyperparameters(model),
+              "before": before, "after": after, "output_names": data.output_names}
+    write_json(out / "report.json", report)
+    if config.plots:
+        write_plots({"before": original, "tuned": model}, data, out / "plots")
+    for part in after:
+        log(f"{part}: mean axis RMSE {before[part]['mean_axis_rmse']:.4g} -> "
+            f"{after[part]['mean_axis_rmse']:.4g}")
+    log(f"objective {result['initial_loss']:.4g} -> {result['best_loss']:.4g} (best step "
+        f"{result['best_step']} of {config.steps}); wrote {checkpoint}")
+    return TuneResult(model, report, out, checkpoint)

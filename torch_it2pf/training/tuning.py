@@ -1,0 +1,195 @@
+"""Gradient tuning of GP-IT2PFL hyperparameters: the differentiable validation objective.
+
+The objective (:func:`tuning_objective`) is the validation MSE, in output z-score units (so every
+output axis counts alike, metres and radians), of a model whose consequents H are re-fitted by the
+unrolled, differentiable RLS-DFF (eq 12-14) on the training sequence with the current
+hyperparameters, then evaluated through the GP firing interval (eq 18-19, factors recomputed) and
+the soft type reducer (eq 21-23 with soft min/max). Gradients
+reach every tuned hyperparameter (:data:`TUNABLE`): the confidence coefficient alpha, the GP
+kernel variance, length scale and noise std (per rule), the FCM exponent chi (prior mean, observed
+grades and RLS weights), beta0, beta* and the prior scale delta of the RLS, and the soft
+temperature. All are stored raw (softplus / sigmoid), so every step stays valid. Given several
+folds (each validating on other held-out episodes) it is their mean: cross-validation, which on
+the shipped hand-foot data tunes hyperparameters that also lower the test error, where a single
+held-out episode over-fits them (see ``trainers/README.md``).
+
+Held fixed: the input/output scaling, the FCM centres and the GP observation points. The
+kinematics and regressors do not depend on any tuned value and are computed once
+(:func:`tuning_data`). The autograd graph of the unrolled RLS grows with the sequence (about
+0.13 MB per sample for l = 4, D = 28), so the fit sequence may be subsampled to every k-th sample
+(``max_fit_samples``); the tuned values are then used unchanged on the full sequence, where the
+ones whose effect scales with the sample count (delta's prior weight relative to the data,
+forgetting memory in samples) act differently; the trainer reports the refitted model's RMSE so
+the effect is measured.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from torch_it2pf.models import GPIT2PFL
+from torch_it2pf.models._features import Kinematics
+from torch_it2pf.optim import split_global
+from torch_it2pf.type_reduction import TypeReducer
+
+__all__ = ["TUNABLE", "TuningData", "hyperparameters", "refit_consequents", "tunable_parameters",
+           "tuning_data", "tuning_objective", "use_soft_reducer"]
+
+#: Tunable hyperparameter -> (submodule, raw parameter).
+TUNABLE = {
+    "alpha": ("membership", "raw_alpha"),
+    "outputscale": ("membership", "raw_outputscale"),
+    "lengthscale": ("membership", "raw_lengthscale"),
+    "noise_std": ("membership", "raw_noise_std"),
+    "chi": ("membership", "raw_chi"),
+    "beta0": ("rls", "raw_beta0"),
+    "beta_star": ("rls", "raw_beta_star"),
+    "delta": ("rls", "raw_delta"),
+    "temperature": ("type_reducer", "raw_temperature"),
+}
+_GP_ONLY = ("alpha", "outputscale", "lengthscale", "noise_std")
+
+
+class TuningData(NamedTuple):
+    """Precomputed inputs of :func:`tuning_objective`.
+
+    Attributes:
+        fit_position: ``(M, n)`` filtered z-scores of the fit sequence (RLS weights, eq 6).
+        fit_regressors: ``(M, D)`` regressors Z_i of the fit sequence (eq 11).
+        fit_targets: ``(M, p)`` z-scored targets of the fit sequence.
+        val_kin: validation kinematics, each ``(V, n)``.
+        val_y: ``(V, p)`` validation targets in output units.
+        stride: the fit sequence is every ``stride``-th training sample.
+    """
+
+    fit_position: Tensor
+    fit_regressors: Tensor
+    fit_targets: Tensor
+    val_kin: Kinematics
+    val_y: Tensor
+    stride: int
+
+
+def _check(model: object) -> GPIT2PFL:
+    if not isinstance(model, GPIT2PFL):
+        raise ValueError(f"gradient tuning needs a GP-IT2PFL model, got {type(model).__name__}")
+    model._require_fitted()
+    return model
+
+
+def tuning_data(model: GPIT2PFL, fit: tuple, val: tuple, dt: float,
+                max_fit_samples: int | None = None) -> TuningData:
+    """Kinematics, regressors and targets of the fit and validation sequences, computed once.
+
+    Args:
+        model: a fitted GP-IT2PFL.
+        fit, val: ``(x (N, n), y (N, p), episode_index (N,))`` of each sequence.
+        dt: sample time in s.
+        max_fit_samples: subsample the fit sequence to every ``ceil(N / max)``-th sample.
+    """
+    model = _check(model)
+    with torch.no_grad():
+        kin = model.features(fit[0], dt, fit[2])
+        regressors = model.regressor(kin)
+        y_fit = torch.as_tensor(np.asarray(fit[1]), dtype=model.dtype_)
+        targets = (y_fit - model.output_mean) / model.output_std
+        stride = 1 if not max_fit_samples else max(1, math.ceil(len(y_fit) / max_fit_samples))
+        val_kin = model.features(val[0], dt, val[2])
+    val_y = torch.as_tensor(np.asarray(val[1]), dtype=model.dtype_)
+    if val_y.shape != (val_kin.position.shape[0], model.n_outputs):
+        raise ValueError(f"validation targets must be (V, {model.n_outputs}), got "
+                         f"{tuple(val_y.shape)}")
+    return TuningData(kin.position[::stride], regressors[::stride], targets[::stride], val_kin,
+                      val_y, stride)
+
+
+def use_soft_reducer(model: GPIT2PFL, temperature: float) -> None:
+    """Switches the type reducer to ``soft`` at ``temperature`` (kept if already soft)."""
+    model = _check(model)
+    if model.config.type_reducer != "soft":
+        model.type_reducer = TypeReducer("soft", temperature).to(model.dtype_)
+        model.config.type_reducer, model.config.temperature = "soft", float(temperature)
+
+
+def tunable_parameters(model: GPIT2PFL, names: list[str] | None = None) -> dict[str, nn.Parameter]:
+    """The raw parameters of the named hyperparameters (default: all that apply).
+
+    Without a soft reducer there is no temperature; a type-1 model has no GP hyperparameters.
+
+    Raises:
+        ValueError: on an unknown or inapplicable name.
+    """
+    model = _check(model)
+    applicable = [n for n in TUNABLE if not (n in _GP_ONLY and model.config.membership != "gp")
+                  and not (n == "temperature" and model.config.type_reducer != "soft")]
+    names = applicable if names is None else list(names)
+    bad = [n for n in names if n not in applicable]
+    if bad:
+        raise ValueError(f"cannot tune {bad}: tunable here are {applicable} (temperature needs "
+                         "the soft type reducer, GP terms the gp membership)")
+    return {n: getattr(getattr(model, TUNABLE[n][0]), TUNABLE[n][1]) for n in names}
+
+
+def hyperparameters(model: GPIT2PFL) -> dict[str, float | list[float]]:
+    """The constrained values of every tunable hyperparameter (for reports)."""
+    model = _check(model)
+    values = {
+        "alpha": model.membership.alpha, "outputscale": model.membership.outputscale,
+        "lengthscale": model.membership.lengthscale, "noise_std": model.membership.noise_std,
+        "chi": model.membership.chi, "beta0": model.rls.beta0,
+        "beta_star": model.rls.beta_star, "delta": model.rls.delta,
+        "temperature": model.type_reducer.temperature,
+    }
+    return {k: v.detach().tolist() for k, v in values.items() if v is not None}
+
+
+def _consequents(model: GPIT2PFL, position: Tensor, regressors: Tensor,
+                 targets: Tensor) -> Tensor:
+    weights = model.membership.prior(position)
+    state = model._fit_consequents(regressors, targets, weights)
+    if model.config.rls_mode == "global":
+        return split_global(state.H, model.n_rules)
+    return state.H
+
+
+def tuning_objective(model: GPIT2PFL, data: TuningData | Sequence[TuningData]) -> Tensor:
+    """Validation MSE (output z-score units, 0-d) of ``model`` with H re-fitted on the fit data.
+
+    Differentiable in every raw hyperparameter of :data:`TUNABLE` (module docstring).
+
+    Args:
+        model: a fitted GP-IT2PFL (its hyperparameters are the variables).
+        data: one fold from :func:`tuning_data`, or several (cross-validation): the mean of
+            their objectives.
+    """
+    model = _check(model)
+    folds = [data] if isinstance(data, TuningData) else list(data)
+    if not folds:
+        raise ValueError("tuning_objective needs at least one fold of TuningData")
+    total = 0.0
+    for fold in folds:
+        h = _consequents(model, fold.fit_position, fold.fit_regressors, fold.fit_targets)
+        prediction = model.infer(fold.val_kin, consequents=h, refactorize=True)
+        total = total + ((prediction.y - fold.val_y) / model.output_std).pow(2).mean()
+    return total / len(folds)
+
+
+@torch.no_grad()
+def refit_consequents(model: GPIT2PFL, x: object, y: object, dt: float,
+                      episode_index: object = None) -> GPIT2PFL:
+    """Refreshes the GP factors and re-fits H on ``x (N, n)``, ``y (N, p)`` with the current
+    hyperparameters (FCM centres, scaling and GP observation points unchanged)."""
+    model = _check(model)
+    model.membership.refresh()
+    kin = model.features(x, dt, episode_index)
+    targets = (torch.as_tensor(np.asarray(y), dtype=model.dtype_) - model.output_mean) / \
+        model.output_std
+    weights = model.membership.prior(kin.position)
+    model.rls.store_state(model._fit_consequents(model.regressor(kin), targets, weights))
+    return model
