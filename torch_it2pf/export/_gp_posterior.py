@@ -8,8 +8,9 @@
 with a triangular solve per call. Here the observation inputs are divided by the length scale in
 advance (with their squared norms), and ``w_j`` and ``L_j^-T`` are stacked into one
 ``(m, 1 + m)`` matrix, so the correction and ``L^-1 k`` come out of a single batched matrix
-product ``k^T [w, L^-T]``: about a third of the operations of the eager path at batch 1, the same
-numbers up to rounding.
+product ``k^T [w, L^-T]`` instead of a kernel evaluation, a weighted sum and a triangular solve:
+the same numbers up to rounding, in a third of the time at batch 1
+(``benchmarks/streaming.py``, breakdown section).
 """
 
 import torch

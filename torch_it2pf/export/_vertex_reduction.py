@@ -4,8 +4,9 @@ The extremes of ``f(w) = sum_j w_j y_j / sum_j w_j`` over ``w_lower <= w <= w_up
 vertices of the box (``f`` is monotone in each ``w_j`` with the others fixed). For the few rules of
 a fitted model (``R <= 8``, at most 256 vertices) evaluating ``f`` at all ``2^R`` vertices at once
 is one small matrix product with a constant 0/1 matrix: no sort, no gather, no switch-point
-bookkeeping, which at batch 1 is about half the operations of
-:func:`~torch_it2pf.type_reduction.reduce_exact`. Same conventions: a vertex with a zero
+bookkeeping, so at batch 1 it takes less time than
+:func:`~torch_it2pf.type_reduction.reduce_exact` (``benchmarks/streaming.py``, breakdown
+section). Same conventions: a vertex with a zero
 denominator is not admissible, and when nothing fires (every upper weight 0) the weights become
 ones (the unweighted mean of the rule outputs).
 """

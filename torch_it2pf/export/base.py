@@ -59,6 +59,8 @@ class Predictor(nn.Module):
     output_scaling: str
     metadata_json: str
     state_names: list[str]
+    #: Attributes of a subclass that describe the model, kept by ``torch.jit.freeze``.
+    METADATA_ATTRIBUTES = ()
 
     def __init_subclass__(cls, **kwargs: object) -> None:
         # TorchScript reads the attribute types from the first class in the MRO that has

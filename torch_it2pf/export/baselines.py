@@ -25,6 +25,8 @@ class _BaselinePredictor(Predictor):
     """Feature construction and the streaming loop shared by the baselines."""
 
     features: str
+    kinematic: bool
+    METADATA_ATTRIBUTES = ("features",)
 
     def __init__(self, model, meta: ExportMetadata, output_shift: Tensor, output_scale: Tensor,
                  output_scaling: str) -> None:
@@ -32,6 +34,7 @@ class _BaselinePredictor(Predictor):
         super().__init__(meta, model.dt, model.feature_mean[:n], model.feature_std[:n],
                          output_shift, output_scale, output_scaling)
         self.features = model.config.features
+        self.kinematic = self.features == "kinematic"
         self.state_names = ["x_prev", "v_prev", "count"]
         self.register_buffer("feature_mean", model.feature_mean.detach().clone())
         self.register_buffer("feature_std", model.feature_std.detach().clone())
@@ -48,7 +51,7 @@ class _BaselinePredictor(Predictor):
         self._check_sequence(x)
         batch, steps = x.size(0), x.size(1)
         features = x
-        if self.features == "kinematic":
+        if self.kinematic:
             v = torch.zeros_like(x)
             a = torch.zeros_like(x)
             if steps > 1:
@@ -74,7 +77,7 @@ class _BaselinePredictor(Predictor):
         self._check_step(x_t, state)
         v_t, a_t, count = backward_difference_step(x_t, state[0], state[1], state[2], self.dt)
         features = x_t
-        if self.features == "kinematic":
+        if self.kinematic:
             features = torch.cat([x_t, v_t, a_t], dim=-1)
         y_t = self._predict_scaled((features - self.feature_mean) / self.feature_std)
         return y_t, (x_t, v_t, count)

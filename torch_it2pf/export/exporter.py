@@ -81,7 +81,7 @@ def export_model(model: nn.Module, path: str | Path, *, freeze: bool = False
     scripted = torch.jit.script(predictor)
     if freeze:
         methods = _METHODS + (_DETAIL_METHODS if isinstance(predictor, FuzzyPredictor) else ())
-        attributes = [name for name in type(predictor).__annotations__ if hasattr(scripted, name)]
+        attributes = [*Predictor.__annotations__, *type(predictor).METADATA_ATTRIBUTES]
         buffers = [name for name, _ in predictor.named_buffers() if "." not in name]
         scripted = torch.jit.freeze(scripted, preserved_attrs=[*methods[1:], *attributes,
                                                                *buffers])

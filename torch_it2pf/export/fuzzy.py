@@ -21,11 +21,11 @@ import torch
 from torch import Tensor
 
 from torch_it2pf.clustering import fcm_membership
-from torch_it2pf.polynomial import polynomial_regressor_core
 from torch_it2pf.type_reduction import type_reduce
 
 from ._gp_posterior import CachedGPPosterior
 from ._metadata import ExportMetadata
+from ._regressor import fused_polynomial_regressor
 from ._vertex_reduction import MAX_VERTEX_RULES, reduce_vertices, vertex_matrix
 from .base import Predictor
 
@@ -53,12 +53,18 @@ class FuzzyPredictor(Predictor):
     membership: str
     regressor: str
     type_reducer: str
+    use_gp: bool
+    linear: bool
+    method: str
     terms: list[str]
     degree: int
     bias: bool
     chi: float
     block_rows: int
     vertex_reduction: bool
+    #: Attributes that describe the model (kept by ``torch.jit.freeze``); the others steer the
+    #: computation and are folded into constants when freezing.
+    METADATA_ATTRIBUTES = ("n_rules", "membership", "regressor", "type_reducer")
 
     def __init__(self, model, meta: ExportMetadata) -> None:
         cfg, dtype = model.config, model.dtype_
@@ -67,9 +73,9 @@ class FuzzyPredictor(Predictor):
                          "zscore" if cfg.scale_outputs else "none")
         gp = model.membership
         self.n_rules = gp.n_rules
-        self.membership = cfg.membership
-        self.regressor = cfg.regressor
-        self.type_reducer = cfg.type_reducer
+        self.membership, self.regressor = cfg.membership, cfg.regressor
+        self.type_reducer = self.method = cfg.type_reducer
+        self.use_gp, self.linear = cfg.membership == "gp", cfg.regressor == "linear"
         self.terms, self.degree, self.bias = list(cfg.terms), int(cfg.degree), bool(cfg.bias)
         self.chi = float(gp.chi.detach())
         self.block_rows = _BLOCK_ROWS
@@ -93,17 +99,17 @@ class FuzzyPredictor(Predictor):
     def _firing(self, z: Tensor) -> tuple[Tensor, Tensor]:
         """LMF and UMF ``(N, l)`` at filtered z-scores ``z (N, n)`` (eq 6, 18-19)."""
         prior = fcm_membership(z, self.centers, self.chi)
-        if self.membership == "type1":
+        if not self.use_gp:
             return prior, prior
         return self.gp(z, prior)
 
     def _infer(self, pos: Tensor, vel: Tensor, acc: Tensor
                ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         """Crisp output, interval ``(N, p)`` and firing bounds ``(N, l)`` from kinematics."""
-        if self.regressor == "linear":
+        if self.linear:
             reg = torch.cat([pos, torch.ones_like(pos[:, :1])], -1) if self.bias else pos
         else:
-            reg = polynomial_regressor_core(pos, vel, acc, self.degree, self.bias, self.terms)
+            reg = fused_polynomial_regressor(pos, vel, acc, self.degree, self.bias, self.terms)
         rules = (reg @ self.consequents).reshape(pos.size(0), self.n_outputs, self.n_rules)
         lower, upper = self._firing(pos)
         if self.vertex_reduction:
@@ -111,9 +117,9 @@ class FuzzyPredictor(Predictor):
                                        self.vertices)
         else:
             temperature: Tensor | None = None
-            if self.type_reducer == "soft":
+            if self.method == "soft":
                 temperature = self.temperature
-            y_l, y_r = type_reduce(self.type_reducer, rules, lower.unsqueeze(-2),
+            y_l, y_r = type_reduce(self.method, rules, lower.unsqueeze(-2),
                                    upper.unsqueeze(-2), temperature)
         shift, scale = self.output_shift, self.output_scale
         crisp = 0.5 * (y_l + y_r)

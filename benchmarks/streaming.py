@@ -1,0 +1,195 @@
+"""Streaming latency and throughput of the exported (TorchScript) predictors against eager.
+
+Every registry model is fitted on 4 episodes (4000 samples) of the synthetic coupled-limb data
+with the configs of ``benchmarks/model.py``, exported with :func:`torch_it2pf.export.export_model`
+and loaded back with ``torch.jit.load``, as a deployment would. Sections:
+
+* latency of one step at batch 1 (the 1 kHz haptic-loop case), median and p99 over a held-out
+  episode: eager ``model.step`` (with its input validation), the exported ``step`` and the
+  exported ``step`` after ``torch.jit.freeze``, all in one run; TorchScript calls run under
+  ``torch.inference_mode()``;
+* where the exported GP-IT2PFL step spends its time (its scripted sub-methods timed alone), and
+  what the two precomputations of the export save: the membership evaluated as
+  ``GPMembership.posterior`` does (a triangular solve per call) and the step with the library's
+  sort-based type reducer instead of vertex enumeration;
+* the exported step at 1 and at 2 threads (why ``torch.set_num_threads(1)`` is the advice);
+* throughput of the exported ``forward`` on ``(B, T)`` sequences and of ``step`` on ``B``
+  streams, B = 1 .. 4096, in samples per second.
+
+Runs single-threaded unless ``--threads`` says otherwise.
+
+Run: ``python benchmarks/streaming.py [--quick] [--threads N]``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import torch
+from _common import RESULTS_DIR, base_parser, print_table, time_call, write_json
+from model import bench_model, benchmark_data
+
+from torch_it2pf.clustering import fcm_membership
+from torch_it2pf.export import build_predictor, export_model
+from torch_it2pf.membership.posterior import rbf_kernel
+from torch_it2pf.registry import MODEL_NAMES
+
+
+def step_timing(step, x: torch.Tensor, state, repeats: int) -> dict[str, float]:
+    """Per-call timing of ``step(x_t, state) -> (y, state)`` cycling through the rows of ``x``."""
+    index = 0
+
+    def one_step():
+        nonlocal state, index
+        _, state = step(x[index % x.shape[0]].unsqueeze(0), state)
+        index += 1
+
+    return time_call(one_step, repeats=repeats, warmup=50)
+
+
+def latency_rows(models, exported, frozen, x, repeats):
+    rows = []
+    for name, model in models.items():
+        row = {"model": name}
+        variants = {"eager": (model.step, model.init_state(1))}
+        for label, module in (("script", exported[name]), ("frozen", frozen[name])):
+            variants[label] = (module.step, module.init_state(1))
+        for label, (step, state) in variants.items():
+            with torch.inference_mode(label != "eager"):
+                timing = step_timing(step, x, state, repeats)
+            row[f"{label}_median_us"] = 1e6 * timing["median_s"]
+            row[f"{label}_p99_us"] = 1e6 * timing["p99_s"]
+            row[label] = timing
+        row["speedup"] = row["eager_median_us"] / row["script_median_us"]
+        rows.append(row)
+    return rows
+
+
+def _solve_firing(z: torch.Tensor, centers: torch.Tensor, chi: float, train_x: torch.Tensor,
+                  chol: torch.Tensor, weights: torch.Tensor, outputscale: torch.Tensor,
+                  lengthscale: torch.Tensor, alpha: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """LMF/UMF as ``GPMembership.forward`` computes them: kernel, then a triangular solve per call
+    (:func:`~torch_it2pf.membership.posterior.rbf_posterior` itself does not script: it calls
+    ``torch.finfo``)."""
+    k_star = rbf_kernel(train_x, z, outputscale, lengthscale)  # (l, m, B)
+    mean = fcm_membership(z, centers, chi) + (weights.unsqueeze(-1) * k_star).sum(-2).T
+    v = torch.linalg.solve_triangular(chol, k_star, upper=False)
+    std = (outputscale.unsqueeze(-1) - (v * v).sum(-2)).clamp_min(1e-300).sqrt().T
+    return (mean - alpha * std).clamp(0.0, 1.0), (mean + alpha * std).clamp(0.0, 1.0)
+
+
+def breakdown_rows(model, module, x, repeats):
+    """Median time of the exported GP-IT2PFL step and of its parts, at batch 1."""
+    x_t = x[:1]
+    state = module.init_state(1)
+    _, state = module.step(x_t, state)
+    z = (x_t - module.input_mean) / module.input_std
+    mean = state[0]
+    pos, vel, acc = mean[:, :, 0], mean[:, :, 1], mean[:, :, 2]
+    parts = {
+        "step (all)": lambda: module.step(x_t, state),
+        "input checks": lambda: module._check_step(x_t, state),
+        "derivative filter step (eq 7)": lambda: module.derivative_filter.step(z, state[0],
+                                                                                state[1]),
+        "rules + membership + type reduction": lambda: module._infer(pos, vel, acc),
+        "membership: FCM + GP bounds (eq 6, 18-19)": lambda: module._firing(pos),
+    }
+    gp = model.membership
+    solve_firing = torch.jit.script(_solve_firing)
+    parts["membership with a triangular solve per call"] = lambda: solve_firing(
+        pos, gp.centers, float(gp.chi), gp.train_x, gp.chol, gp.weights,
+        gp.outputscale.detach(), gp.lengthscale.detach(), float(gp.alpha))
+    library = build_predictor(model)
+    library.vertex_reduction = False
+    library_module = torch.jit.script(library)
+    parts["step with the library's sort-based type reducer"] = lambda: library_module.step(
+        x_t, state)
+    rows = []
+    with torch.inference_mode():
+        for label, call in parts.items():
+            timing = time_call(call, repeats=repeats, warmup=50)
+            rows.append({"part": label, "median_us": 1e6 * timing["median_s"], **timing})
+    return rows
+
+
+def thread_rows(module, x, repeats):
+    rows, before = [], torch.get_num_threads()
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        with torch.inference_mode():
+            timing = step_timing(module.step, x, module.init_state(1), repeats)
+        rows.append({"threads": threads, "median_us": 1e6 * timing["median_s"],
+                     "p99_us": 1e6 * timing["p99_s"], **timing})
+    torch.set_num_threads(before)
+    return rows
+
+
+def throughput_rows(exported, x, batches, steps, repeats):
+    rows = []
+    for name, module in exported.items():
+        for batch in batches:
+            seqs = x[:steps].unsqueeze(0).expand(batch, -1, -1).contiguous()
+            state = module.init_state(batch)
+            with torch.inference_mode():
+                forward = time_call(lambda m=module, s=seqs: m(s), repeats=repeats)
+                step = step_timing(lambda x_t, st, m=module, b=batch: m.step(
+                    x_t.expand(b, -1), st), x, state, repeats=max(repeats, 20))
+            rows.append({"model": name, "batch": batch, "steps": steps,
+                         "forward_samples_per_s": batch * steps / forward["median_s"],
+                         "step_samples_per_s": batch / step["median_s"],
+                         "forward": forward, "step": step})
+    return rows
+
+
+def main() -> None:
+    args = base_parser(__doc__.splitlines()[0]).parse_args()
+    torch.set_num_threads(args.threads or 1)
+    n_train, repeats, batches, steps = ((1000, 40, (1, 16), 10) if args.quick
+                                        else (4000, 2000, (1, 16, 256, 4096), 50))
+    load_start = os.getloadavg()[0]
+    train, test = benchmark_data(n_train, 1)
+    x = test.x
+    models, exported, frozen = {}, {}, {}
+    with tempfile.TemporaryDirectory() as folder:
+        for name in MODEL_NAMES:
+            models[name] = bench_model(name, args.quick).fit(train.x, train.y, train.dt,
+                                                             train.episode_index)
+            export_model(models[name], Path(folder) / f"{name}.pt")
+            export_model(models[name], Path(folder) / f"{name}-frozen.pt", freeze=True)
+            exported[name] = torch.jit.load(str(Path(folder) / f"{name}.pt"))
+            frozen[name] = torch.jit.load(str(Path(folder) / f"{name}-frozen.pt"))
+    latency = latency_rows(models, exported, frozen, x, repeats)
+    print(f"\nStep latency at batch 1 (us), {torch.get_num_threads()} thread(s), "
+          f"{repeats} steps")
+    print_table(latency, [("model", "model", "s"),
+                          *[(f"{v}_{q}_us", f"{v} {q}", ".0f") for v in ("eager", "script",
+                                                                          "frozen")
+                            for q in ("median", "p99")],
+                          ("speedup", "eager/script", ".1f")])
+    breakdown = breakdown_rows(models["gp_it2pfl"], exported["gp_it2pfl"], x, repeats)
+    print("\nExported GP-IT2PFL step at batch 1, by part (median us)")
+    print_table(breakdown, [("part", "part", "s"), ("median_us", "median us", ".0f")])
+    threads = thread_rows(exported["gp_it2pfl"], x, repeats)
+    print("\nExported GP-IT2PFL step at batch 1 against torch threads")
+    print_table(threads, [("threads", "threads", "d"), ("median_us", "median us", ".0f"),
+                          ("p99_us", "p99 us", ".0f")])
+    throughput = throughput_rows(exported, x, batches, steps, 3 if args.quick else 5)
+    print(f"\nExported throughput (samples/s): forward on (B, {steps}), step on B streams")
+    print_table(throughput, [("model", "model", "s"), ("batch", "B", "d"),
+                             ("forward_samples_per_s", "forward", ".3g"),
+                             ("step_samples_per_s", "step", ".3g")])
+    load = {"start_1min": load_start, "end_1min": os.getloadavg()[0]}
+    print(f"\nload average (1 min) {load['start_1min']:.2f} -> {load['end_1min']:.2f} on "
+          f"{os.cpu_count()} CPUs")
+    output = args.output or (None if args.quick else RESULTS_DIR / "streaming.json")
+    if output is not None:
+        path = write_json(output, {"quick": args.quick, "n_train": n_train, "load_average": load,
+                                   "latency": latency, "gp_it2pfl_breakdown": breakdown,
+                                   "threads": threads, "throughput": throughput})
+        print(f"\nwrote {path}")
+
+
+if __name__ == "__main__":
+    main()
