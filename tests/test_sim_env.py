@@ -92,13 +92,17 @@ def _held_still(env, seed):
     return env.success()
 
 
-@pytest.mark.parametrize("task", ["ball", "peg_transfer"])
-def test_full_episode_succeeds_and_follower_held_still_fails(task):
-    env = make_env(task, seed=0)
+def test_full_episode_succeeds_and_follower_held_still_fails():
+    # Full successful episodes of every task are the shipped datasets (tests/test_recording.py
+    # checks their last frames and that recording is deterministic); here the cheapest one.
+    env = make_env("ball", seed=0)
     episode = record_episode(env, make_operator(env, seed=0))
     assert episode.succeeded and len(episode) >= 1000
     first = int(np.argmax(episode.success))
-    # reached only late in the script (after the carry / handover) and stable at its end
+    # reached only late in the script (after the carry) and stable at its end
     assert first > len(episode) // 2 and episode.success[-50:].all()
-    env = make_env(task, seed=0)
-    assert not _held_still(env, seed=0)
+    assert not _held_still(make_env("ball", seed=0), seed=0)
+
+
+def test_peg_transfer_fails_without_the_assistant():
+    assert not _held_still(make_env("peg_transfer", seed=0), seed=0)

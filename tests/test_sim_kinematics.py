@@ -112,6 +112,18 @@ def test_panda_matches_published_dh_table_and_limits():
             np.testing.assert_allclose(rot, t[:3, :3], atol=1e-6)
 
 
+def test_jacobian_cache_returns_fresh_copies(limb):
+    _, _, kin = limb
+    q = np.random.default_rng(4).uniform(kin.lower, kin.upper)
+    first = kin.jacobian(q)
+    for a in first:
+        a[...] = np.nan  # the caller may scribble on its result
+    second = kin.jacobian(q)
+    fresh = LimbKinematics.jacobian(kin, q[None])  # batched: never cached
+    for a, b in zip(second, fresh, strict=True):
+        np.testing.assert_array_equal(a, b[0])
+
+
 def test_kinematics_rejects_bad_input():
     model = load_model("peg_transfer")
     spec = limbs_for("peg_transfer")[0]

@@ -43,6 +43,7 @@ class LimbKinematics:
         low, high = self.chain.get_joint_limits()
         self.lower = np.asarray(low, dtype=np.float64)
         self.upper = np.asarray(high, dtype=np.float64)
+        self._last: tuple[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
 
     @property
     def dof(self) -> int:
@@ -75,6 +76,10 @@ class LimbKinematics:
     def jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Geometric Jacobian (linear rows first) and end-effector pose, from one FK pass.
 
+        The last unbatched result is kept: the environment asks for the pose of the measured
+        joints after a control period and for the Jacobian at the same joints at the start of
+        the next one, which then costs no second pass.
+
         Args:
             q: joint positions, shape ``(*batch, dof)``.
 
@@ -82,11 +87,17 @@ class LimbKinematics:
             ``(jac, pos, rot)`` of shapes ``(*batch, 6, dof)``, ``(*batch, 3)``, ``(*batch, 3, 3)``.
         """
         th, batch = self._as_tensor(q)
+        key = th.numpy().tobytes() if not batch else None
+        if key is not None and self._last is not None and self._last[0] == key:
+            return tuple(a.copy() for a in self._last[1])
         with torch.no_grad():
             jac, mat = self.chain.jacobian(th, ret_eef_pose=True)
         jac, mat = jac.numpy(), mat.numpy()
-        return (
+        out = (
             jac.reshape(*batch, 6, self.dof),
             mat[:, :3, 3].reshape(*batch, 3),
             mat[:, :3, :3].reshape(*batch, 3, 3),
         )
+        if key is not None:
+            self._last = (key, tuple(a.copy() for a in out))
+        return out

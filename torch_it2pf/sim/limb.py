@@ -76,7 +76,7 @@ class Limb:
     def pose(self, data: mujoco.MjData) -> np.ndarray:
         """Measured pose, shape ``(target_dim,)``: FK position (+ roll, theta for tools)."""
         q = data.qpos[self.qpos_adr]
-        pos, rot = self.kin.forward(q[: self.kin.dof])
+        _, pos, rot = self.kin.jacobian(q[: self.kin.dof])  # primes the next IK step's Jacobian
         if self.spec.kind == "arm":
             return pos
         rel = self.neutral.T @ rot
