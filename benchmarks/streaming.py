@@ -9,9 +9,9 @@ and loaded back with ``torch.jit.load``, as a deployment would. Sections:
   exported ``step`` after ``torch.jit.freeze``, all in one run; TorchScript calls run under
   ``torch.inference_mode()``;
 * where the exported GP-IT2PFL step spends its time (its scripted sub-methods timed alone), and
-  what the two precomputations of the export save: the membership evaluated as
-  ``GPMembership.posterior`` does (a triangular solve per call) and the step with the library's
-  sort-based type reducer instead of vertex enumeration;
+  what the export's rewrites save: the membership evaluated as ``GPMembership.posterior`` does
+  (observations rescaled per call) and the step with the library's sort-based type reducer
+  instead of vertex enumeration;
 * the exported step at 1 and at 2 threads (why ``torch.set_num_threads(1)`` is the advice);
 * throughput of the exported ``forward`` on ``(B, T)`` sequences and of ``step`` on ``B``
   streams, B = 1 .. 4096, in samples per second.
@@ -67,10 +67,12 @@ def latency_rows(models, exported, frozen, x, repeats):
     return rows
 
 
-def _solve_firing(z: torch.Tensor, centers: torch.Tensor, chi: float, train_x: torch.Tensor,
-                  chol: torch.Tensor, weights: torch.Tensor, outputscale: torch.Tensor,
-                  lengthscale: torch.Tensor, alpha: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """LMF/UMF as ``GPMembership.forward`` computes them: kernel, then a triangular solve per call
+def _eager_way_firing(z: torch.Tensor, centers: torch.Tensor, chi: float, train_x: torch.Tensor,
+                      chol: torch.Tensor, weights: torch.Tensor, outputscale: torch.Tensor,
+                      lengthscale: torch.Tensor, alpha: float
+                      ) -> tuple[torch.Tensor, torch.Tensor]:
+    """LMF/UMF computed as ``GPMembership.forward`` does, scripted: the library kernel (which
+    rescales the observations on every call), a weighted sum and a triangular solve
     (:func:`~torch_it2pf.membership.posterior.rbf_posterior` itself does not script: it calls
     ``torch.finfo``)."""
     k_star = rbf_kernel(train_x, z, outputscale, lengthscale)  # (l, m, B)
@@ -97,8 +99,8 @@ def breakdown_rows(model, module, x, repeats):
         "membership: FCM + GP bounds (eq 6, 18-19)": lambda: module._firing(pos),
     }
     gp = model.membership
-    solve_firing = torch.jit.script(_solve_firing)
-    parts["membership with a triangular solve per call"] = lambda: solve_firing(
+    eager_way = torch.jit.script(_eager_way_firing)
+    parts["membership as GPMembership computes it"] = lambda: eager_way(
         pos, gp.centers, float(gp.chi), gp.train_x, gp.chol, gp.weights,
         gp.outputscale.detach(), gp.lengthscale.detach(), float(gp.alpha))
     library = build_predictor(model)
