@@ -128,3 +128,51 @@ def test_interactive_handles_to_targets():
                                arm.data.mocap_pos[int(arm.model.body("leader_handle").mocapid[0])])
     with pytest.raises(ValueError, match="role"):
         handle_target(arm, "third", keys)
+
+
+class _FakeViewer:
+    """Stands in for ``mujoco.viewer.launch_passive``: drags the leader handle, then finishes."""
+
+    def __init__(self, model, data, key_callback):
+        import mujoco
+
+        self.data, self.key_callback, self.syncs = data, key_callback, 0
+        self.perturb = mujoco.MjvPerturb()  # nothing selected: the pose perturbation is a no-op
+        self.mocap = int(model.body("leader_handle").mocapid[0])
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def is_running(self):
+        return True
+
+    def lock(self):
+        import contextlib
+
+        return contextlib.nullcontext()
+
+    def sync(self):
+        self.syncs += 1
+        self.data.mocap_pos[self.mocap, 0] += 0.001  # the person drags the handle along +x
+        if self.syncs == 25:
+            self.key_callback(335)  # keypad Enter: episode finished
+
+
+def test_interactive_recording_loop_without_a_display(tmp_path, monkeypatch):
+    import mujoco.viewer
+
+    monkeypatch.setattr(mujoco.viewer, "launch_passive",
+                        lambda model, data, key_callback: _FakeViewer(model, data, key_callback))
+    root = tmp_path / "interactive"
+    assert record_main(["--task", "ball", "--episodes", "1", "--root", str(root),
+                        "--interactive"]) == 0
+    cols = _columns(_load(root, "torch-it2pf/ball"))
+    lead_x = cols["action"][:, 0]
+    assert lead_x.shape == (25,)
+    np.testing.assert_allclose(np.diff(lead_x), 0.001, atol=1e-6)  # each frame follows the drag
+    follower = cols["action"][:, 3:]  # its handle was left alone
+    np.testing.assert_allclose(follower, np.broadcast_to(follower[0], follower.shape), atol=1e-7)
+    assert "interactive operator" in (root / "README.md").read_text()
