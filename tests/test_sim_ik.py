@@ -71,3 +71,18 @@ def test_pose_ik_step_respects_limits_and_bounds_the_error(arm):
         # a clipped 1 cm error cannot move the plate by much more than 1 cm in one step
         assert np.linalg.norm(kin.forward(q_new)[0] - kin.forward(q)[0]) < 0.02
         q = q_new
+
+
+@pytest.mark.parametrize("role", ["leader", "follower"])
+def test_tool_posture_reaches_position_roll_and_jaw_angle(role):
+    from torch_it2pf.sim import make_env
+
+    env = make_env("peg_transfer", 0)
+    limb = getattr(env, role)
+    rng = np.random.default_rng(5)
+    low, high = env.workspace[role]
+    low, high = low + [0.03, 0.03, 0.02, 0.5, 0.3], high - [0.03, 0.03, 0.05, 0.5, 0.6]
+    for _ in range(3):
+        target = rng.uniform(low, high)
+        limb.place(env.data, limb.solve_posture(target))
+        np.testing.assert_allclose(limb.pose(env.data), target, atol=1e-6)

@@ -14,6 +14,18 @@ Observations are dicts of float64 NumPy arrays:
   pytorch-kinematics forward kinematics of the measured joints (``target_names``);
 * ``"object_pose"`` ``(7,)`` object position (m) and quaternion (wxyz);
 * ``"object_velocity"`` ``(6,)`` object linear (m/s, world) and angular (rad/s, local) velocity.
+
+Closed-loop assistance replaces the scripted follower by a model; the scripted leader reacts to
+the object only, never to the follower::
+
+    env = make_env("ball", seed=0)
+    operator = make_operator(env, seed=0)
+    obs = env.reset()
+    operator.reset(obs, env.layout())
+    while not operator.done:
+        leader, follower = operator(obs)   # follower = what the second limb would have done
+        obs = env.step(leader, model(obs["leader_pose"]))
+    print(env.success())
 """
 
 from __future__ import annotations
