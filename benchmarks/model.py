@@ -68,7 +68,7 @@ def loglog_slope(sizes: list[int], seconds: list[float]) -> float:
         (a - mx) ** 2 for a in xs)
 
 
-def step_latency(model, x: torch.Tensor, repeats: int) -> dict[str, float]:
+def step_latency(model, x: torch.Tensor, repeats: int, warmup: int) -> dict[str, float]:
     """Per-call timing of ``model.step`` at batch 1 over the rows of ``x`` (cycled)."""
     state, index = model.init_state(1), 0
 
@@ -77,7 +77,7 @@ def step_latency(model, x: torch.Tensor, repeats: int) -> dict[str, float]:
         _, state = model.step(x[index % x.shape[0]].unsqueeze(0), state)
         index += 1
 
-    return time_call(one_step, repeats=repeats, warmup=20)
+    return time_call(one_step, repeats=repeats, warmup=warmup)
 
 
 def main() -> None:
@@ -88,7 +88,8 @@ def main() -> None:
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     sizes = args.sizes or ([500, 1000] if args.quick else [1000, 4000, 10_000, 100_000])
-    n_test, step_repeats, predict_repeats = (1, 30, 2) if args.quick else (10, 500, 5)
+    n_test, step_repeats, warmup, predict_repeats = ((1, 20, 3, 2) if args.quick
+                                                     else (10, 500, 20, 5))
     load_start = os.getloadavg()[0]
     train_all, test = benchmark_data(max(sizes), n_test)
     fits, speed = [], []
@@ -108,7 +109,7 @@ def main() -> None:
             print(f"  {name} N={n}: fit {times[-1]:.2f} s", flush=True)
         predict = time_call(lambda m=model: m.predict(test.x, test.dt, test.episode_index),
                             repeats=predict_repeats)
-        step = step_latency(model, test.x[:EPISODE], step_repeats)
+        step = step_latency(model, test.x[:EPISODE], step_repeats, warmup)
         speed.append({"model": name, "fit_N": sizes[-1],
                       "slope_all": loglog_slope(sizes, times) if len(sizes) > 1 else None,
                       "slope_top": loglog_slope(sizes[-2:], times[-2:]) if len(sizes) > 1

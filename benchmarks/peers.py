@@ -136,7 +136,7 @@ def tsk_rows(model, x, dt, subset, repeats):
             *_, state = exported.step_details(x[index % x.shape[0]].unsqueeze(0), state)
             index += 1
 
-        step = time_call(one_step, repeats=50 * repeats, warmup=50)
+        step = time_call(one_step, repeats=50 * repeats, warmup=5 * repeats)
     sq = (z.unsqueeze(-2) - torch.as_tensor(centers)).square().sum(-1)
     fitted = {k: torch.exp(-sq / (2.0 * torch.as_tensor(widths)[:, i] ** 2))
               for i, k in enumerate(("lower", "upper"))}

@@ -37,8 +37,9 @@ from torch_it2pf.membership.posterior import rbf_kernel
 from torch_it2pf.registry import MODEL_NAMES
 
 
-def step_timing(step, x: torch.Tensor, state, repeats: int) -> dict[str, float]:
-    """Per-call timing of ``step(x_t, state) -> (y, state)`` cycling through the rows of ``x``."""
+def step_timing(step, x: torch.Tensor, state, repeats: int, warmup: int) -> dict[str, float]:
+    """Per-call timing of ``step(x_t, state) -> (y, state)`` cycling through the rows of ``x``
+    (the warm-up also lets TorchScript's profiling executor specialise the graph)."""
     index = 0
 
     def one_step():
@@ -46,10 +47,10 @@ def step_timing(step, x: torch.Tensor, state, repeats: int) -> dict[str, float]:
         _, state = step(x[index % x.shape[0]].unsqueeze(0), state)
         index += 1
 
-    return time_call(one_step, repeats=repeats, warmup=50)
+    return time_call(one_step, repeats=repeats, warmup=warmup)
 
 
-def latency_rows(models, exported, frozen, x, repeats):
+def latency_rows(models, exported, frozen, x, repeats, warmup):
     rows = []
     for name, model in models.items():
         row = {"model": name}
@@ -58,7 +59,7 @@ def latency_rows(models, exported, frozen, x, repeats):
             variants[label] = (module.step, module.init_state(1))
         for label, (step, state) in variants.items():
             with torch.inference_mode(label != "eager"):
-                timing = step_timing(step, x, state, repeats)
+                timing = step_timing(step, x, state, repeats, warmup)
             row[f"{label}_median_us"] = 1e6 * timing["median_s"]
             row[f"{label}_p99_us"] = 1e6 * timing["p99_s"]
             row[label] = timing
@@ -82,7 +83,7 @@ def _eager_way_firing(z: torch.Tensor, centers: torch.Tensor, chi: float, train_
     return (mean - alpha * std).clamp(0.0, 1.0), (mean + alpha * std).clamp(0.0, 1.0)
 
 
-def breakdown_rows(model, module, x, repeats):
+def breakdown_rows(model, module, x, repeats, warmup):
     """Median time of the exported GP-IT2PFL step and of its parts, at batch 1."""
     x_t = x[:1]
     state = module.init_state(1)
@@ -111,33 +112,34 @@ def breakdown_rows(model, module, x, repeats):
     rows = []
     with torch.inference_mode():
         for label, call in parts.items():
-            timing = time_call(call, repeats=repeats, warmup=50)
+            timing = time_call(call, repeats=repeats, warmup=warmup)
             rows.append({"part": label, "median_us": 1e6 * timing["median_s"], **timing})
     return rows
 
 
-def thread_rows(module, x, repeats):
+def thread_rows(module, x, repeats, warmup):
     rows, before = [], torch.get_num_threads()
     for threads in (1, 2):
         torch.set_num_threads(threads)
         with torch.inference_mode():
-            timing = step_timing(module.step, x, module.init_state(1), repeats)
+            timing = step_timing(module.step, x, module.init_state(1), repeats, warmup)
         rows.append({"threads": threads, "median_us": 1e6 * timing["median_s"],
                      "p99_us": 1e6 * timing["p99_s"], **timing})
     torch.set_num_threads(before)
     return rows
 
 
-def throughput_rows(exported, x, batches, steps, repeats):
+def throughput_rows(exported, x, batches, steps, repeats, warmup):
     rows = []
     for name, module in exported.items():
         for batch in batches:
             seqs = x[:steps].unsqueeze(0).expand(batch, -1, -1).contiguous()
             state = module.init_state(batch)
             with torch.inference_mode():
-                forward = time_call(lambda m=module, s=seqs: m(s), repeats=repeats)
+                forward = time_call(lambda m=module, s=seqs: m(s), repeats=repeats,
+                                    warmup=min(warmup, 3))
                 step = step_timing(lambda x_t, st, m=module, b=batch: m.step(
-                    x_t.expand(b, -1), st), x, state, repeats=max(repeats, 20))
+                    x_t.expand(b, -1), st), x, state, max(repeats, 20), warmup)
             rows.append({"model": name, "batch": batch, "steps": steps,
                          "forward_samples_per_s": batch * steps / forward["median_s"],
                          "step_samples_per_s": batch / step["median_s"],
@@ -148,8 +150,8 @@ def throughput_rows(exported, x, batches, steps, repeats):
 def main() -> None:
     args = base_parser(__doc__.splitlines()[0]).parse_args()
     torch.set_num_threads(args.threads or 1)
-    n_train, repeats, batches, steps = ((1000, 40, (1, 16), 10) if args.quick
-                                        else (4000, 2000, (1, 16, 256, 4096), 50))
+    n_train, repeats, warmup, batches, steps = ((1000, 20, 3, (1, 16), 10) if args.quick
+                                                else (4000, 2000, 50, (1, 16, 256, 4096), 50))
     load_start = os.getloadavg()[0]
     train, test = benchmark_data(n_train, 1)
     x = test.x
@@ -162,7 +164,7 @@ def main() -> None:
             export_model(models[name], Path(folder) / f"{name}-frozen.pt", freeze=True)
             exported[name] = torch.jit.load(str(Path(folder) / f"{name}.pt"))
             frozen[name] = torch.jit.load(str(Path(folder) / f"{name}-frozen.pt"))
-    latency = latency_rows(models, exported, frozen, x, repeats)
+    latency = latency_rows(models, exported, frozen, x, repeats, warmup)
     print(f"\nStep latency at batch 1 (us), {torch.get_num_threads()} thread(s), "
           f"{repeats} steps")
     print_table(latency, [("model", "model", "s"),
@@ -170,14 +172,14 @@ def main() -> None:
                                                                           "frozen")
                             for q in ("median", "p99")],
                           ("speedup", "eager/script", ".1f")])
-    breakdown = breakdown_rows(models["gp_it2pfl"], exported["gp_it2pfl"], x, repeats)
+    breakdown = breakdown_rows(models["gp_it2pfl"], exported["gp_it2pfl"], x, repeats, warmup)
     print("\nExported GP-IT2PFL step at batch 1, by part (median us)")
     print_table(breakdown, [("part", "part", "s"), ("median_us", "median us", ".0f")])
-    threads = thread_rows(exported["gp_it2pfl"], x, repeats)
+    threads = thread_rows(exported["gp_it2pfl"], x, repeats, warmup)
     print("\nExported GP-IT2PFL step at batch 1 against torch threads")
     print_table(threads, [("threads", "threads", "d"), ("median_us", "median us", ".0f"),
                           ("p99_us", "p99 us", ".0f")])
-    throughput = throughput_rows(exported, x, batches, steps, 3 if args.quick else 5)
+    throughput = throughput_rows(exported, x, batches, steps, 3 if args.quick else 5, warmup)
     print(f"\nExported throughput (samples/s): forward on (B, {steps}), step on B streams")
     print_table(throughput, [("model", "model", "s"), ("batch", "B", "d"),
                              ("forward_samples_per_s", "forward", ".3g"),
