@@ -1,0 +1,29 @@
+"""Closed-loop assistance in simulation: a model drives the second limb, behind a safety layer.
+
+The scripted operator drives the leader limb; :class:`Assistant` streams the trained model
+(:class:`StreamingPredictor`, eager or TorchScript) on the leader signal at 100 Hz and commands
+the follower through the :class:`SafetyLayer` (workspace, velocity and acceleration limits, holds
+on out-of-distribution input or a too-wide interval); :func:`run_episode` plays an episode and
+:class:`EpisodeMetrics` / :func:`summarise` score it against the operator's own second limb.
+"""
+
+from torch_it2pf.assist.assistant import Assistant, training_workspace, workspace_bounds
+from torch_it2pf.assist.frames import FrameRecorder
+from torch_it2pf.assist.metrics import EpisodeMetrics, completion_time, summarise
+from torch_it2pf.assist.monitor import (
+    Calibration,
+    calibrate,
+    grade_weighted_distance,
+    interval_width,
+    zscore_distance,
+)
+from torch_it2pf.assist.predictor import StepResult, StreamingPredictor
+from torch_it2pf.assist.runner import AssistEpisode, run_episode
+from torch_it2pf.assist.safety import INTERVENTIONS, SafetyConfig, SafetyLayer
+from torch_it2pf.assist.signals import INPUT_SOURCES, SignalMap
+
+__all__ = ["INPUT_SOURCES", "INTERVENTIONS", "AssistEpisode", "Assistant", "Calibration",
+           "EpisodeMetrics", "FrameRecorder", "SafetyConfig", "SafetyLayer", "SignalMap",
+           "StepResult", "StreamingPredictor", "calibrate", "completion_time",
+           "grade_weighted_distance", "interval_width", "run_episode", "summarise",
+           "training_workspace", "workspace_bounds", "zscore_distance"]

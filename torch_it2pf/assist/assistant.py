@@ -1,0 +1,129 @@
+"""The model-driven second limb: leader signal -> streaming prediction -> safety layer -> target.
+
+:class:`Assistant` is what replaces the operator's second limb in
+:func:`torch_it2pf.assist.runner.run_episode`: each control step (100 Hz, the dataset rate) it
+reads the leader signal the model was trained on (:class:`~torch_it2pf.assist.signals.SignalMap`),
+advances the model's stream by one sample (:class:`~torch_it2pf.assist.predictor.
+StreamingPredictor`), writes the prediction into the follower's target (components the model does
+not predict keep the follower's start pose) and passes it through the
+:class:`~torch_it2pf.assist.safety.SafetyLayer`, if any.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from torch_it2pf.assist.monitor import Calibration
+from torch_it2pf.assist.predictor import StepResult, StreamingPredictor
+from torch_it2pf.assist.safety import SafetyConfig, SafetyLayer
+from torch_it2pf.assist.signals import SignalMap
+from torch_it2pf.sim.env import CONTROL_DT, TeleopEnv
+
+__all__ = ["Assistant", "training_workspace", "workspace_bounds"]
+
+
+def training_workspace(metadata: dict, n_outputs: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per-output ``(low, high)`` of the training targets recorded in a model's metadata.
+
+    Reads ``workspace`` ``{"low", "high"}`` (``it2pf-train``) or ``workspace_bounds``
+    ``{"lower", "upper"}`` (:mod:`torch_it2pf.export`); None when neither is recorded.
+
+    Raises:
+        ValueError: if the recorded bounds have the wrong length or are not ordered.
+    """
+    for key, (lo, hi) in (("workspace", ("low", "high")), ("workspace_bounds", ("lower", "upper"))):
+        value = metadata.get(key)
+        if isinstance(value, dict) and lo in value and hi in value:
+            low, high = (np.asarray(value[k], dtype=np.float64) for k in (lo, hi))
+            if low.shape != (n_outputs,) or high.shape != (n_outputs,) or np.any(low > high):
+                raise ValueError(f"metadata[{key!r}] must hold {n_outputs} ordered bounds, got "
+                                 f"{value}")
+            return low, high
+    return None
+
+
+def workspace_bounds(env: TeleopEnv, signals: SignalMap, metadata: dict, n_outputs: int,
+                     margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """The follower's safe box: the environment's workspace, narrowed on the predicted
+    components to the training targets' range widened by ``margin`` times that range."""
+    low, high = (np.asarray(b, dtype=np.float64).copy() for b in env.workspace["follower"])
+    recorded = training_workspace(metadata, n_outputs)
+    if recorded is not None:
+        t_low, t_high = recorded
+        pad = margin * (t_high - t_low)
+        idx = list(signals.output_index)
+        low[idx] = np.maximum(low[idx], t_low - pad)
+        high[idx] = np.minimum(high[idx], t_high + pad)
+        if np.any(low > high):
+            raise ValueError("the training workspace does not overlap the environment's")
+    return low, high
+
+
+class Assistant:
+    """Drives the follower from the leader with a model (see the module docstring).
+
+    Args:
+        predictor: the model's stream.
+        signals: where its inputs and outputs live in the environment's targets.
+        safety: the safety layer, or None to command the raw prediction.
+
+    Attributes:
+        last: the last step's :class:`~torch_it2pf.assist.predictor.StepResult`.
+        raw_target: the last follower target before the safety layer, ``(d,)``.
+    """
+
+    def __init__(self, predictor: StreamingPredictor, signals: SignalMap,
+                 safety: SafetyLayer | None = None) -> None:
+        self.predictor, self.signals, self.safety = predictor, signals, safety
+        self.last: StepResult | None = None
+        self.raw_target: np.ndarray | None = None
+        self._default: np.ndarray | None = None
+
+    @classmethod
+    def build(cls, predictor: StreamingPredictor, env: TeleopEnv,
+              config: SafetyConfig | None = None,
+              calibration: Calibration | None = None) -> Assistant:
+        """Resolve the signals from the model's metadata and set up the safety layer.
+
+        Args:
+            predictor: the model's stream.
+            env: the environment it will drive.
+            config: safety thresholds; None turns the safety layer off.
+            calibration: training-data scores; None leaves the hold tests off.
+
+        Raises:
+            ValueError: on metadata that does not fit the environment, or a model fitted at
+                another rate than the control loop's.
+        """
+        if not math.isclose(predictor.dt, CONTROL_DT, rel_tol=1e-6):
+            raise ValueError(f"the model was fitted at dt = {predictor.dt} s but the loop runs "
+                             f"at {CONTROL_DT} s; retrain it on {round(1 / CONTROL_DT)} fps data")
+        signals = SignalMap.from_metadata(predictor.metadata, env.target_names,
+                                          predictor.n_inputs, predictor.n_outputs)
+        if config is None:
+            return cls(predictor, signals)
+        low, high = workspace_bounds(env, signals, predictor.metadata, predictor.n_outputs,
+                                     config.workspace_margin)
+        limits = (math.inf, math.inf) if calibration is None else calibration.thresholds(
+            config.ood_factor, config.uncertainty_factor)
+        return cls(predictor, signals, SafetyLayer(config, low, high, CONTROL_DT, *limits))
+
+    def reset(self, obs: dict[str, np.ndarray]) -> None:
+        """Start an episode from its first observation."""
+        self._default = np.asarray(obs["follower_pose"], dtype=np.float64).copy()
+        self.predictor.reset()
+        if self.safety is not None:
+            self.safety.reset(self._default)
+        self.last, self.raw_target = None, None
+
+    def __call__(self, leader_target: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """The follower's target ``(d,)`` for this step, from the leader's ``(d_l,)``."""
+        if self._default is None:
+            raise RuntimeError("call reset(obs) before the first step")
+        self.last = self.predictor.step(self.signals.model_input(leader_target, obs))
+        self.raw_target = self.signals.compose(self.last.y, self._default)
+        if self.safety is None:
+            return self.raw_target.copy()
+        return self.safety(self.raw_target, self.last.distance, self.last.width)

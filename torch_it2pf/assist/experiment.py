@@ -1,0 +1,198 @@
+"""The assistance experiment behind ``trainers/assist/results.{md,json}``.
+
+For every task of the config: fit each model on the shipped dataset's training episodes (the
+leader's signal -> the follower's commanded target), score it offline on the held-out episodes,
+calibrate the safety layer on the training inputs, then run closed-loop episodes on fresh seeds
+(``seeds``, none of them a recording seed) with the model driving the follower, and the same seeds
+with the operator's own second limb (the reference). Where a model lists candidate overrides in
+``select``, the candidate with the lowest held-out RMSE (each output's RMSE over its held-out
+standard deviation, averaged) is kept; the held-out episodes are recorded data, never the
+closed-loop seeds. Regenerate everything with::
+
+    python -m torch_it2pf.assist.experiment --config trainers/assist/experiment.json
+
+(``--tasks ball block`` runs a subset; each task's results go to ``<work_dir>/<task>.json`` and
+the tables are rebuilt from all tasks present, :mod:`torch_it2pf.assist.report`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from torch_it2pf.assist.assistant import Assistant
+from torch_it2pf.assist.data import load_columns
+from torch_it2pf.assist.experiment_config import ExperimentConfig, TaskData
+from torch_it2pf.assist.frames import FrameRecorder
+from torch_it2pf.assist.metrics import EpisodeMetrics, summarise
+from torch_it2pf.assist.monitor import calibrate
+from torch_it2pf.assist.predictor import StreamingPredictor
+from torch_it2pf.assist.report import write_report
+from torch_it2pf.assist.runner import run_episode
+from torch_it2pf.metrics import rmse_per_axis
+from torch_it2pf.models import GPIT2PFL
+from torch_it2pf.registry import load_model, make_model
+from torch_it2pf.sim import CONTROL_DT, make_env, make_operator
+
+__all__ = ["fit_task_model", "held_out_rmse", "main", "run_task"]
+
+
+def _columns(cfg: ExperimentConfig, task: str) -> dict:
+    """Feature keys and element names of the model's inputs and outputs for ``task``."""
+    names = make_env(task, 0).target_names
+    keep = {r: [c for c in names[r] if c not in cfg.skip_components] for r in names}
+    if cfg.input_feature == "action":
+        inputs = ("action", [f"leader_{c}" for c in keep["leader"]])
+    else:
+        inputs = (cfg.input_feature, keep["leader"])
+    return {"input": inputs, "output": ("action", [f"follower_{c}" for c in keep["follower"]])}
+
+
+def held_out_rmse(model, xs: list[np.ndarray], ys: list[np.ndarray]) -> list[float]:
+    """Per-output RMSE of causal (streaming-equivalent) predictions over whole episodes."""
+    preds = []
+    for x in xs:
+        kw = {"causal": True} if isinstance(model, GPIT2PFL) else {}
+        preds.append(model.predict(x, CONTROL_DT, **kw).double().numpy())
+    return rmse_per_axis(np.concatenate(ys), np.concatenate(preds)).tolist()
+
+
+def fit_task_model(name: str, overrides: dict, data: TaskData, cols: dict,
+                   episodes: dict[str, list[np.ndarray]]) -> object:
+    """Fit registry model ``name`` on the training episodes; its metadata says what it reads."""
+    x, y = episodes["x_train"], episodes["y_train"]
+    index = np.concatenate([np.full(len(a), i) for i, a in enumerate(x)])
+    params = {"progress": False, **overrides}
+    model = make_model(name, **params).fit(np.concatenate(x), np.concatenate(y), CONTROL_DT,
+                                           index)
+    y_all = np.concatenate(y)
+    model.metadata = {
+        "model_name": name, "fps": round(1 / CONTROL_DT), "dt": CONTROL_DT,
+        "input_features": [cols["input"][0]], "input_names": cols["input"][1],
+        "output_features": [cols["output"][0]], "output_names": cols["output"][1],
+        "dataset": {"root": str(Path(data.dataset).resolve()), "repo_id": data.repo_id},
+        "train_episodes": list(data.train_episodes), "test_episodes": list(data.test_episodes),
+        "workspace": {"low": y_all.min(0).tolist(), "high": y_all.max(0).tolist()},
+    }
+    return model
+
+
+def _train(cfg: ExperimentConfig, task: str, name: str, episodes: dict, reuse: bool) -> dict:
+    data, cols = cfg.tasks[task], _columns(cfg, task)
+    path = Path(cfg.work_dir) / task / name
+    candidates = cfg.select.get(name, [{}])
+    record = {"checkpoint": str(path), "selection": []}
+    if reuse and (path / "config.json").is_file():
+        model = load_model(path)
+        record["selected"] = json.loads((path.parent / f"{name}.selected.json").read_text())
+    else:
+        best = None
+        spread = np.concatenate(episodes["y_test"]).std(0)
+        for extra in candidates:
+            overrides = {**cfg.models[name], **extra}
+            start = time.perf_counter()
+            model = fit_task_model(name, overrides, data, cols, episodes)
+            rmse = held_out_rmse(model, episodes["x_test"], episodes["y_test"])
+            record["selection"].append({"overrides": overrides, "held_out_rmse": rmse,
+                                        "fit_s": time.perf_counter() - start})
+            score = float(np.mean(np.asarray(rmse) / spread))
+            record["selection"][-1]["score"] = score
+            if best is None or score < best[1]:
+                best = (model, score, overrides)
+        model, _, overrides = best
+        model.save(path)
+        record["selected"] = overrides
+        (path.parent / f"{name}.selected.json").write_text(json.dumps(overrides))
+    record["held_out_rmse"] = dict(zip(cols["output"][1], held_out_rmse(
+        model, episodes["x_test"], episodes["y_test"]), strict=True))
+    record["model"] = model
+    return record
+
+
+def _closed_loop(cfg: ExperimentConfig, task: str, model, safety: bool,
+                 frames: Path | None = None) -> dict:
+    predictor = None if model is None else StreamingPredictor(model)
+    calibration = None
+    if predictor is not None and safety:
+        data = cfg.tasks[task]
+        cols = _columns(cfg, task)["input"]
+        calibration = calibrate(predictor, load_columns(data.dataset, cols[0], cols[1],
+                                                        data.train_episodes))
+    per_episode = []
+    for i, seed in enumerate(cfg.seeds):
+        env = make_env(task, seed)
+        assistant = None if predictor is None else Assistant.build(
+            predictor, env, cfg.safety if safety else None, calibration)
+        recorder = FrameRecorder() if frames is not None and i == 0 else None
+        episode = run_episode(env, make_operator(env, seed), assistant, on_step=recorder)
+        env.close()
+        per_episode.append(EpisodeMetrics.of(episode))
+        if recorder is not None:
+            outcome = "success" if per_episode[-1].success else "failure"
+            recorder.save_strip(frames, title=f"{task}: GP-IT2PFL drives the follower (seed "
+                                              f"{seed}, {outcome})")
+    out = {"summary": summarise(per_episode),
+           "episodes": [dataclasses.asdict(m) for m in per_episode]}
+    if calibration is not None:
+        out["calibration"] = dataclasses.asdict(calibration)
+    return out
+
+
+def run_task(cfg: ExperimentConfig, task: str, reuse: bool = False) -> dict:
+    """Train (or reuse) every model of ``task``, run the closed loop, write its JSON."""
+    data, cols = cfg.tasks[task], _columns(cfg, task)
+    load = {f"{v}_{part}": load_columns(data.dataset, *cols[k], eps)
+            for v, k in (("x", "input"), ("y", "output"))
+            for part, eps in (("train", data.train_episodes), ("test", data.test_episodes))}
+    result = {"task": task, "dataset": data.dataset, "recording_seed": data.recording_seed,
+              "train_episodes": list(data.train_episodes),
+              "test_episodes": list(data.test_episodes), "seeds": list(cfg.seeds),
+              "train_frames": int(sum(len(x) for x in load["x_train"])),
+              "input": {"feature": cols["input"][0], "names": cols["input"][1]},
+              "output": {"feature": cols["output"][0], "names": cols["output"][1]},
+              "safety": dataclasses.asdict(cfg.safety), "runs": {}}
+    result["runs"]["reference"] = _closed_loop(cfg, task, None, safety=False)
+    for name in cfg.models:
+        trained = _train(cfg, task, name, load, reuse)
+        model = trained.pop("model")
+        frames = (Path(cfg.frames_dir) / f"assist_{task}.png"
+                  if cfg.frames_dir and name == "gp_it2pfl" else None)
+        result["runs"][name] = {**trained, **_closed_loop(cfg, task, model, True, frames)}
+        if name in cfg.without_safety:
+            result["runs"][f"{name} (no safety)"] = _closed_loop(cfg, task, model, False)
+    path = Path(cfg.work_dir) / f"{task}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=1))
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m torch_it2pf.assist.experiment --config CONFIG [--tasks T ...] [--reuse]``."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--config", type=Path, required=True)
+    parser.add_argument("--tasks", nargs="*", default=None, help="subset of the config's tasks")
+    parser.add_argument("--reuse", action="store_true", help="reuse saved checkpoints")
+    parser.add_argument("--report-only", action="store_true",
+                        help="only rebuild the tables from the task JSONs present")
+    args = parser.parse_args(argv)
+    try:
+        cfg = ExperimentConfig.from_json(args.config)
+        tasks = cfg.check_tasks(args.tasks)
+    except ValueError as err:
+        parser.error(str(err))
+    if not args.report_only:
+        for task in tasks:
+            run_task(cfg, task, reuse=args.reuse)
+            print(f"{task}: done", flush=True)
+    paths = write_report(cfg)
+    print("wrote " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

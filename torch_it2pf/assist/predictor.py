@@ -1,0 +1,139 @@
+"""One causal prediction stream of a fitted model, eager or TorchScript-exported, in NumPy.
+
+:class:`StreamingPredictor` wraps any model of the registry (``GPIT2PFL`` and its ablations, the
+baselines) or a module written by :func:`torch_it2pf.export.export_model`, and gives per control
+step the prediction with the two safety scores of :mod:`torch_it2pf.assist.monitor`:
+
+* eager GP-IT2PFL: ``model.step`` advances the stream; ``model.infer`` on the new filter state
+  (the same kinematics the step used, so its crisp output equals the step's) gives the
+  type-reduced interval (eq 21-22);
+* exported fuzzy modules: ``step_details`` gives the interval directly;
+* baselines (eager or exported): ``step``; no interval (width NaN).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import NamedTuple
+
+import numpy as np
+import torch
+from torch import nn
+
+from torch_it2pf.assist.monitor import grade_weighted_distance, interval_width, zscore_distance
+from torch_it2pf.baselines._base import BaseRegressor
+from torch_it2pf.models import GPIT2PFL
+from torch_it2pf.models._features import Kinematics
+
+__all__ = ["StepResult", "StreamingPredictor"]
+
+
+class StepResult(NamedTuple):
+    """Prediction ``y (p,)`` and the scores of one step (``width`` NaN without an interval)."""
+
+    y: np.ndarray
+    distance: float
+    width: float
+
+
+class StreamingPredictor:
+    """Streams a fitted model one sample at a time (batch of one).
+
+    Args:
+        model: a fitted registry model, or a ``torch.jit.ScriptModule`` exported from one.
+
+    Attributes:
+        n_inputs, n_outputs: widths ``n``, ``p``.
+        dt: the fitted sample time (s).
+        metadata: the model's ``metadata`` dict (feature names, workspace, dataset, split).
+        has_interval: whether the model gives a type-reduced interval.
+        exported: whether ``model`` is a TorchScript module.
+    """
+
+    def __init__(self, model: nn.Module) -> None:
+        self.model = model
+        self.exported = isinstance(model, torch.jit.ScriptModule)
+        if self.exported:
+            self._init_exported(model)
+        elif isinstance(model, GPIT2PFL | BaseRegressor):
+            model._require_fitted()
+            self.n_inputs, self.n_outputs, self.dt = model.n_inputs, model.n_outputs, model.dt
+            self.metadata = dict(model.metadata)
+            self.has_interval = isinstance(model, GPIT2PFL)
+            self._dtype = model.dtype_
+            if self.has_interval:
+                self._mean, self._std = model.input_scaler.mean, model.input_scaler.std
+                self._centers = model.membership.centers
+                self._chi = float(model.membership.chi.detach())
+                self._scale = model.output_std
+            else:
+                n = self.n_inputs
+                self._mean, self._std = model.feature_mean[:n], model.feature_std[:n]
+        else:
+            raise ValueError(f"model must be a fitted GPIT2PFL, a baseline regressor or an "
+                             f"exported TorchScript module, got {type(model).__name__}")
+        self._state = None
+
+    def _init_exported(self, module: torch.jit.ScriptModule) -> None:
+        for name in ("init_state", "step", "input_mean", "input_std", "dt", "metadata_json"):
+            if not hasattr(module, name):
+                raise ValueError(f"the TorchScript module has no {name!r}; export it with "
+                                 "torch_it2pf.export.export_model")
+        self.n_inputs, self.n_outputs = int(module.n_inputs), int(module.n_outputs)
+        self.dt = float(module.dt)
+        self.metadata = dict(json.loads(module.metadata_json).get("metadata", {}))
+        self.has_interval = hasattr(module, "step_details")
+        self._mean, self._std = module.input_mean, module.input_std
+        self._dtype = module.input_mean.dtype
+        if self.has_interval:
+            self._centers, self._chi = module.centers, float(module.chi)
+            self._scale = module.output_scale
+
+    def reset(self) -> None:
+        """Start a new stream (the derivative filter restarts at the next sample)."""
+        self._state = self.model.init_state(1)
+
+    def _distance(self, x: torch.Tensor) -> torch.Tensor:
+        if self.has_interval:
+            z = (x - self._mean) / self._std
+            return grade_weighted_distance(z, self._centers, self._chi)
+        return zscore_distance(x, self._mean, self._std)
+
+    @torch.no_grad()
+    def step(self, x: np.ndarray) -> StepResult:
+        """Feed the leader sample ``x (n,)``; returns the prediction and its scores."""
+        if self._state is None:
+            raise RuntimeError("call reset() before the first step")
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape != (self.n_inputs,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"x must be finite with shape ({self.n_inputs},), got {x.shape}: {x}")
+        xt = torch.as_tensor(x, dtype=self._dtype).reshape(1, -1)
+        width = math.nan
+        if self.exported and self.has_interval:
+            y, y_l, y_r, _, _, self._state = self.model.step_details(xt, self._state)
+            width = float(interval_width(y_l, y_r, self._scale)[0])
+        else:
+            y, self._state = self.model.step(xt, self._state)
+            if self.has_interval:
+                pred = self.model.infer(Kinematics(*self._state.mean.unbind(-1)))
+                width = float(interval_width(pred.y_lower, pred.y_upper, self._scale)[0])
+        return StepResult(y[0].double().numpy().copy(), float(self._distance(xt)[0]), width)
+
+    @torch.no_grad()
+    def scores(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distance and width scores ``(T,)`` of one whole episode ``x (T, n)`` (causal), as
+        :meth:`step` would give them sample by sample."""
+        xt = torch.as_tensor(np.asarray(x, dtype=np.float64), dtype=self._dtype)
+        if xt.dim() != 2 or xt.shape[1] != self.n_inputs:
+            raise ValueError(f"x must have shape (T, {self.n_inputs}), got {tuple(xt.shape)}")
+        distance = self._distance(xt).double().numpy()
+        if not self.has_interval:
+            return distance, np.full(distance.shape, np.nan)
+        if self.exported:
+            _, y_l, y_r, _, _ = self.model.forward_details(xt.unsqueeze(0))
+            y_l, y_r = y_l[0], y_r[0]
+        else:
+            pred = self.model.predict(xt, self.dt, causal=True, details=True)
+            y_l, y_r = pred.y_lower, pred.y_upper
+        return distance, interval_width(y_l, y_r, self._scale).double().numpy()
