@@ -21,7 +21,7 @@ from torch_it2pf.assist import (
 from torch_it2pf.registry import make_model
 from torch_it2pf.sim import CONTROL_DT, make_env, make_operator, record_episode
 
-STEPS = 150
+STEPS = 120
 SEED = 0  # the recording's seed: the leader replays the training episode, in distribution
 LEADER = ["leader_x", "leader_y", "leader_z"]
 FOLLOWER = ["follower_x", "follower_y", "follower_z"]

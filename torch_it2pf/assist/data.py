@@ -1,9 +1,9 @@
 """Per-episode columns of a recorded LeRobot dataset, for fitting and calibrating assistance models.
 
-Reads whole columns through ``LeRobotDataset(repo_id, root=...).hf_dataset`` and cuts them at the
-episode boundaries of ``ds.meta.episodes`` (``dataset_from_index``, ``dataset_to_index``). Element
-names are those of the feature's ``names`` in ``meta/info.json`` (:mod:`torch_it2pf.data.
-recording`), e.g. ``action`` / ``leader_x`` or ``observation.leader_ee`` / ``x``.
+A thin layer over the trainer's readers: :class:`~torch_it2pf.data.source.LeRobotSource` opens the
+dataset and reads whole columns, :func:`~torch_it2pf.data.selection.resolve_selection` resolves a
+selection spec such as ``action[leader_x,leader_y,leader_z]``; the rows are then cut at the
+episode boundaries (``ds.meta.episodes``).
 """
 
 from __future__ import annotations
@@ -13,68 +13,63 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["load_columns", "training_inputs"]
+from torch_it2pf.data.selection import resolve_selection, select_columns
+from torch_it2pf.data.source import LeRobotSource
+
+__all__ = ["input_spec", "load_columns", "training_inputs"]
 
 
-def _open(root: Path):
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    if not (root / "meta" / "info.json").is_file():
-        raise ValueError(f"{root} is not a LeRobot dataset (no meta/info.json)")
-    return LeRobotDataset(f"local/{root.name}", root=root)
-
-
-def load_columns(root: str | Path, key: str, names: Sequence[str],
-                 episodes: Sequence[int] | None = None) -> list[np.ndarray]:
-    """Elements ``names`` of feature ``key``, one ``(T_i, len(names))`` float64 array per episode.
+def load_columns(root: str | Path, spec: str | Sequence[str],
+                 episodes: Sequence[int] | None = None,
+                 repo_id: str | None = None) -> list[np.ndarray]:
+    """The selected columns, one ``(T_i, k)`` float64 array per episode.
 
     Args:
         root: dataset directory.
-        key: feature key, e.g. ``"action"``.
-        names: element names of that feature, in the wanted order.
-        episodes: episode indices to return (default: all, in order).
+        spec: selection spec(s), e.g. ``"action[leader_x,leader_y,leader_z]"``.
+        episodes: episode indices to return, in this order (default: all).
+        repo_id: LeRobot repo id (a label offline).
 
     Raises:
-        ValueError: on a missing dataset, feature, element or episode.
+        ValueError: on a missing dataset, an unknown feature or element, or a missing episode.
     """
-    ds = _open(Path(root))
-    features = ds.meta.features
-    if key not in features:
-        raise ValueError(f"{root} has no feature {key!r}; it has {sorted(features)}")
-    available = list(features[key].get("names") or [])
-    missing = [n for n in names if n not in available]
+    source = LeRobotSource(root, repo_id)
+    selections = resolve_selection(spec, source.features)
+    values = select_columns(source.read([s.key for s in selections]), selections)
+    segments = {seg.episode: seg for seg in source.episodes}
+    wanted = sorted(segments) if episodes is None else [int(e) for e in episodes]
+    missing = [e for e in wanted if e not in segments]
     if missing:
-        raise ValueError(f"feature {key!r} of {root} has no elements {missing}; it has "
-                         f"{available}")
-    meta = ds.meta.episodes
-    starts, stops = meta["dataset_from_index"], meta["dataset_to_index"]
-    wanted = range(len(starts)) if episodes is None else episodes
-    bad = [e for e in wanted if not 0 <= e < len(starts)]
-    if bad:
-        raise ValueError(f"{root} has episodes 0..{len(starts) - 1}; asked for {bad}")
-    column = np.asarray(ds.hf_dataset.with_format("numpy")[key], dtype=np.float64)
-    cols = [available.index(n) for n in names]
-    return [column[int(starts[e]):int(stops[e])][:, cols] for e in wanted]
+        raise ValueError(f"{root} has episodes {sorted(segments)}; asked for {missing}")
+    return [values[segments[e].start:segments[e].stop] for e in wanted]
+
+
+def input_spec(metadata: dict) -> list[str]:
+    """The input selection of a checkpoint: ``input_spec`` if recorded (``it2pf-train``), else
+    ``key[names]`` from ``input_features`` (one key) and ``input_names``."""
+    if metadata.get("input_spec"):
+        spec = metadata["input_spec"]
+        return [spec] if isinstance(spec, str) else list(spec)
+    keys, names = metadata.get("input_features"), metadata.get("input_names")
+    keys = [keys] if isinstance(keys, str) else list(keys or [])
+    if len(keys) != 1 or not names:
+        raise ValueError(f"model metadata gives no input selection (input_spec, or one of "
+                         f"input_features with input_names); got features {keys}")
+    return [f"{keys[0]}[{','.join(str(n).removeprefix(keys[0] + '.') for n in names)}]"]
 
 
 def training_inputs(metadata: dict) -> list[np.ndarray]:
-    """The training episodes' model inputs recorded in a checkpoint's metadata.
+    """The training episodes' model inputs of a checkpoint, from the dataset in its metadata.
 
-    Needs ``dataset.root``, ``input_features`` (one key), ``input_names`` and ``train_episodes``.
+    Needs ``dataset.root``, ``train_episodes`` and the input selection (:func:`input_spec`).
 
     Raises:
-        ValueError: naming the missing entry.
+        ValueError: naming what is missing.
     """
-    missing = [k for k in ("dataset", "input_features", "input_names", "train_episodes")
-               if not metadata.get(k)]
-    if missing or not metadata["dataset"].get("root"):
-        raise ValueError(f"model metadata lacks {missing or ['dataset.root']}: cannot find the "
-                         "training inputs to calibrate the safety layer (pass the dataset, or "
-                         "run without safety)")
-    keys = metadata["input_features"]
-    keys = [keys] if isinstance(keys, str) else list(keys)
-    if len(keys) != 1:
-        raise ValueError(f"calibration needs inputs from one feature, got {keys}")
-    names = [str(n).removeprefix(f"{keys[0]}.") for n in metadata["input_names"]]
-    return load_columns(metadata["dataset"]["root"], keys[0], names,
-                        [int(e) for e in metadata["train_episodes"]])
+    dataset = metadata.get("dataset") or {}
+    if not dataset.get("root") or not metadata.get("train_episodes"):
+        raise ValueError("model metadata lacks dataset.root or train_episodes: cannot find the "
+                         "training inputs to calibrate the safety layer (train with "
+                         "it2pf-train, or run without safety)")
+    return load_columns(dataset["root"], input_spec(metadata),
+                        [int(e) for e in metadata["train_episodes"]], dataset.get("repo_id"))

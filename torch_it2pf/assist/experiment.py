@@ -42,6 +42,10 @@ from torch_it2pf.sim import CONTROL_DT, make_env, make_operator
 __all__ = ["fit_task_model", "held_out_rmse", "main", "run_task"]
 
 
+def _spec(key: str, names: list[str]) -> str:
+    return f"{key}[{','.join(names)}]"
+
+
 def _columns(cfg: ExperimentConfig, task: str) -> dict:
     """Feature keys and element names of the model's inputs and outputs for ``task``."""
     names = make_env(task, 0).target_names
@@ -74,6 +78,7 @@ def fit_task_model(name: str, overrides: dict, data: TaskData, cols: dict,
     model.metadata = {
         "model_name": name, "fps": round(1 / CONTROL_DT), "dt": CONTROL_DT,
         "input_features": [cols["input"][0]], "input_names": cols["input"][1],
+        "input_spec": [_spec(*cols["input"])], "output_spec": [_spec(*cols["output"])],
         "output_features": [cols["output"][0]], "output_names": cols["output"][1],
         "dataset": {"root": str(Path(data.dataset).resolve()), "repo_id": data.repo_id},
         "train_episodes": list(data.train_episodes), "test_episodes": list(data.test_episodes),
@@ -121,8 +126,8 @@ def _closed_loop(cfg: ExperimentConfig, task: str, model, safety: bool,
     if predictor is not None and safety:
         data = cfg.tasks[task]
         cols = _columns(cfg, task)["input"]
-        calibration = calibrate(predictor, load_columns(data.dataset, cols[0], cols[1],
-                                                        data.train_episodes))
+        calibration = calibrate(predictor, load_columns(data.dataset, _spec(*cols),
+                                                        data.train_episodes, data.repo_id))
     per_episode = []
     for i, seed in enumerate(cfg.seeds):
         env = make_env(task, seed)
@@ -146,7 +151,7 @@ def _closed_loop(cfg: ExperimentConfig, task: str, model, safety: bool,
 def run_task(cfg: ExperimentConfig, task: str, reuse: bool = False) -> dict:
     """Train (or reuse) every model of ``task``, run the closed loop, write its JSON."""
     data, cols = cfg.tasks[task], _columns(cfg, task)
-    load = {f"{v}_{part}": load_columns(data.dataset, *cols[k], eps)
+    load = {f"{v}_{part}": load_columns(data.dataset, _spec(*cols[k]), eps, data.repo_id)
             for v, k in (("x", "input"), ("y", "output"))
             for part, eps in (("train", data.train_episodes), ("test", data.test_episodes))}
     result = {"task": task, "dataset": data.dataset, "recording_seed": data.recording_seed,
