@@ -27,68 +27,28 @@ import numpy as np
 
 from torch_it2pf.assist.assistant import Assistant
 from torch_it2pf.assist.data import load_columns
-from torch_it2pf.assist.experiment_config import ExperimentConfig, TaskData
+from torch_it2pf.assist.experiment_config import ExperimentConfig
+from torch_it2pf.assist.fitting import (
+    fit_task_model,
+    held_out_rmse,
+    load_task_episodes,
+    selection_spec,
+    task_columns,
+)
 from torch_it2pf.assist.frames import FrameRecorder
 from torch_it2pf.assist.metrics import EpisodeMetrics, summarise
 from torch_it2pf.assist.monitor import calibrate
 from torch_it2pf.assist.predictor import StreamingPredictor
 from torch_it2pf.assist.report import write_report
 from torch_it2pf.assist.runner import run_episode
-from torch_it2pf.metrics import rmse_per_axis
-from torch_it2pf.models import GPIT2PFL
-from torch_it2pf.registry import load_model, make_model
-from torch_it2pf.sim import CONTROL_DT, make_env, make_operator
+from torch_it2pf.registry import load_model
+from torch_it2pf.sim import make_env, make_operator
 
-__all__ = ["fit_task_model", "held_out_rmse", "main", "run_task"]
-
-
-def _spec(key: str, names: list[str]) -> str:
-    return f"{key}[{','.join(names)}]"
-
-
-def _columns(cfg: ExperimentConfig, task: str) -> dict:
-    """Feature keys and element names of the model's inputs and outputs for ``task``."""
-    names = make_env(task, 0).target_names
-    keep = {r: [c for c in names[r] if c not in cfg.skip_components] for r in names}
-    if cfg.input_feature == "action":
-        inputs = ("action", [f"leader_{c}" for c in keep["leader"]])
-    else:
-        inputs = (cfg.input_feature, keep["leader"])
-    return {"input": inputs, "output": ("action", [f"follower_{c}" for c in keep["follower"]])}
-
-
-def held_out_rmse(model, xs: list[np.ndarray], ys: list[np.ndarray]) -> list[float]:
-    """Per-output RMSE of causal (streaming-equivalent) predictions over whole episodes."""
-    preds = []
-    for x in xs:
-        kw = {"causal": True} if isinstance(model, GPIT2PFL) else {}
-        preds.append(model.predict(x, CONTROL_DT, **kw).double().numpy())
-    return rmse_per_axis(np.concatenate(ys), np.concatenate(preds)).tolist()
-
-
-def fit_task_model(name: str, overrides: dict, data: TaskData, cols: dict,
-                   episodes: dict[str, list[np.ndarray]]) -> object:
-    """Fit registry model ``name`` on the training episodes; its metadata says what it reads."""
-    x, y = episodes["x_train"], episodes["y_train"]
-    index = np.concatenate([np.full(len(a), i) for i, a in enumerate(x)])
-    params = {"progress": False, **overrides}
-    model = make_model(name, **params).fit(np.concatenate(x), np.concatenate(y), CONTROL_DT,
-                                           index)
-    y_all = np.concatenate(y)
-    model.metadata = {
-        "model_name": name, "fps": round(1 / CONTROL_DT), "dt": CONTROL_DT,
-        "input_features": [cols["input"][0]], "input_names": cols["input"][1],
-        "input_spec": [_spec(*cols["input"])], "output_spec": [_spec(*cols["output"])],
-        "output_features": [cols["output"][0]], "output_names": cols["output"][1],
-        "dataset": {"root": str(Path(data.dataset).resolve()), "repo_id": data.repo_id},
-        "train_episodes": list(data.train_episodes), "test_episodes": list(data.test_episodes),
-        "workspace": {"low": y_all.min(0).tolist(), "high": y_all.max(0).tolist()},
-    }
-    return model
+__all__ = ["closed_loop", "main", "run_task"]
 
 
 def _train(cfg: ExperimentConfig, task: str, name: str, episodes: dict, reuse: bool) -> dict:
-    data, cols = cfg.tasks[task], _columns(cfg, task)
+    data, cols = cfg.tasks[task], task_columns(cfg, task)
     path = Path(cfg.work_dir) / task / name
     candidates = cfg.select.get(name, [{}])
     record = {"checkpoint": str(path), "selection": []}
@@ -119,15 +79,17 @@ def _train(cfg: ExperimentConfig, task: str, name: str, episodes: dict, reuse: b
     return record
 
 
-def _closed_loop(cfg: ExperimentConfig, task: str, model, safety: bool,
-                 frames: Path | None = None) -> dict:
+def closed_loop(cfg: ExperimentConfig, task: str, model, safety: bool,
+                frames: Path | None = None) -> dict:
+    """Run ``model`` (None: the reference) on every seed; summary and per-episode metrics."""
     predictor = None if model is None else StreamingPredictor(model)
     calibration = None
     if predictor is not None and safety:
         data = cfg.tasks[task]
-        cols = _columns(cfg, task)["input"]
-        calibration = calibrate(predictor, load_columns(data.dataset, _spec(*cols),
-                                                        data.train_episodes, data.repo_id))
+        cols = task_columns(cfg, task)["input"]
+        inputs = load_columns(data.dataset, selection_spec(*cols), data.train_episodes,
+                              data.repo_id)
+        calibration = calibrate(predictor, inputs)
     per_episode = []
     for i, seed in enumerate(cfg.seeds):
         env = make_env(task, seed)
@@ -150,10 +112,8 @@ def _closed_loop(cfg: ExperimentConfig, task: str, model, safety: bool,
 
 def run_task(cfg: ExperimentConfig, task: str, reuse: bool = False) -> dict:
     """Train (or reuse) every model of ``task``, run the closed loop, write its JSON."""
-    data, cols = cfg.tasks[task], _columns(cfg, task)
-    load = {f"{v}_{part}": load_columns(data.dataset, _spec(*cols[k]), eps, data.repo_id)
-            for v, k in (("x", "input"), ("y", "output"))
-            for part, eps in (("train", data.train_episodes), ("test", data.test_episodes))}
+    data, cols = cfg.tasks[task], task_columns(cfg, task)
+    load = load_task_episodes(cfg, task)
     result = {"task": task, "dataset": data.dataset, "recording_seed": data.recording_seed,
               "train_episodes": list(data.train_episodes),
               "test_episodes": list(data.test_episodes), "seeds": list(cfg.seeds),
@@ -161,15 +121,15 @@ def run_task(cfg: ExperimentConfig, task: str, reuse: bool = False) -> dict:
               "input": {"feature": cols["input"][0], "names": cols["input"][1]},
               "output": {"feature": cols["output"][0], "names": cols["output"][1]},
               "safety": dataclasses.asdict(cfg.safety), "runs": {}}
-    result["runs"]["reference"] = _closed_loop(cfg, task, None, safety=False)
+    result["runs"]["reference"] = closed_loop(cfg, task, None, safety=False)
     for name in cfg.models:
         trained = _train(cfg, task, name, load, reuse)
         model = trained.pop("model")
         frames = (Path(cfg.frames_dir) / f"assist_{task}.png"
                   if cfg.frames_dir and name == "gp_it2pfl" else None)
-        result["runs"][name] = {**trained, **_closed_loop(cfg, task, model, True, frames)}
+        result["runs"][name] = {**trained, **closed_loop(cfg, task, model, True, frames)}
         if name in cfg.without_safety:
-            result["runs"][f"{name} (no safety)"] = _closed_loop(cfg, task, model, False)
+            result["runs"][f"{name} (no safety)"] = closed_loop(cfg, task, model, False)
     path = Path(cfg.work_dir) / f"{task}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=1))

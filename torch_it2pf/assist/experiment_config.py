@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from torch_it2pf.assist.safety import SafetyConfig
-from torch_it2pf.assist.signals import INPUT_SOURCES
+from torch_it2pf.assist.signals import INPUT_SOURCES, OUTPUT_KEYS
 from torch_it2pf.registry import MODEL_NAMES
 from torch_it2pf.sim import TASKS
 
@@ -65,6 +65,8 @@ class ExperimentConfig:
         tasks: task name -> :class:`TaskData`.
         seeds: closed-loop seeds (at least one; none a recording seed).
         input_feature: the leader signal, a key of ``INPUT_SOURCES``.
+        output_feature: the follower signal the models predict, ``action`` (the commanded
+            target) or ``observation.follower_ee`` (the reached pose).
         models: registry name -> config overrides.
         select: registry name -> candidate overrides, the best on held-out episodes is kept.
         without_safety: models also run with the safety layer off.
@@ -78,6 +80,7 @@ class ExperimentConfig:
     tasks: dict[str, TaskData]
     seeds: tuple[int, ...]
     input_feature: str = "action"
+    output_feature: str = "action"
     models: dict[str, dict] = field(default_factory=lambda: {"gp_it2pfl": {}})
     select: dict[str, list[dict]] = field(default_factory=dict)
     without_safety: tuple[str, ...] = ()
@@ -101,6 +104,9 @@ class ExperimentConfig:
         if self.input_feature not in INPUT_SOURCES:
             raise ValueError(f"input_feature must be one of {list(INPUT_SOURCES)}, got "
                              f"{self.input_feature!r}")
+        if self.output_feature not in OUTPUT_KEYS:
+            raise ValueError(f"output_feature must be one of {list(OUTPUT_KEYS)}, got "
+                             f"{self.output_feature!r}")
         for group in (self.models, self.select, dict.fromkeys(self.without_safety)):
             bad = sorted(set(group) - set(MODEL_NAMES))
             if bad:

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["INPUT_SOURCES", "SignalMap"]
+__all__ = ["INPUT_SOURCES", "OUTPUT_KEYS", "SignalMap"]
 
 INPUT_SOURCES = {"action": "leader_target", "observation.leader_ee": "leader_pose"}
-_OUTPUT_KEYS = ("action", "observation.follower_ee")
+OUTPUT_KEYS = ("action", "observation.follower_ee")
 
 
 def _components(metadata: dict, role: str, key_field: str, names_field: str, valid: tuple,
@@ -79,7 +79,7 @@ class SignalMap:
         in_key, in_idx = _components(metadata, "input", "input_features", "input_names",
                                      tuple(INPUT_SOURCES), n_inputs, target_names["leader"])
         out_key, out_idx = _components(metadata, "output", "output_features", "output_names",
-                                       _OUTPUT_KEYS, n_outputs, target_names["follower"])
+                                       OUTPUT_KEYS, n_outputs, target_names["follower"])
         if len(set(out_idx)) != len(out_idx):
             raise ValueError(f"output names repeat a follower component: {out_idx}")
         return cls(INPUT_SOURCES[in_key], in_idx, out_idx, len(target_names["follower"]),
