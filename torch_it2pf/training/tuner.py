@@ -26,9 +26,10 @@ from tqdm.auto import tqdm
 
 from torch_it2pf.data.splits import DatasetSplit, validation_folds
 from torch_it2pf.models import GPIT2PFL, GPIT2PFLConfig
+from torch_it2pf.models._features import Kinematics
 from torch_it2pf.registry import load_model
 from torch_it2pf.training.config import TuneConfig
-from torch_it2pf.training.evaluation import part_metrics, predict_part, prediction_metrics
+from torch_it2pf.training.evaluation import prediction_metrics
 from torch_it2pf.training.prepared import PreparedData, config_from_metadata, prepare_data
 from torch_it2pf.training.trainer import write_json, write_plots
 from torch_it2pf.training.tuning import (
@@ -126,19 +127,44 @@ def _sync_config(model: GPIT2PFL) -> None:
     model.config = GPIT2PFLConfig.from_dict({**model.config.to_dict(), **update})
 
 
-def _cross_validated(model: GPIT2PFL, data: PreparedData, folds: list[DatasetSplit]) -> dict:
+class _Kinematics:
+    """Kinematics of every dataset segment, computed once: they depend on the input scaling and
+    the derivative filter only, which tuning leaves alone; a part's kinematics are its segments'
+    stacked (the filter restarts at every segment)."""
+
+    def __init__(self, model: GPIT2PFL, data: PreparedData, splits: list[DatasetSplit]) -> None:
+        self.data = data
+        segments = dict.fromkeys(s for split in splits for s in split.train + split.val +
+                                 split.test)
+        self.cache = {s: model.features(data.x_all[s.start:s.stop], data.dt) for s in segments}
+
+    def part(self, segments: tuple) -> tuple[Kinematics, np.ndarray]:
+        kins = [self.cache[s] for s in segments]
+        kin = Kinematics(*(torch.cat([k[i] for k in kins]) for i in range(3)))
+        return kin, np.concatenate([self.data.y_all[s.start:s.stop] for s in segments])
+
+    def metrics(self, model: GPIT2PFL, segments: tuple) -> dict:
+        kin, y = self.part(segments)
+        with torch.no_grad():
+            pred = model.infer(kin)
+        return prediction_metrics(y, pred.y.numpy(), self.data.output_names,
+                                  (pred.firing_lower, pred.firing_upper))
+
+
+def _cross_validated(model: GPIT2PFL, kin: _Kinematics, folds: list[DatasetSplit]) -> dict:
     """Pooled held-out metrics: per fold, H refitted on its training episodes (full sequence)."""
     y_true, y_pred, lower, upper = [], [], [], []
     for fold in folds:
-        fit, val = data.with_split(fold).part("train"), data.with_split(fold).part("val")
-        trial = refit_consequents(copy.deepcopy(model), fit.x, fit.y, data.dt, fit.episode_index)
-        pred, details = predict_part(trial, val, data.dt)
-        y_true.append(val.y)
-        y_pred.append(pred)
-        lower.append(details.firing_lower)
-        upper.append(details.firing_upper)
-    return prediction_metrics(np.concatenate(y_true), np.concatenate(y_pred), data.output_names,
-                              (torch.cat(lower), torch.cat(upper)))
+        trial = refit_consequents(copy.deepcopy(model), *kin.part(fold.train))
+        val_kin, val_y = kin.part(fold.val)
+        with torch.no_grad():
+            pred = trial.infer(val_kin)
+        y_true.append(val_y)
+        y_pred.append(pred.y.numpy())
+        lower.append(pred.firing_lower)
+        upper.append(pred.firing_upper)
+    return prediction_metrics(np.concatenate(y_true), np.concatenate(y_pred),
+                              kin.data.output_names, (torch.cat(lower), torch.cat(upper)))
 
 
 def tune(config: TuneConfig, log: Callable[[str], None] = print) -> TuneResult:
@@ -156,32 +182,28 @@ def tune(config: TuneConfig, log: Callable[[str], None] = print) -> TuneResult:
                              fraction=config.validation, seed=config.seed, gap_s=config.gap_s)
     for fold in folds:
         log(f"fold: {fold.describe(data.fps)}")
-    before = {"val": _cross_validated(original, data, folds)}
+    kin = _Kinematics(original, data, [data.split, *folds])
+    before = {"val": _cross_validated(original, kin, folds)}
     if data.split.test:
-        before["test"] = part_metrics(original, data.part("test"), data.dt, data.output_names)
+        before["test"] = kin.metrics(original, data.split.test)
     model = copy.deepcopy(original)
     use_soft_reducer(model, config.temperature)
     notes = _move_off_boundary(model)
     initial = hyperparameters(model)
-    fold_data = []
-    for fold in folds:
-        fit, val = data.with_split(fold).part("train"), data.with_split(fold).part("val")
-        fold_data.append(tuning_data(model, (fit.x, fit.y, fit.episode_index),
-                                     (val.x, val.y, val.episode_index), data.dt,
-                                     config.max_fit_samples))
+    fold_data = [tuning_data(model, *kin.part(f.train), *kin.part(f.val),
+                             config.max_fit_samples) for f in folds]
     strides = [d.stride for d in fold_data]
     log(f"{len(folds)} fold(s); unrolled RLS on every {strides}-th fit sample")
     result = optimize(model, fold_data, config.parameters, config.steps, config.lr,
                       config.progress)
-    after = {"val": _cross_validated(model, data, folds)}
-    train_part = data.part("train")
-    refit_consequents(model, train_part.x, train_part.y, data.dt, train_part.episode_index)
+    after = {"val": _cross_validated(model, kin, folds)}
+    refit_consequents(model, *kin.part(data.split.train))
     _sync_config(model)
     model.metadata = {**original.metadata, "tuned": {
         "validation_episodes": [f.episodes("val") for f in folds], "steps": config.steps,
         "lr": config.lr, "fit_strides": strides}}
     if data.split.test:
-        after["test"] = part_metrics(model, data.part("test"), data.dt, data.output_names)
+        after["test"] = kin.metrics(model, data.split.test)
     out = Path(config.output_dir)
     checkpoint = model.save(out / "checkpoint")
     report = {"checkpoint": str(config.checkpoint), "folds": [f.describe(data.fps) for f in folds],

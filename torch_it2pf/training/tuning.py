@@ -14,13 +14,13 @@ the shipped hand-foot data tunes hyperparameters that also lower the test error,
 held-out episode over-fits them (see ``trainers/README.md``).
 
 Held fixed: the input/output scaling, the FCM centres and the GP observation points. The
-kinematics and regressors do not depend on any tuned value and are computed once
-(:func:`tuning_data`). The autograd graph of the unrolled RLS grows with the sequence (about
-0.13 MB per sample for l = 4, D = 28), so the fit sequence may be subsampled to every k-th sample
-(``max_fit_samples``); the tuned values are then used unchanged on the full sequence, where the
-ones whose effect scales with the sample count (delta's prior weight relative to the data,
-forgetting memory in samples) act differently; the trainer reports the refitted model's RMSE so
-the effect is measured.
+kinematics and regressors do not depend on any tuned value and are computed once (kinematics by
+``model.features``, regressors by :func:`tuning_data`). The autograd graph of the unrolled RLS
+grows with the sequence (about 0.13 MB per sample for l = 4, D = 28), so the fit sequence may be
+subsampled to every k-th sample (``max_fit_samples``); the tuned values are then used unchanged on
+the full sequence, where the ones whose effect scales with the sample count (delta's prior weight
+relative to the data, forgetting memory in samples) act differently; the tuner reports the
+refitted model's RMSE, so the effect is measured rather than assumed.
 """
 
 from __future__ import annotations
@@ -83,30 +83,34 @@ def _check(model: object) -> GPIT2PFL:
     return model
 
 
-def tuning_data(model: GPIT2PFL, fit: tuple, val: tuple, dt: float,
-                max_fit_samples: int | None = None) -> TuningData:
-    """Kinematics, regressors and targets of the fit and validation sequences, computed once.
+def _targets(model: GPIT2PFL, y: object, n: int, name: str) -> Tensor:
+    y_t = torch.as_tensor(np.asarray(y), dtype=model.dtype_)
+    if y_t.shape != (n, model.n_outputs):
+        raise ValueError(f"{name} must be ({n}, {model.n_outputs}) to match its kinematics, got "
+                         f"{tuple(y_t.shape)}")
+    return y_t
+
+
+def tuning_data(model: GPIT2PFL, fit_kin: Kinematics, fit_y: object, val_kin: Kinematics,
+                val_y: object, max_fit_samples: int | None = None) -> TuningData:
+    """Regressors and scaled targets of the fit sequence and the validation targets, once.
 
     Args:
         model: a fitted GP-IT2PFL.
-        fit, val: ``(x (N, n), y (N, p), episode_index (N,))`` of each sequence.
-        dt: sample time in s.
+        fit_kin, val_kin: kinematics from ``model.features(x, dt, episode_index)``, ``(N, n)``
+            and ``(V, n)`` each (they do not depend on any tuned hyperparameter).
+        fit_y, val_y: ``(N, p)`` and ``(V, p)`` targets in output units.
         max_fit_samples: subsample the fit sequence to every ``ceil(N / max)``-th sample.
     """
     model = _check(model)
+    n_fit = fit_kin.position.shape[0]
     with torch.no_grad():
-        kin = model.features(fit[0], dt, fit[2])
-        regressors = model.regressor(kin)
-        y_fit = torch.as_tensor(np.asarray(fit[1]), dtype=model.dtype_)
-        targets = (y_fit - model.output_mean) / model.output_std
-        stride = 1 if not max_fit_samples else max(1, math.ceil(len(y_fit) / max_fit_samples))
-        val_kin = model.features(val[0], dt, val[2])
-    val_y = torch.as_tensor(np.asarray(val[1]), dtype=model.dtype_)
-    if val_y.shape != (val_kin.position.shape[0], model.n_outputs):
-        raise ValueError(f"validation targets must be (V, {model.n_outputs}), got "
-                         f"{tuple(val_y.shape)}")
-    return TuningData(kin.position[::stride], regressors[::stride], targets[::stride], val_kin,
-                      val_y, stride)
+        regressors = model.regressor(fit_kin)
+        targets = (_targets(model, fit_y, n_fit, "fit_y") - model.output_mean) / model.output_std
+    stride = 1 if not max_fit_samples else max(1, math.ceil(n_fit / max_fit_samples))
+    val_t = _targets(model, val_y, val_kin.position.shape[0], "val_y")
+    return TuningData(fit_kin.position[::stride], regressors[::stride], targets[::stride],
+                      val_kin, val_t, stride)
 
 
 def use_soft_reducer(model: GPIT2PFL, temperature: float) -> None:
@@ -181,14 +185,13 @@ def tuning_objective(model: GPIT2PFL, data: TuningData | Sequence[TuningData]) -
 
 
 @torch.no_grad()
-def refit_consequents(model: GPIT2PFL, x: object, y: object, dt: float,
-                      episode_index: object = None) -> GPIT2PFL:
-    """Refreshes the GP factors and re-fits H on ``x (N, n)``, ``y (N, p)`` with the current
-    hyperparameters (FCM centres, scaling and GP observation points unchanged)."""
+def refit_consequents(model: GPIT2PFL, kin: Kinematics, y: object) -> GPIT2PFL:
+    """Refreshes the GP factors and re-fits H on kinematics ``kin`` (from ``model.features``)
+    and targets ``y (N, p)`` with the current hyperparameters (FCM centres, scaling and GP
+    observation points unchanged); returns ``model``."""
     model = _check(model)
     model.membership.refresh()
-    kin = model.features(x, dt, episode_index)
-    targets = (torch.as_tensor(np.asarray(y), dtype=model.dtype_) - model.output_mean) / \
+    targets = (_targets(model, y, kin.position.shape[0], "y") - model.output_mean) / \
         model.output_std
     weights = model.membership.prior(kin.position)
     model.rls.store_state(model._fit_consequents(model.regressor(kin), targets, weights))
