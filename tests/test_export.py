@@ -130,6 +130,10 @@ FRESH_PROCESS = textwrap.dedent("""
         else:
             out[name]["step"] = err(torch.stack(steps, 1), "y")
     assert "torch_it2pf" not in sys.modules
+    try:  # the guard is live: nothing above could have imported the package unnoticed
+        import torch_it2pf  # noqa: F401
+    except ImportError as err:
+        out["guard"] = str(err)
     print(json.dumps(out))
 """)
 
@@ -140,18 +144,12 @@ def test_exports_reproduce_eager_predictions_in_a_torch_only_process(exported):
          ",".join(FUZZY)], capture_output=True, text=True, cwd=exported, timeout=300)
     assert result.returncode == 0, result.stderr
     deviations = json.loads(result.stdout)
+    assert deviations.pop("guard") == "torch_it2pf must not be needed to run an export"
     assert set(deviations) == set(MODEL_NAMES)
     for name, errors in deviations.items():
         assert len(errors) == (11 if name in FUZZY else 2)
         for key, error in errors.items():
             assert error <= 1e-5, f"{name} {key}: {error}"
-
-
-def test_fresh_process_really_blocks_the_package(exported):
-    script = FRESH_PROCESS.replace("import torch\n", "import torch\nimport torch_it2pf\n", 1)
-    result = subprocess.run([sys.executable, "-c", script, str(exported), "gp_it2pfl", ""],
-                            capture_output=True, text=True, cwd=exported, timeout=120)
-    assert result.returncode != 0 and "must not be needed" in result.stderr
 
 
 def test_metadata_attributes(models, exported, recorded):
@@ -278,6 +276,8 @@ def test_frozen_export_keeps_interface_and_numbers(models, tmp_path):
     x = probe_inputs(model, batch=2, steps=40)
     torch.testing.assert_close(loaded(x), eager_forward(model, x), rtol=0, atol=1e-10)
     assert loaded.n_rules == model.n_rules and loaded.output_names == frozen.output_names
+    assert loaded.chi == pytest.approx(float(model.membership.chi.detach()))
+    torch.testing.assert_close(loaded.centers, model.membership.centers, rtol=0, atol=0)
     y_t, y_l, y_r, lower, upper, _ = loaded.step_details(x[:, 0], loaded.init_state(2))
     assert lower.shape == (2, model.n_rules) and bool((y_l <= y_r).all())
 
@@ -331,10 +331,10 @@ def test_cli_exports_and_verifies(models, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("config", [
-    {"dtype": "float32"},
-    {"type_reducer": "soft", "temperature": 0.01},
-    {"type_reducer": "km", "rls_mode": "global", "n_rules": 10},  # > 8 rules: library reducer
-    {"derivatives": "offline", "scale_outputs": False, "bias": False},
+    {"dtype": "float32", "type_reducer": "soft", "temperature": 0.01},
+    # > 8 rules: the library's reducer instead of vertex enumeration
+    {"type_reducer": "km", "rls_mode": "global", "n_rules": 10, "derivatives": "offline",
+     "scale_outputs": False, "bias": False},
 ])
 def test_config_variants_export_with_parity(config):
     data = make_coupled_limb_benchmark(n_episodes=2, samples_per_episode=200, seed=5)

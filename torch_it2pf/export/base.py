@@ -12,14 +12,14 @@ it and ``torch.jit.save`` writes a file that ``torch.jit.load`` (Python) or ``to
   depends on the model; a caller only passes them back in).
 
 Attributes (readable from Python and C++ ``module.attr(name)``): ``model_name``,
-``package_version``, ``input_features``, ``output_features``, ``input_names``, ``output_names``,
-``fps``, ``dt``, ``n_inputs``, ``n_outputs``, ``dtype_name``, ``bounds_source``,
-``output_scaling`` and ``metadata_json``; buffers ``input_mean``, ``input_std`` (z-score of the
-raw inputs, ``(n,)``), ``output_shift``, ``output_scale`` (``(p,)``: the prediction is
-``output_shift + output_scale * u`` for the model's normalised output ``u``, a z-score when
-``output_scaling == "zscore"``, a [0, 1] min-max value when ``"minmax"``), ``input_lower``,
-``input_upper`` ``(n,)`` and ``workspace_lower``, ``workspace_upper`` ``(p,)`` (infinite where
-unknown).
+``package_version``, ``torch_version`` (of the export), ``input_features``,
+``output_features``, ``input_names``, ``output_names``, ``fps``, ``dt``, ``n_inputs``,
+``n_outputs``, ``dtype_name``, ``bounds_source``, ``output_scaling`` and ``metadata_json``;
+buffers ``input_mean``, ``input_std`` (z-score of the raw inputs, ``(n,)``), ``output_shift``,
+``output_scale`` (``(p,)``: the prediction is ``output_shift + output_scale * u`` for the
+model's normalised output ``u``, a z-score when ``output_scaling == "zscore"``, a [0, 1]
+min-max value when ``"minmax"``), ``input_lower``, ``input_upper`` ``(n,)`` and
+``workspace_lower``, ``workspace_upper`` ``(p,)`` (infinite where unknown).
 """
 
 import inspect
@@ -46,6 +46,7 @@ class Predictor(nn.Module):
 
     model_name: str
     package_version: str
+    torch_version: str
     input_features: list[str]
     output_features: list[str]
     input_names: list[str]
@@ -78,6 +79,7 @@ class Predictor(nn.Module):
         dtype = input_mean.dtype
         self.model_name = meta.model_name
         self.package_version = meta.package_version
+        self.torch_version = torch.__version__
         self.input_features = list(meta.input_features)
         self.output_features = list(meta.output_features)
         self.input_names = list(meta.input_names)
@@ -98,7 +100,7 @@ class Predictor(nn.Module):
                    "workspace_lower": torch.tensor(meta.workspace_lower, dtype=dtype),
                    "workspace_upper": torch.tensor(meta.workspace_upper, dtype=dtype)}
         for name, value in buffers.items():
-            self.register_buffer(name, value.detach().clone().to(dtype))
+            self.register_buffer(name, value.detach().clone().to(input_mean.device, dtype))
 
     def _state_shapes(self, batch: int) -> list[list[int]]:
         """Shapes of the three state tensors for ``batch`` streams."""

@@ -64,7 +64,7 @@ class FuzzyPredictor(Predictor):
     vertex_reduction: bool
     #: Attributes that describe the model (kept by ``torch.jit.freeze``); the others steer the
     #: computation and are folded into constants when freezing.
-    METADATA_ATTRIBUTES = ("n_rules", "membership", "regressor", "type_reducer")
+    METADATA_ATTRIBUTES = ("n_rules", "membership", "regressor", "type_reducer", "chi")
 
     def __init__(self, model, meta: ExportMetadata) -> None:
         cfg, dtype = model.config, model.dtype_
@@ -86,11 +86,12 @@ class FuzzyPredictor(Predictor):
             self.register_buffer("consequents", h.permute(2, 1, 0).reshape(h.shape[2], -1))
             self.register_buffer("centers", gp.centers.clone())
             temperature = model.type_reducer.temperature
-            self.register_buffer("temperature", torch.zeros((), dtype=dtype) if temperature
-                                 is None else temperature.detach().to(dtype))
+            self.register_buffer("temperature", gp.centers.new_zeros(()) if temperature is None
+                                 else temperature.detach().to(gp.centers.device, dtype))
         self.gp = CachedGPPosterior(gp, used=cfg.membership == "gp")
         self.vertex_reduction = (cfg.type_reducer == "exact" and gp.n_rules <= MAX_VERTEX_RULES)
-        self.register_buffer("vertices", vertex_matrix(min(gp.n_rules, MAX_VERTEX_RULES), dtype))
+        vertices = vertex_matrix(min(gp.n_rules, MAX_VERTEX_RULES), dtype)
+        self.register_buffer("vertices", vertices.to(gp.centers.device))
 
     def _state_shapes(self, batch: int) -> list[list[int]]:
         n = self.n_inputs
