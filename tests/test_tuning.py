@@ -85,8 +85,8 @@ def test_objective_equals_refit_then_predict():
     scaled = (y_hat - torch.as_tensor(val[1], dtype=torch.float64)) / model.output_std
     assert objective == pytest.approx(float(scaled.pow(2).mean()), rel=1e-10)
     folds = [data, data._replace(val_y=data.val_y + 0.01)]
-    mean = 0.5 * (objective + float(tuning_objective(model, folds[1])))
-    assert float(tuning_objective(model, folds)) == pytest.approx(mean, rel=1e-12)
+    geometric = math.sqrt(objective * float(tuning_objective(model, folds[1])))
+    assert float(tuning_objective(model, folds)) == pytest.approx(geometric, rel=1e-12)
 
 
 def test_refit_with_unchanged_hyperparameters_reproduces_the_fit():

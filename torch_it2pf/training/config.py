@@ -145,7 +145,8 @@ class TuneConfig(DataConfig):
     Attributes:
         checkpoint: the GP-IT2PFL checkpoint directory to tune.
         folds: cross-validation folds, each holding out one training episode (at most one per
-            episode); the objective is their mean.
+            episode).
+        fold_mean: ``geometric`` (default) or ``arithmetic`` mean of the folds' MSEs.
         validation: with one training episode, the fraction of its frames validated on.
         seed, gap_s: seed of the held-out episodes; gap in s before a time split's validation.
         steps, lr: Adam steps and learning rate on the raw hyperparameters.
@@ -158,6 +159,7 @@ class TuneConfig(DataConfig):
     checkpoint: str = ""
     split: SplitConfig | None = None
     folds: int = 4
+    fold_mean: str = "geometric"
     validation: float = 0.25
     seed: int = 0
     gap_s: float = 3.0
@@ -174,6 +176,8 @@ class TuneConfig(DataConfig):
         super().__post_init__()
         if not self.checkpoint:
             raise ValueError("give the checkpoint to tune: --checkpoint DIR")
+        if self.fold_mean not in ("geometric", "arithmetic"):
+            raise ValueError(f"fold_mean must be geometric or arithmetic, got {self.fold_mean!r}")
         if not 0.0 < self.validation < 1.0:
             raise ValueError(f"validation must be a fraction in (0, 1), got {self.validation}")
         for name in ("folds", "steps", "max_fit_samples"):

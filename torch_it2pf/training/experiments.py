@@ -1,6 +1,7 @@
 """The paper's experiments as recipes: Table I (hand-foot tasks) and peg transfer (Fig. 6).
 
-A recipe (``trainers/*.json``) names the tasks (datasets), the input/output selections, the split,
+A recipe (``trainers/*.json``) names the tasks (datasets, each with an optional ``split`` that
+overrides the recipe's), the input/output selections, the split,
 the models (registry names with config overrides) and the tuned variants (``it2pf-tune`` options
 plus ``from``, the model whose checkpoint is tuned); optionally the handover measurement of the
 peg-transfer experiment. :func:`run_recipe` trains every model on every task, tunes, evaluates on
@@ -65,7 +66,8 @@ def _handover_rows(models: dict, data: PreparedData, axis: str, threshold: float
 
 
 def _task(label: str, task: dict, recipe: dict, out: Path, log) -> dict:
-    split = build_config(SplitConfig, recipe.get("split", {}), "split.")
+    split = build_config(SplitConfig, {**recipe.get("split", {}), **task.get("split", {})},
+                         "split.")
     runs, models = {}, {}
     for name, spec in recipe["models"].items():
         spec = dict(spec)
@@ -166,7 +168,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("recipe", help="recipe file, e.g. trainers/table1_hand_foot.json")
     parser.add_argument("--output-dir", default=None, help="override the recipe's output_dir")
     args = parser.parse_args(argv)
-    return run_cli(lambda: run_recipe(args.recipe, args.output_dir) and 0)
+
+    def run() -> int:
+        run_recipe(args.recipe, args.output_dir)
+        return 0
+
+    return run_cli(run)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ validation folds out of the training episodes (:func:`~torch_it2pf.data.splits.v
 leave one episode out, up to ``folds`` times; one training episode is split in time). It switches
 the model to the soft type reducer, moves hyperparameters that sit on a closed end of their domain
 (``beta* = 0`` or ``beta0 = 1``: infinite raw values, no gradient) just inside it, and runs Adam on
-the raw hyperparameters against the mean of the folds'
+the raw hyperparameters against the folds' (geometric-mean)
 :func:`~torch_it2pf.training.tuning.tuning_objective`, keeping the best iterate. The tuned model
 then refits H on the whole training part and is saved with ``report.json``: validation and test
 RMSE before and after, the loss history and the hyperparameters. "Validation" RMSE pools the
@@ -58,8 +58,10 @@ class TuneResult:
 
 
 def optimize(model: GPIT2PFL, data: TuningData | list[TuningData], names: list[str] | None = None,
-             steps: int = 40, lr: float = 0.05, progress: bool = False) -> dict:
-    """Adam on the raw hyperparameters ``names`` (default all applicable); best iterate kept.
+             steps: int = 40, lr: float = 0.05, progress: bool = False,
+             fold_mean: str = "geometric") -> dict:
+    """Adam on the raw hyperparameters ``names`` (default all applicable) against
+    :func:`~torch_it2pf.training.tuning.tuning_objective`; the best iterate is kept.
 
     Returns:
         ``{"history", "initial_loss", "best_loss", "best_step", "stopped"}``: ``history[i]`` is
@@ -80,7 +82,7 @@ def optimize(model: GPIT2PFL, data: TuningData | list[TuningData], names: list[s
         for step in tqdm(range(steps + 1), desc="tuning", disable=not progress):
             optimizer.zero_grad()
             try:
-                loss = tuning_objective(model, data)
+                loss = tuning_objective(model, data, fold_mean)
             except ValueError as err:  # e.g. a GP covariance that is no longer PD
                 stopped = f"step {step}: {err}"
                 break
@@ -195,13 +197,13 @@ def tune(config: TuneConfig, log: Callable[[str], None] = print) -> TuneResult:
     strides = [d.stride for d in fold_data]
     log(f"{len(folds)} fold(s); unrolled RLS on every {strides}-th fit sample")
     result = optimize(model, fold_data, config.parameters, config.steps, config.lr,
-                      config.progress)
+                      config.progress, config.fold_mean)
     after = {"val": _cross_validated(model, kin, folds)}
     refit_consequents(model, *kin.part(data.split.train))
     _sync_config(model)
     model.metadata = {**original.metadata, "tuned": {
         "validation_episodes": [f.episodes("val") for f in folds], "steps": config.steps,
-        "lr": config.lr, "fit_strides": strides}}
+        "lr": config.lr, "fit_strides": strides, "fold_mean": config.fold_mean}}
     if data.split.test:
         after["test"] = kin.metrics(model, data.split.test)
     out = Path(config.output_dir)

@@ -4,14 +4,18 @@ The objective (:func:`tuning_objective`) is the validation MSE, in output z-scor
 output axis counts alike, metres and radians), of a model whose consequents H are re-fitted by the
 unrolled, differentiable RLS-DFF (eq 12-14) on the training sequence with the current
 hyperparameters, then evaluated through the GP firing interval (eq 18-19, factors recomputed) and
-the soft type reducer (eq 21-23 with soft min/max). Gradients
-reach every tuned hyperparameter (:data:`TUNABLE`): the confidence coefficient alpha, the GP
-kernel variance, length scale and noise std (per rule), the FCM exponent chi (prior mean, observed
-grades and RLS weights), beta0, beta* and the prior scale delta of the RLS, and the soft
-temperature. All are stored raw (softplus / sigmoid), so every step stays valid. Given several
-folds (each validating on other held-out episodes) it is their mean: cross-validation, which on
-the shipped hand-foot data tunes hyperparameters that also lower the test error, where a single
-held-out episode over-fits them (see ``trainers/README.md``).
+the soft type reducer (eq 21-23 with soft min/max). Gradients reach every tuned hyperparameter
+(:data:`TUNABLE`): the confidence coefficient alpha, the GP kernel variance, length scale and noise
+std (per rule), the FCM exponent chi (prior mean, observed grades and RLS weights), beta0, beta*
+and the prior scale delta of the RLS, and the soft temperature. All are stored raw (softplus /
+sigmoid), so every step stays valid.
+
+Several folds (each validating on other held-out episodes) give cross-validation; the objective is
+then the geometric mean of the folds' MSEs. Episodes differ in how predictable they are (fold MSEs
+differ by up to 4x on the shipped hand-foot data): under the arithmetic mean the hardest episode
+dominates, and the tuned chi went the wrong way for the test episode in 2 of the 5 choices of it
+on ``hand_foot_ball``; the geometric mean weighs every fold's relative improvement alike, and
+lowered the test error for all 5 (``trainers/README.md``).
 
 Held fixed: the input/output scaling, the FCM centres and the GP observation points. The
 kinematics and regressors do not depend on any tuned value and are computed once (kinematics by
@@ -38,8 +42,8 @@ from torch_it2pf.models._features import Kinematics
 from torch_it2pf.optim import split_global
 from torch_it2pf.type_reduction import TypeReducer
 
-__all__ = ["TUNABLE", "TuningData", "hyperparameters", "refit_consequents", "tunable_parameters",
-           "tuning_data", "tuning_objective", "use_soft_reducer"]
+__all__ = ["FOLD_MEANS", "TUNABLE", "TuningData", "hyperparameters", "refit_consequents",
+           "tunable_parameters", "tuning_data", "tuning_objective", "use_soft_reducer"]
 
 #: Tunable hyperparameter -> (submodule, raw parameter).
 TUNABLE = {
@@ -53,6 +57,7 @@ TUNABLE = {
     "delta": ("rls", "raw_delta"),
     "temperature": ("type_reducer", "raw_temperature"),
 }
+FOLD_MEANS = ("geometric", "arithmetic")
 _GP_ONLY = ("alpha", "outputscale", "lengthscale", "noise_std")
 
 
@@ -162,26 +167,33 @@ def _consequents(model: GPIT2PFL, position: Tensor, regressors: Tensor,
     return state.H
 
 
-def tuning_objective(model: GPIT2PFL, data: TuningData | Sequence[TuningData]) -> Tensor:
+def tuning_objective(model: GPIT2PFL, data: TuningData | Sequence[TuningData],
+                     fold_mean: str = "geometric") -> Tensor:
     """Validation MSE (output z-score units, 0-d) of ``model`` with H re-fitted on the fit data.
 
     Differentiable in every raw hyperparameter of :data:`TUNABLE` (module docstring).
 
     Args:
         model: a fitted GP-IT2PFL (its hyperparameters are the variables).
-        data: one fold from :func:`tuning_data`, or several (cross-validation): the mean of
-            their objectives.
+        data: one fold from :func:`tuning_data`, or several (cross-validation).
+        fold_mean: how fold MSEs combine: ``geometric`` (``exp(mean_k log MSE_k)``, default)
+            or ``arithmetic``.
     """
     model = _check(model)
+    if fold_mean not in FOLD_MEANS:
+        raise ValueError(f"fold_mean must be one of {FOLD_MEANS}, got {fold_mean!r}")
     folds = [data] if isinstance(data, TuningData) else list(data)
     if not folds:
         raise ValueError("tuning_objective needs at least one fold of TuningData")
-    total = 0.0
+    losses = []
     for fold in folds:
         h = _consequents(model, fold.fit_position, fold.fit_regressors, fold.fit_targets)
         prediction = model.infer(fold.val_kin, consequents=h, refactorize=True)
-        total = total + ((prediction.y - fold.val_y) / model.output_std).pow(2).mean()
-    return total / len(folds)
+        losses.append(((prediction.y - fold.val_y) / model.output_std).pow(2).mean())
+    if len(losses) == 1:
+        return losses[0]
+    stacked = torch.stack(losses)
+    return stacked.log().mean().exp() if fold_mean == "geometric" else stacked.mean()
 
 
 @torch.no_grad()
