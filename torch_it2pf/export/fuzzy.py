@@ -1,14 +1,15 @@
 """Exported GP-IT2PFL (and its ablations): rules, GP membership, type reduction (eq 6-23).
 
 The computation is the eager model's (:meth:`torch_it2pf.models.GPIT2PFL.infer` on causal
-kinematics) with what is constant after fitting precomputed once:
+kinematics, scaled back to output units), rewritten for a batch-1 control loop where the number
+of tensor operations, not their size, sets the cost:
 
-* GP membership (eq 18-19): the observation inputs pre-divided by each rule's length scale with
-  their squared norms, and the inverse Cholesky factor ``L^-1`` of ``K + sigma_eps^2 I``, so the
-  posterior variance ``sigma^2 - ||L^-1 k*||^2`` is a matrix product instead of a triangular
-  solve;
-* consequents (eq 11): ``H (l, p, D)`` laid out as one ``(D, p l)`` matrix, so every rule output is
-  one matrix product ``Z_i H``.
+* GP membership (eq 18-19) from factors precomputed once (:mod:`._gp_posterior`);
+* the regressor ``Z_i`` (eq 11) with all blocks in one product (:mod:`._regressor`), and the
+  consequents ``H (l, p, D)`` laid out as one ``(D, p l)`` matrix, so every rule output is one
+  product ``Z_i H``;
+* exact type reduction by enumerating the ``2^l`` vertices for ``l <= 8`` rules
+  (:mod:`._vertex_reduction`); the library's reducer otherwise and for ``km``, ``ekm``, ``soft``.
 
 Streaming state: ``(mean (B, n, 3), cov (B, n, 3, 3), started (B,) bool)`` of the derivative
 filter (eq 7); ``init_state`` gives ``started = False`` and the first ``step`` of a stream
@@ -31,7 +32,11 @@ from .base import Predictor
 
 __all__ = ["FuzzyPredictor"]
 
-_BLOCK_ROWS = 4096  # samples per block in forward: bounds the (l, m, rows) kernel matrices
+# forward evaluates the GP membership on blocks of rows whose (l, m, rows) kernel matrix holds
+# about 2**18 numbers (2 MiB in float64) so that it stays in cache: for l = 4, m = 256 and
+# x (256, 50, 3), blocks of 256 rows gave about 2.1e4 samples/s, blocks of 4096 about 1e4.
+_BLOCK_ELEMENTS = 2**18
+_MAX_BLOCK_ROWS = 4096
 
 
 class FuzzyPredictor(Predictor):
@@ -78,7 +83,8 @@ class FuzzyPredictor(Predictor):
         self.use_gp, self.linear = cfg.membership == "gp", cfg.regressor == "linear"
         self.terms, self.degree, self.bias = list(cfg.terms), int(cfg.degree), bool(cfg.bias)
         self.chi = float(gp.chi.detach())
-        self.block_rows = _BLOCK_ROWS
+        kernel_rows = gp.n_rules * gp.chol.shape[-1] if cfg.membership == "gp" else 0
+        self.block_rows = min(_MAX_BLOCK_ROWS, max(16, _BLOCK_ELEMENTS // max(1, kernel_rows)))
         self.state_names = ["mean", "cov", "started"]
         self.derivative_filter = copy.deepcopy(model.derivative_filter)
         with torch.no_grad():
