@@ -13,8 +13,9 @@ and loaded back with ``torch.jit.load``, as a deployment would. Sections:
   (observations rescaled per call) and the step with the library's sort-based type reducer
   instead of vertex enumeration;
 * the exported step at 1 and at 2 threads (why ``torch.set_num_threads(1)`` is the advice);
-* throughput of the exported ``forward`` on ``(B, T)`` sequences and of ``step`` on ``B``
-  streams, B = 1 .. 4096, in samples per second.
+* throughput of the exported ``forward`` on ``(B, T)`` sequences (T = 50, fewer above B = 1310
+  so that a call stays near 65536 samples) and of ``step`` on ``B`` streams, B = 1 .. 4096, in
+  samples per second.
 
 Runs single-threaded unless ``--threads`` says otherwise.
 
@@ -129,10 +130,12 @@ def thread_rows(module, x, repeats, warmup):
     return rows
 
 
-def throughput_rows(exported, x, batches, steps, repeats, warmup):
+def throughput_rows(exported, x, batches, max_steps, repeats, warmup):
+    """Forward on ``(B, T)`` with ``T = min(max_steps, 2^16 / B)`` (at least 4), step on B."""
     rows = []
     for name, module in exported.items():
         for batch in batches:
+            steps = min(max_steps, max(4, 65536 // batch))
             seqs = x[:steps].unsqueeze(0).expand(batch, -1, -1).contiguous()
             state = module.init_state(batch)
             with torch.inference_mode():
@@ -180,8 +183,8 @@ def main() -> None:
     print_table(threads, [("threads", "threads", "d"), ("median_us", "median us", ".0f"),
                           ("p99_us", "p99 us", ".0f")])
     throughput = throughput_rows(exported, x, batches, steps, 3 if args.quick else 5, warmup)
-    print(f"\nExported throughput (samples/s): forward on (B, {steps}), step on B streams")
-    print_table(throughput, [("model", "model", "s"), ("batch", "B", "d"),
+    print("\nExported throughput (samples/s): forward on (B, T) sequences, step on B streams")
+    print_table(throughput, [("model", "model", "s"), ("batch", "B", "d"), ("steps", "T", "d"),
                              ("forward_samples_per_s", "forward", ".3g"),
                              ("step_samples_per_s", "step", ".3g")])
     load = {"start_1min": load_start, "end_1min": os.getloadavg()[0]}
