@@ -6,7 +6,8 @@ and loaded back with ``torch.jit.load``, as a deployment would. Sections:
 
 * latency of one step at batch 1 (the 1 kHz haptic-loop case), median and p99 over a held-out
   episode: eager ``model.step`` (with its input validation), the exported ``step`` and the
-  exported ``step`` after ``torch.jit.freeze``, all in one run; TorchScript calls run under
+  exported ``step`` after ``torch.jit.freeze``, measured in alternating blocks of 20 calls so that
+  the load drift of a shared machine hits all three alike; everything runs under
   ``torch.inference_mode()``;
 * where the exported GP-IT2PFL step spends its time (its scripted sub-methods timed alone), and
   what the export's rewrites save: the membership evaluated as ``GPMembership.posterior`` does
@@ -25,7 +26,9 @@ Run: ``python benchmarks/streaming.py [--quick] [--threads N]``.
 from __future__ import annotations
 
 import os
+import statistics
 import tempfile
+import time
 from pathlib import Path
 
 import torch
@@ -38,9 +41,8 @@ from torch_it2pf.membership.posterior import rbf_kernel
 from torch_it2pf.registry import MODEL_NAMES
 
 
-def step_timing(step, x: torch.Tensor, state, repeats: int, warmup: int) -> dict[str, float]:
-    """Per-call timing of ``step(x_t, state) -> (y, state)`` cycling through the rows of ``x``
-    (the warm-up also lets TorchScript's profiling executor specialise the graph)."""
+def stepper(step, x: torch.Tensor, state):
+    """A call that advances ``step(x_t, state) -> (y, state)`` by one row of ``x`` (cycled)."""
     index = 0
 
     def one_step():
@@ -48,19 +50,49 @@ def step_timing(step, x: torch.Tensor, state, repeats: int, warmup: int) -> dict
         _, state = step(x[index % x.shape[0]].unsqueeze(0), state)
         index += 1
 
-    return time_call(one_step, repeats=repeats, warmup=warmup)
+    return one_step
+
+
+def interleaved(calls: dict, repeats: int, warmup: int, block: int = 20,
+                before: dict | None = None) -> dict[str, dict[str, float]]:
+    """Per-call timings of several calls measured in alternating blocks of ``block`` calls.
+
+    On a shared machine the load drifts during a run; alternating keeps every variant under the
+    same drift, so their ratios mean something. ``before[name]()`` runs untimed before each of
+    that call's blocks (e.g. to set the thread count). The statistics are those of
+    ``_common.time_call`` (the warm-up also lets TorchScript's profiling executor specialise).
+    """
+    samples: dict[str, list[float]] = {name: [] for name in calls}
+    for name, call in calls.items():
+        (before or {}).get(name, lambda: None)()
+        for _ in range(warmup):
+            call()
+    while min(len(v) for v in samples.values()) < repeats:
+        for name, call in calls.items():
+            (before or {}).get(name, lambda: None)()
+            for _ in range(min(block, repeats - len(samples[name]))):
+                start = time.perf_counter()
+                call()
+                samples[name].append(time.perf_counter() - start)
+    out = {}
+    for name, values in samples.items():
+        ordered = sorted(values)
+        rank = max(0, min(len(ordered) - 1, -(-99 * len(ordered) // 100) - 1))
+        out[name] = {"median_s": statistics.median(ordered), "p99_s": ordered[rank],
+                     "min_s": ordered[0], "max_s": ordered[-1], "repeats": len(ordered)}
+    return out
 
 
 def latency_rows(models, exported, frozen, x, repeats, warmup):
     rows = []
     for name, model in models.items():
-        row = {"model": name}
-        variants = {"eager": (model.step, model.init_state(1))}
+        calls = {"eager": stepper(model.step, x, model.init_state(1))}
         for label, module in (("script", exported[name]), ("frozen", frozen[name])):
-            variants[label] = (module.step, module.init_state(1))
-        for label, (step, state) in variants.items():
-            with torch.inference_mode(label != "eager"):
-                timing = step_timing(step, x, state, repeats, warmup)
+            calls[label] = stepper(module.step, x, module.init_state(1))
+        with torch.inference_mode():
+            timings = interleaved(calls, repeats, warmup)
+        row = {"model": name}
+        for label, timing in timings.items():
             row[f"{label}_median_us"] = 1e6 * timing["median_s"]
             row[f"{label}_p99_us"] = 1e6 * timing["p99_s"]
             row[label] = timing
@@ -110,24 +142,20 @@ def breakdown_rows(model, module, x, repeats, warmup):
     library_module = torch.jit.script(library)
     parts["step with the library's sort-based type reducer"] = lambda: library_module.step(
         x_t, state)
-    rows = []
     with torch.inference_mode():
-        for label, call in parts.items():
-            timing = time_call(call, repeats=repeats, warmup=warmup)
-            rows.append({"part": label, "median_us": 1e6 * timing["median_s"], **timing})
-    return rows
+        timings = interleaved(parts, repeats, warmup)
+    return [{"part": label, "median_us": 1e6 * t["median_s"], **t} for label, t in timings.items()]
 
 
 def thread_rows(module, x, repeats, warmup):
-    rows, before = [], torch.get_num_threads()
-    for threads in (1, 2):
-        torch.set_num_threads(threads)
-        with torch.inference_mode():
-            timing = step_timing(module.step, x, module.init_state(1), repeats, warmup)
-        rows.append({"threads": threads, "median_us": 1e6 * timing["median_s"],
-                     "p99_us": 1e6 * timing["p99_s"], **timing})
+    before = torch.get_num_threads()
+    calls = {threads: stepper(module.step, x, module.init_state(1)) for threads in (1, 2)}
+    setup = {threads: (lambda t=threads: torch.set_num_threads(t)) for threads in calls}
+    with torch.inference_mode():
+        timings = interleaved(calls, repeats, warmup, before=setup)
     torch.set_num_threads(before)
-    return rows
+    return [{"threads": threads, "median_us": 1e6 * t["median_s"], "p99_us": 1e6 * t["p99_s"],
+             **t} for threads, t in timings.items()]
 
 
 def throughput_rows(exported, x, batches, max_steps, repeats, warmup):
@@ -141,8 +169,9 @@ def throughput_rows(exported, x, batches, max_steps, repeats, warmup):
             with torch.inference_mode():
                 forward = time_call(lambda m=module, s=seqs: m(s), repeats=repeats,
                                     warmup=min(warmup, 3))
-                step = step_timing(lambda x_t, st, m=module, b=batch: m.step(
-                    x_t.expand(b, -1), st), x, state, max(repeats, 20), warmup)
+                call = stepper(lambda x_t, st, m=module, b=batch: m.step(x_t.expand(b, -1), st),
+                               x, state)
+                step = time_call(call, repeats=max(repeats, 20), warmup=warmup)
             rows.append({"model": name, "batch": batch, "steps": steps,
                          "forward_samples_per_s": batch * steps / forward["median_s"],
                          "step_samples_per_s": batch / step["median_s"],
