@@ -121,3 +121,16 @@ def test_errors():
         GPMembership(centers).fit(clean, measured[:-1])
     with pytest.raises(ValueError, match="call fit"):
         GPMembership(centers).factorize()
+
+
+def test_posterior_functions_script():
+    from torch_it2pf.membership import interval_bounds, rbf_posterior
+
+    gp = _fitted(seed=4)
+    scripted = torch.jit.script(rbf_posterior)
+    query = torch.randn(7, 2, dtype=torch.float64, generator=torch.Generator().manual_seed(7))
+    args = (query, gp.train_x, gp.chol, gp.weights, gp.outputscale.detach(),
+            gp.lengthscale.detach())
+    for got, want in zip(scripted(*args), rbf_posterior(*args), strict=True):
+        torch.testing.assert_close(got, want, rtol=0, atol=0)
+    torch.jit.script(interval_bounds)

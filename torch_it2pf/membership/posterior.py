@@ -90,8 +90,8 @@ def rbf_posterior(
     correction = (weights.unsqueeze(-1) * k_star).sum(-2)  # (l, B)
     v = torch.linalg.solve_triangular(chol, k_star, upper=False)  # (l, m, B)
     variance = outputscale.unsqueeze(-1) - (v * v).sum(-2)
-    tiny = torch.finfo(query.dtype).tiny
-    std = torch.sqrt(variance.clamp_min(tiny))
+    # Floor above float32's smallest normal so sqrt stays differentiable at zero variance.
+    std = torch.sqrt(variance.clamp_min(1e-30))
     return correction.transpose(0, 1), std.transpose(0, 1)
 
 
