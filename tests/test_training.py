@@ -22,6 +22,8 @@ from torch_it2pf.training import (
     evaluate,
     train,
 )
+from torch_it2pf.training.experiments import run_recipe
+from torch_it2pf.training.handover import handover_timing
 from torch_it2pf.training.overrides import parse_args
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -113,8 +115,7 @@ def test_evaluate_compares_checkpoints_table_i_style(ball_run, tmp_path):
     assert saved["results"]["linear_tsk"]["rmse_y"] == pytest.approx(
         linear.metrics["test"]["rmse_y"])
     plots = sorted(p.name for p in (tmp_path / "eval" / "plots").iterdir())
-    assert plots == ["membership_gp_it2pfl_episode4.png", "membership_linear_tsk_episode4.png",
-                     "predictions_episode4.png"]
+    assert plots == ["membership_gp_it2pfl_episode4.png", "predictions_episode4.png"]
 
 
 @pytest.fixture(scope="module")
@@ -192,3 +193,51 @@ def test_task_space_learning_through_derived_forward_kinematics(bimanual, tmp_pa
                              output_dir=str(tmp_path / "eval"), plots=False), log=_quiet)
     assert ev.results["gp_it2pfl"]["mean_axis_rmse"] == pytest.approx(
         result.metrics["test"]["mean_axis_rmse"], rel=1e-9)
+
+
+def test_handover_timing_closed_form():
+    t = np.arange(500) * 0.01
+    true = np.where(t < 2.0, 0.3, 0.9)  # opens at 2.00 s
+    pred = 0.3 + 0.6 * np.clip((t - 1.5) / 1.0, 0, 1)  # ramp, crosses 0.6 just after 2.00 s
+    timing = handover_timing(true, pred, threshold=0.6, dt=0.01)
+    assert timing["true_s"] == pytest.approx(2.00) and timing["predicted_s"] == pytest.approx(2.01)
+    assert timing["difference_s"] == pytest.approx(0.01)
+    assert handover_timing(true, np.zeros(500), 0.6, 0.01)["difference_s"] is None
+    with pytest.raises(ValueError, match="differ in shape"):
+        handover_timing(true, pred[:-1], 0.6, 0.01)
+
+
+def test_experiment_recipe_writes_tables_and_figures(tmp_path):
+    peg = ROOT / "datasets" / "peg_transfer"
+    recipe = {
+        "experiment": "tiny", "output_dir": str(tmp_path / "results"),
+        "runs_dir": str(tmp_path / "runs"),
+        "input": "observation.leader_ee[x,y,z,theta]",
+        "output": "observation.follower_ee[x,y,z,theta]",
+        "split": {"train_episodes": [0, 1], "test_episodes": [3]},
+        "tasks": {"Peg": {"root": str(peg)}, "Missing": {"root": str(tmp_path / "none")}},
+        "models": {"TSK": {"name": "linear_tsk", "n_rules": 2}},
+        "tuned": {"TSK tuned": {"from": "TSK", "folds": 1, "steps": 1, "max_fit_samples": 100}},
+        "handover": {"axis": "theta"},
+    }
+    path = tmp_path / "recipe.json"
+    path.write_text(json.dumps(recipe))
+    messages = []
+    tasks = run_recipe(path, log=messages.append)
+    assert list(tasks) == ["Peg"] and any("[Missing] skipped" in m for m in messages)
+    results = json.loads((tmp_path / "results" / "results.json").read_text())["tasks"]["Peg"]
+    assert list(results["results"]) == ["TSK", "TSK tuned"]
+    assert results["results"]["TSK"]["rmse_theta_deg"] == pytest.approx(
+        np.degrees(results["results"]["TSK"]["rmse_theta"]))
+    cols = _parquet_columns(peg, ["observation.follower_ee", "episode_index"])
+    train_theta = cols["observation.follower_ee"][np.isin(cols["episode_index"][:, 0], [0, 1]), 4]
+    threshold = 0.5 * (train_theta.min() + train_theta.max())
+    assert results["handover"]["threshold_rad"] == pytest.approx(threshold, rel=1e-6)
+    for episode in ("3",):
+        theta = cols["observation.follower_ee"][cols["episode_index"][:, 0] == int(episode), 4]
+        expected = np.flatnonzero(theta > threshold)[0] * 0.01
+        assert results["handover"]["episodes"][episode]["TSK"]["true_s"] == pytest.approx(
+            expected)
+    markdown = (tmp_path / "results" / "results.md").read_text()
+    assert "| Peg |" in markdown and "Jaw opening time" in markdown
+    assert all((tmp_path / "results" / f).is_file() for f in results["figures"])

@@ -110,6 +110,11 @@ class LeRobotSource:
                 for k in dict.fromkeys(keys)}
 
     def describe(self) -> str:
-        """One line: path, fps, episode and frame counts."""
-        return (f"{self.repo_id} at {self.root}: {len(self.episodes)} episodes, "
+        """One line: repo id, path (relative to the working directory when inside it), fps,
+        episode and frame counts."""
+        try:
+            where = self.root.relative_to(Path.cwd())
+        except ValueError:
+            where = self.root
+        return (f"{self.repo_id} at {where}: {len(self.episodes)} episodes, "
                 f"{self.n_frames} frames, {self.fps:g} fps")

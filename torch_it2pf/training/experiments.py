@@ -8,7 +8,8 @@ peg-transfer experiment. :func:`run_recipe` trains every model on every task, tu
 the test episodes and writes into the recipe's ``output_dir``: ``results.md`` (the summary table,
 tasks by models, mean axis RMSE as in Table I, then per-task tables per axis with angles in
 degrees and, with ``handover``, the opening-time table), ``results.json`` and ``figures/`` (FOU
-per rule and actual vs predicted per task); each run's own outputs are in ``runs/``. Run::
+per rule and actual vs predicted per task); each run's own outputs (checkpoints, metrics, tuning
+reports) go to ``runs_dir`` (default ``outputs/experiments/<recipe name>``). Run::
 
     python -m torch_it2pf.training.experiments trainers/table1_hand_foot.json
     python -m torch_it2pf.training.experiments trainers/peg_transfer.json
@@ -17,7 +18,6 @@ per rule and actual vs predicted per task); each run's own outputs are in ``runs
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from pathlib import Path
 
@@ -32,17 +32,13 @@ from torch_it2pf.training.evaluation import comparison_table, predict_part
 from torch_it2pf.training.handover import handover_timing
 from torch_it2pf.training.overrides import build_config, load_config_file, run_cli
 from torch_it2pf.training.prepared import Part, PreparedData
-from torch_it2pf.training.trainer import train, write_json, write_plots
+from torch_it2pf.training.trainer import slug, train, write_json, write_plots
 from torch_it2pf.training.tuner import tune
 
 __all__ = ["main", "run_recipe"]
 
-_KEYS = {"experiment", "description", "output_dir", "input", "output", "split", "tasks",
-         "models", "tuned", "handover"}
-
-
-def _slug(label: str) -> str:
-    return re.sub(r"[^A-Za-z0-9]+", "_", label).strip("_").lower()
+_KEYS = {"experiment", "description", "output_dir", "runs_dir", "input", "output", "split",
+         "tasks", "models", "tuned", "handover"}
 
 
 def _handover_rows(models: dict, data: PreparedData, axis: str, threshold: float | None) -> dict:
@@ -65,31 +61,30 @@ def _handover_rows(models: dict, data: PreparedData, axis: str, threshold: float
     return rows
 
 
-def _task(label: str, task: dict, recipe: dict, out: Path, log) -> dict:
+def _task(label: str, task: dict, recipe: dict, out: Path, runs_dir: Path, log) -> dict:
     split = build_config(SplitConfig, {**recipe.get("split", {}), **task.get("split", {})},
                          "split.")
-    runs, models = {}, {}
+    runs, models, data = {}, {}, None
     for name, spec in recipe["models"].items():
         spec = dict(spec)
         config = TrainConfig(dataset=DatasetConfig(task["root"], task.get("repo_id")),
                              input=recipe["input"], output=recipe["output"], split=split,
                              model=ModelConfig(spec.pop("name"), spec), plots=False,
-                             output_dir=str(out / "runs" / _slug(label) / _slug(name)))
+                             output_dir=str(runs_dir / slug(label) / slug(name)))
         log(f"[{label}] training {name}")
-        runs[name] = train(config, log=lambda _m: None)
-        models[name] = runs[name].model
-    data = next(iter(runs.values())).data
+        runs[name] = train(config, log=lambda _m: None, data=data)
+        models[name], data = runs[name].model, runs[name].data
     results = {name: run.metrics["test"] for name, run in runs.items()}
     for name, spec in recipe.get("tuned", {}).items():
         spec = dict(spec)
         source = spec.pop("from")
         log(f"[{label}] tuning {source} -> {name}")
         tuned = tune(TuneConfig(checkpoint=str(runs[source].checkpoint), plots=False,
-                                output_dir=str(out / "runs" / _slug(label) / _slug(name)),
-                                progress=False, **spec), log=lambda _m: None)
+                                output_dir=str(runs_dir / slug(label) / slug(name)),
+                                progress=False, **spec), log=lambda _m: None, data=data)
         results[name] = tuned.report["after"]["test"]
         models[name] = tuned.model
-    figures = write_plots(models, data, out / "figures" / _slug(label))
+    figures = write_plots(models, data, out / "figures" / slug(label))
     entry = {"dataset": data.source.describe(), "split": data.split.describe(data.fps),
              "output_names": data.output_names, "results": results,
              "figures": [str(f.relative_to(out)) for f in figures]}
@@ -147,12 +142,13 @@ def run_recipe(path: str | Path, output_dir: str | None = None, log=print) -> di
         if key not in recipe:
             raise ValueError(f"recipe {path} lacks {key!r}")
     out = Path(output_dir or recipe.get("output_dir", f"outputs/{Path(path).stem}"))
+    runs = Path(recipe.get("runs_dir", f"outputs/experiments/{Path(path).stem}"))
     tasks = {}
     for label, task in recipe["tasks"].items():
         if not Path(task["root"]).exists():
             log(f"[{label}] skipped: {task['root']} does not exist")
             continue
-        tasks[label] = _task(label, task, recipe, out, log)
+        tasks[label] = _task(label, task, recipe, out, runs, log)
     if not tasks:
         raise ValueError(f"recipe {path}: none of its datasets exists")
     write_json(out / "results.json", {"recipe": str(path), "tasks": tasks})

@@ -11,13 +11,15 @@
 * ``train_config.json`` - the resolved config, every model field included (re-run it with
   ``--config``);
 * ``metrics.json`` - per part (train, val, test): per-axis RMSE, their mean, eq 24, FOU width;
-* ``plots/`` - predicted vs actual on the first test episode and, for fuzzy models, the FOUs.
+* ``plots/`` - predicted vs actual on the first test episode and, for models with GP membership
+  functions, the FOUs.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +33,8 @@ from torch_it2pf.training.evaluation import part_metrics, predict_part
 from torch_it2pf.training.plots import plot_membership, plot_predictions
 from torch_it2pf.training.prepared import PreparedData, prepare_data
 
-__all__ = ["TrainResult", "fit_model", "train", "write_json"]
+__all__ = ["TrainResult", "evaluate_parts", "fit_model", "slug", "train", "write_json",
+           "write_plots"]
 
 
 @dataclass
@@ -43,6 +46,11 @@ class TrainResult:
     metrics: dict
     output_dir: Path
     checkpoint: Path
+
+
+def slug(label: str) -> str:
+    """A file-name-safe form of a label: ``"GP-IT2PFL tuned"`` -> ``"gp_it2pfl_tuned"``."""
+    return re.sub(r"[^A-Za-z0-9]+", "_", label).strip("_").lower()
 
 
 def write_json(path: str | Path, data: object) -> Path:
@@ -75,7 +83,7 @@ def evaluate_parts(model: nn.Module, data: PreparedData) -> dict[str, dict[str, 
 def write_plots(models: dict[str, nn.Module], data: PreparedData, directory: Path,
                 part: str = "test") -> list[Path]:
     """Predictions of ``models`` on the first episode of ``part`` (train if it is empty), and
-    the FOUs of the GP-IT2PFL family's models; returns the files written."""
+    the FOUs of the models with GP membership functions; returns the files written."""
     chosen = data.part(part) if data.split.part(part) else data.part("train")
     piece = chosen.pieces()[0]
     episode = chosen.segments[0].episode
@@ -87,20 +95,28 @@ def write_plots(models: dict[str, nn.Module], data: PreparedData, directory: Pat
                               directory / f"predictions_episode{episode}.png",
                               f"episode {episode}: actual vs predicted")]
     for label, model in models.items():
-        if isinstance(model, GPIT2PFL):
+        if isinstance(model, GPIT2PFL) and model.config.membership == "gp":
             files.append(plot_membership(model, x, data.dt,
-                                         directory / f"membership_{label}_episode{episode}.png",
+                                         directory / f"membership_{slug(label)}_episode"
+                                                     f"{episode}.png",
                                          f"{label}: membership FOU per rule, episode {episode}"))
     return files
 
 
-def train(config: TrainConfig, log: Callable[[str], None] = print) -> TrainResult:
+def train(config: TrainConfig, log: Callable[[str], None] = print,
+          data: PreparedData | None = None) -> TrainResult:
     """Fits ``config.model`` on the dataset and writes checkpoint, config, metrics and plots.
+
+    Args:
+        config: what to train on and how.
+        log: receives the progress lines.
+        data: ``prepare_data(config)`` when the caller has it already (several models on one
+            dataset); it must come from the same data fields of ``config``.
 
     Raises:
         ValueError: on any data or config problem (see :func:`prepare_data`).
     """
-    data = prepare_data(config)
+    data = prepare_data(config) if data is None else data
     log(data.source.describe())
     log(data.split.describe(data.fps))
     log(f"input {data.input_names} -> output {data.output_names}, "

@@ -169,8 +169,15 @@ def _cross_validated(model: GPIT2PFL, kin: _Kinematics, folds: list[DatasetSplit
                               kin.data.output_names, (torch.cat(lower), torch.cat(upper)))
 
 
-def tune(config: TuneConfig, log: Callable[[str], None] = print) -> TuneResult:
+def tune(config: TuneConfig, log: Callable[[str], None] = print,
+         data: PreparedData | None = None) -> TuneResult:
     """Tunes ``config.checkpoint``; writes the tuned checkpoint, ``report.json`` and plots.
+
+    Args:
+        config: the checkpoint and the tuning options.
+        log: receives the progress lines.
+        data: the checkpoint's prepared data when the caller has it already (the trainer's
+            ``TrainResult.data``); by default it is prepared from the checkpoint's metadata.
 
     Raises:
         ValueError: if the checkpoint is not a GP-IT2PFL model, or on a data/split problem.
@@ -179,7 +186,8 @@ def tune(config: TuneConfig, log: Callable[[str], None] = print) -> TuneResult:
     if not isinstance(original, GPIT2PFL):
         raise ValueError(f"it2pf-tune tunes GP-IT2PFL models; {config.checkpoint} holds a "
                          f"{original.kind} model")
-    data = prepare_data(*config_from_metadata(original.metadata, config))
+    if data is None:
+        data = prepare_data(*config_from_metadata(original.metadata, config))
     folds = validation_folds(data.split, data.fps, folds=config.folds,
                              fraction=config.validation, seed=config.seed, gap_s=config.gap_s)
     for fold in folds:
