@@ -117,3 +117,7 @@ def test_eval_and_tune_errors(tmp_path, capsys):
                             r"holds a gp_regression model")
     assert eval_cli.main(["--checkpoints", str(gp / "checkpoint"), "--part", "val"]) == 2
     _one_error_line(capsys, r"empty split: the val part has no episodes")
+    block = str(ROOT / "datasets" / "hand_foot_block")
+    assert eval_cli.main(["--checkpoints", str(gp / "checkpoint"), "--dataset.root", block]) == 2
+    _one_error_line(capsys, r"recorded split belongs to .*hand_foot_ball; for .*hand_foot_block "
+                            r"give a split, e.g. --split.test 0.2")

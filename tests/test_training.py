@@ -199,6 +199,7 @@ def test_handover_timing_closed_form():
     t = np.arange(500) * 0.01
     true = np.where(t < 2.0, 0.3, 0.9)  # opens at 2.00 s
     pred = 0.3 + 0.6 * np.clip((t - 1.5) / 1.0, 0, 1)  # ramp, crosses 0.6 just after 2.00 s
+    pred[:5] = 0.8  # a start-up transient above the threshold is not an opening
     timing = handover_timing(true, pred, threshold=0.6, dt=0.01)
     assert timing["true_s"] == pytest.approx(2.00) and timing["predicted_s"] == pytest.approx(2.01)
     assert timing["difference_s"] == pytest.approx(0.01)
@@ -235,9 +236,10 @@ def test_experiment_recipe_writes_tables_and_figures(tmp_path):
     assert results["handover"]["threshold_rad"] == pytest.approx(threshold, rel=1e-6)
     for episode in ("3",):
         theta = cols["observation.follower_ee"][cols["episode_index"][:, 0] == int(episode), 4]
-        expected = np.flatnonzero(theta > threshold)[0] * 0.01
+        above = theta > threshold
+        expected = np.flatnonzero(above[1:] & ~above[:-1])[0] * 0.01 + 0.01
         assert results["handover"]["episodes"][episode]["TSK"]["true_s"] == pytest.approx(
             expected)
     markdown = (tmp_path / "results" / "results.md").read_text()
-    assert "| Peg |" in markdown and "Jaw opening time" in markdown
+    assert "| Peg |" in markdown and "Jaw opening time (first rise through" in markdown
     assert all((tmp_path / "results" / f).is_file() for f in results["figures"])

@@ -107,7 +107,7 @@ def _markdown(recipe: dict, tasks: dict) -> str:
                   comparison_table(entry["results"], entry["output_names"])]
         if "handover" in entry:
             ho = entry["handover"]
-            lines += ["", f"Jaw opening time (first sample above {ho['threshold_rad']:.3g} rad), "
+            lines += ["", f"Jaw opening time (first rise through {ho['threshold_rad']:.3g} rad), "
                       "s from the episode start; difference = predicted - true:", "",
                       "| episode | true | " + " | ".join(f"{m} (diff)" for m in models) + " |",
                       "|---" * (len(models) + 2) + "|"]

@@ -1,10 +1,13 @@
 """Handover timing of the peg-transfer experiment (paper section IV-B, Fig. 6b).
 
 The paper compares when the real and the estimated assistant gripper open to take the object over
-(7.47 s against 0.93 s later). Here the opening time of a jaw-angle trajectory is the time of its
-first sample above a threshold (by default halfway between the smallest and largest jaw angle of
-the training targets), measured from the start of the episode; the timing difference is predicted
-minus true, per test episode.
+(7.47 s against 0.93 s later). Here the opening time of a jaw-angle trajectory is the time at
+which it first rises through a threshold (by default halfway between the smallest and largest jaw
+angle of the training targets): the first sample above the threshold whose predecessor is not,
+measured from the start of the episode. A rising crossing, not merely a sample above: a causal
+predictor's first few samples carry the derivative filter's start-up transient, which can start
+above the threshold without the jaw opening. The timing difference is predicted minus true, per
+test episode.
 """
 
 from __future__ import annotations
@@ -15,8 +18,8 @@ __all__ = ["first_opening_time", "handover_timing"]
 
 
 def first_opening_time(theta: np.ndarray, threshold: float, dt: float) -> float | None:
-    """Seconds from the start to the first sample of ``theta (N,)`` above ``threshold``, or None
-    if the jaw never opens that far.
+    """Seconds from the start to the first rise of ``theta (N,)`` through ``threshold`` (a sample
+    above it after one at or below it), or None if there is none.
 
     Raises:
         ValueError: if ``theta`` is not a finite 1-D array or ``dt <= 0``.
@@ -26,8 +29,9 @@ def first_opening_time(theta: np.ndarray, threshold: float, dt: float) -> float 
         raise ValueError(f"theta must be a finite 1-D array, got shape {theta.shape}")
     if not dt > 0:
         raise ValueError(f"dt must be > 0, got {dt}")
-    above = np.flatnonzero(theta > threshold)
-    return float(above[0] * dt) if above.size else None
+    above = theta > threshold
+    rising = np.flatnonzero(above[1:] & ~above[:-1]) + 1
+    return float(rising[0] * dt) if rising.size else None
 
 
 def handover_timing(theta_true: np.ndarray, theta_pred: np.ndarray, threshold: float,

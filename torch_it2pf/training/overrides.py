@@ -51,15 +51,28 @@ def load_config_file(path: str | Path) -> dict:
     return data
 
 
-def _options(cls: type, prefix: str = "") -> list[str]:
-    out = []
+def _rows(cls: type, prefix: str = "") -> list[tuple[str, str]]:
+    """``(option, description)`` of every leaf option of config ``cls``."""
+    hints, rows = typing.get_type_hints(cls), []
     for f in dataclasses.fields(cls):
-        hint = _strip_none(typing.get_type_hints(cls)[f.name])
-        if dataclasses.is_dataclass(hint) and hint is not ModelConfig:
-            out += _options(hint, f"{prefix}{f.name}.")
+        hint, name = _strip_none(hints[f.name]), f"--{prefix}{f.name}"
+        args = typing.get_args(hint)
+        if hint is ModelConfig:
+            rows += [(f"{name}.name", "registry model, default gp_it2pfl"),
+                     (f"{name}.FIELD", "any field of that model's config class")]
+        elif dataclasses.is_dataclass(hint):
+            rows += _rows(hint, f"{prefix}{f.name}.")
+        elif typing.get_origin(hint) is dict and args and dataclasses.is_dataclass(args[1]):
+            rows += [(f"{name}.NAME.{g.name}", f"{args[1].__name__}.{g.name}")
+                     for g in dataclasses.fields(args[1])]
         else:
-            out.append(f"--{prefix}{f.name}")
-    return out
+            default = f.default_factory() if f.default is dataclasses.MISSING else f.default
+            rows.append((name, f"{getattr(hint, '__name__', str(hint))}, default {default!r}"))
+    return rows
+
+
+def _options(cls: type, prefix: str = "") -> list[str]:
+    return [option for option, _ in _rows(cls, prefix)]
 
 
 def _strip_none(hint: object) -> object:
@@ -166,12 +179,12 @@ def build_config(cls: type, data: dict, prefix: str = "") -> object:
 
 
 def _help(cls: type, prog: str, description: str) -> str:
-    lines = [f"usage: {prog} [--config FILE] [--OPTION VALUE ...]", "", description, "",
-             "options (dotted, as in LeRobot; lists as a,b or [a, b]):",
-             "  --config FILE   JSON or YAML file of options; later options override it"]
-    lines += [f"  {option}" for option in _options(cls)]
-    lines.append("  --model.FIELD   any field of the chosen model's config (see registry)")
-    return "\n".join(lines)
+    rows = [("--config FILE", "JSON or YAML file of options; later options override it"),
+            *_rows(cls)]
+    width = max(len(option) for option, _ in rows) + 2
+    return "\n".join([f"usage: {prog} [--config FILE] [--OPTION VALUE ...]", "", description, "",
+                      "options (dotted, as in LeRobot; lists as a,b or [a, b]):",
+                      *(f"  {option.ljust(width)}{text}" for option, text in rows)])
 
 
 def parse_args(cls: type, argv: Sequence[str], prog: str, description: str) -> object:

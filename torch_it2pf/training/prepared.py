@@ -54,7 +54,16 @@ class Part:
 
 @dataclass
 class PreparedData:
-    """A dataset's selected columns and its split (see the module docstring)."""
+    """A dataset's selected columns and its split (see the module docstring).
+
+    Attributes:
+        source: the opened dataset.
+        inputs, outputs: the resolved selections (``n`` and ``p`` columns in all).
+        derived: the derived features by name.
+        split: the segments of each part.
+        x_all: ``(n_frames, n)`` float64 inputs of every dataset row.
+        y_all: ``(n_frames, p)`` float64 outputs of every dataset row.
+    """
 
     source: LeRobotSource
     inputs: list[ColumnSelection]
