@@ -92,3 +92,21 @@ def test_markdown_rows():
     assert cells[7] == "2.0" and cells[9] == "1.0"
     assert cells[11] == "1.0 / 20.0 / 3.0"
     assert 'gp_it2pfl {"n_rules": 8}' in text and "`CMD`" in text
+
+
+def test_plot_traces_writes_a_png(tmp_path):
+    import numpy as np
+
+    from torch_it2pf.assist import AssistEpisode
+    from torch_it2pf.assist.traces import plot_traces
+
+    n = 50
+    ref = np.stack([np.linspace(0, 0.1, n)] * 3, axis=1)
+    episode = AssistEpisode(
+        task="ball", assisted=True, leader_target=ref, follower_command=ref + 0.01,
+        follower_reference=ref, success=np.zeros(n, bool), distance=np.zeros(n),
+        width=np.zeros(n), interventions=np.zeros((n, len(INTERVENTIONS)), bool),
+        contact=np.ones((n, 2), bool), object_pos=np.zeros((n, 3)) + [0, 0, 0.1],
+        object_z0=0.0, follower_names=("x", "y", "z"), predicted_index=(0, 1, 2))
+    path = plot_traces({"model": episode}, ["y", "z"], tmp_path / "t.png", title="T")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
