@@ -22,9 +22,9 @@ from torch_it2pf.training import (
     evaluate,
     train,
 )
+from torch_it2pf.training.command_line import parse_args
 from torch_it2pf.training.experiments import run_recipe
 from torch_it2pf.training.handover import handover_timing
-from torch_it2pf.training.overrides import parse_args
 
 ROOT = Path(__file__).resolve().parents[1]
 BALL = ROOT / "datasets" / "hand_foot_ball"

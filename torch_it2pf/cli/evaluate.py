@@ -17,9 +17,9 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
+from torch_it2pf.training.command_line import parse_args, run_cli
 from torch_it2pf.training.config import EvalConfig
 from torch_it2pf.training.evaluator import evaluate
-from torch_it2pf.training.overrides import parse_args, run_cli
 
 __all__ = ["main"]
 

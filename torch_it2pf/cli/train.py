@@ -18,8 +18,8 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
+from torch_it2pf.training.command_line import parse_args, run_cli
 from torch_it2pf.training.config import TrainConfig
-from torch_it2pf.training.overrides import parse_args, run_cli
 from torch_it2pf.training.trainer import train
 
 __all__ = ["main"]

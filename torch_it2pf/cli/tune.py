@@ -17,8 +17,8 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
+from torch_it2pf.training.command_line import parse_args, run_cli
 from torch_it2pf.training.config import TuneConfig
-from torch_it2pf.training.overrides import parse_args, run_cli
 from torch_it2pf.training.tuner import tune
 
 __all__ = ["main"]

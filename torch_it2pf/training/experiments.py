@@ -21,6 +21,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from torch_it2pf.training.command_line import run_cli
 from torch_it2pf.training.config import (
     DatasetConfig,
     ModelConfig,
@@ -30,7 +31,7 @@ from torch_it2pf.training.config import (
 )
 from torch_it2pf.training.evaluation import comparison_table, predict_part
 from torch_it2pf.training.handover import handover_timing
-from torch_it2pf.training.overrides import build_config, load_config_file, run_cli
+from torch_it2pf.training.overrides import build_config, load_config_file
 from torch_it2pf.training.prepared import Part, PreparedData
 from torch_it2pf.training.trainer import slug, train, write_json, write_plots
 from torch_it2pf.training.tuner import tune

@@ -10,18 +10,16 @@ registry model and every other key is a field of that model's config class
 draccus (lerobot's parser) keys polymorphic sections on ``--x.type`` and needs one registered
 dataclass per choice; the model fields here depend on ``--model.name`` and are checked against the
 registry's own config classes, so this small parser is used instead. Unknown options, wrong types
-and missing values raise ``ValueError`` naming the valid options; :func:`run_cli` prints any
-``ValueError`` as one ``error: ...`` line and returns exit status 2.
+and missing values raise ``ValueError`` naming the valid options. The command line itself
+(``--help``, tokens, ``--config``) is :mod:`torch_it2pf.training.command_line`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 import types
 import typing
-from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import yaml
@@ -30,7 +28,7 @@ from torch_it2pf.data.selection import split_top_level
 from torch_it2pf.registry import config_class
 from torch_it2pf.training.config import ModelConfig
 
-__all__ = ["build_config", "load_config_file", "parse_args", "run_cli"]
+__all__ = ["build_config", "load_config_file", "merge_configs", "option_rows"]
 
 _TRUE, _FALSE = ("true", "1", "yes", "on"), ("false", "0", "no", "off")
 
@@ -51,7 +49,7 @@ def load_config_file(path: str | Path) -> dict:
     return data
 
 
-def _rows(cls: type, prefix: str = "") -> list[tuple[str, str]]:
+def option_rows(cls: type, prefix: str = "") -> list[tuple[str, str]]:
     """``(option, description)`` of every leaf option of config ``cls``."""
     hints, rows = typing.get_type_hints(cls), []
     for f in dataclasses.fields(cls):
@@ -61,7 +59,7 @@ def _rows(cls: type, prefix: str = "") -> list[tuple[str, str]]:
             rows += [(f"{name}.name", "registry model, default gp_it2pfl"),
                      (f"{name}.FIELD", "any field of that model's config class")]
         elif dataclasses.is_dataclass(hint):
-            rows += _rows(hint, f"{prefix}{f.name}.")
+            rows += option_rows(hint, f"{prefix}{f.name}.")
         elif typing.get_origin(hint) is dict and args and dataclasses.is_dataclass(args[1]):
             rows += [(f"{name}.NAME.{g.name}", f"{args[1].__name__}.{g.name}")
                      for g in dataclasses.fields(args[1])]
@@ -72,7 +70,7 @@ def _rows(cls: type, prefix: str = "") -> list[tuple[str, str]]:
 
 
 def _options(cls: type, prefix: str = "") -> list[str]:
-    return [option for option, _ in _rows(cls, prefix)]
+    return [option for option, _ in option_rows(cls, prefix)]
 
 
 def _strip_none(hint: object) -> object:
@@ -178,64 +176,12 @@ def build_config(cls: type, data: dict, prefix: str = "") -> object:
     return cls(**kwargs)
 
 
-def _help(cls: type, prog: str, description: str) -> str:
-    rows = [("--config FILE", "JSON or YAML file of options; later options override it"),
-            *_rows(cls)]
-    width = max(len(option) for option, _ in rows) + 2
-    return "\n".join([f"usage: {prog} [--config FILE] [--OPTION VALUE ...]", "", description, "",
-                      "options (dotted, as in LeRobot; lists as a,b or [a, b]):",
-                      *(f"  {option.ljust(width)}{text}" for option, text in rows)])
-
-
-def parse_args(cls: type, argv: Sequence[str], prog: str, description: str) -> object:
-    """Config ``cls`` from ``argv``; ``-h``/``--help`` prints the options and exits 0."""
-    argv = list(argv)
-    if "-h" in argv or "--help" in argv:
-        print(_help(cls, prog, description))
-        raise SystemExit(0)
-    data: dict = {}
-    pairs = []
-    i = 0
-    while i < len(argv):
-        token = argv[i]
-        if not token.startswith("--") or token == "--":
-            raise ValueError(f"unexpected argument {token!r}; options are --KEY VALUE (see "
-                             f"{prog} --help)")
-        key, eq, value = token[2:].partition("=")
-        if not eq:
-            has_value = i + 1 < len(argv) and not argv[i + 1].startswith("--")
-            value = argv[i + 1] if has_value else "true"
-            i += has_value
-        pairs.append((key, value))
-        i += 1
-    for key, value in pairs:
-        if key == "config":
-            data = _merge(data, load_config_file(value))
-    for key, value in pairs:
-        if key != "config":
-            node = data
-            *parents, leaf = key.split(".")
-            for part in parents:
-                node = node.setdefault(part, {})
-                if not isinstance(node, dict):
-                    raise ValueError(f"--{key}: {part} is not a section")
-            node[leaf] = value
-    return build_config(cls, data)
-
-
-def _merge(base: dict, new: dict) -> dict:
+def merge_configs(base: dict, new: dict) -> dict:
+    """``new`` laid over ``base``, nested dicts merged key by key."""
     out = dict(base)
     for key, value in new.items():
         both = isinstance(value, dict) and isinstance(out.get(key), dict)
-        out[key] = _merge(out[key], value) if both else value
+        out[key] = merge_configs(out[key], value) if both else value
     return out
 
 
-def run_cli(main: Callable[[], int]) -> int:
-    """Runs ``main``; a ``ValueError`` or ``OSError`` becomes one ``error: ...`` line on stderr
-    and exit status 2 (no traceback)."""
-    try:
-        return main()
-    except (ValueError, OSError) as err:
-        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
-        return 2

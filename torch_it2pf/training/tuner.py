@@ -20,16 +20,14 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from torch_it2pf.data.splits import DatasetSplit, validation_folds
+from torch_it2pf.data.splits import validation_folds
 from torch_it2pf.models import GPIT2PFL, GPIT2PFLConfig
-from torch_it2pf.models._features import Kinematics
 from torch_it2pf.registry import load_model
 from torch_it2pf.training.config import TuneConfig
-from torch_it2pf.training.evaluation import prediction_metrics
+from torch_it2pf.training.folds import FoldKinematics, cross_validated
 from torch_it2pf.training.prepared import PreparedData, config_from_metadata, prepare_data
 from torch_it2pf.training.trainer import write_json, write_plots
 from torch_it2pf.training.tuning import (
@@ -129,46 +127,6 @@ def _sync_config(model: GPIT2PFL) -> None:
     model.config = GPIT2PFLConfig.from_dict({**model.config.to_dict(), **update})
 
 
-class _Kinematics:
-    """Kinematics of every dataset segment, computed once: they depend on the input scaling and
-    the derivative filter only, which tuning leaves alone; a part's kinematics are its segments'
-    stacked (the filter restarts at every segment)."""
-
-    def __init__(self, model: GPIT2PFL, data: PreparedData, splits: list[DatasetSplit]) -> None:
-        self.data = data
-        segments = dict.fromkeys(s for split in splits for s in split.train + split.val +
-                                 split.test)
-        self.cache = {s: model.features(data.x_all[s.start:s.stop], data.dt) for s in segments}
-
-    def part(self, segments: tuple) -> tuple[Kinematics, np.ndarray]:
-        kins = [self.cache[s] for s in segments]
-        kin = Kinematics(*(torch.cat([k[i] for k in kins]) for i in range(3)))
-        return kin, np.concatenate([self.data.y_all[s.start:s.stop] for s in segments])
-
-    def metrics(self, model: GPIT2PFL, segments: tuple) -> dict:
-        kin, y = self.part(segments)
-        with torch.no_grad():
-            pred = model.infer(kin)
-        return prediction_metrics(y, pred.y.numpy(), self.data.output_names,
-                                  (pred.firing_lower, pred.firing_upper))
-
-
-def _cross_validated(model: GPIT2PFL, kin: _Kinematics, folds: list[DatasetSplit]) -> dict:
-    """Pooled held-out metrics: per fold, H refitted on its training episodes (full sequence)."""
-    y_true, y_pred, lower, upper = [], [], [], []
-    for fold in folds:
-        trial = refit_consequents(copy.deepcopy(model), *kin.part(fold.train))
-        val_kin, val_y = kin.part(fold.val)
-        with torch.no_grad():
-            pred = trial.infer(val_kin)
-        y_true.append(val_y)
-        y_pred.append(pred.y.numpy())
-        lower.append(pred.firing_lower)
-        upper.append(pred.firing_upper)
-    return prediction_metrics(np.concatenate(y_true), np.concatenate(y_pred),
-                              kin.data.output_names, (torch.cat(lower), torch.cat(upper)))
-
-
 def tune(config: TuneConfig, log: Callable[[str], None] = print,
          data: PreparedData | None = None) -> TuneResult:
     """Tunes ``config.checkpoint``; writes the tuned checkpoint, ``report.json`` and plots.
@@ -192,8 +150,8 @@ def tune(config: TuneConfig, log: Callable[[str], None] = print,
                              fraction=config.validation, seed=config.seed, gap_s=config.gap_s)
     for fold in folds:
         log(f"fold: {fold.describe(data.fps)}")
-    kin = _Kinematics(original, data, [data.split, *folds])
-    before = {"val": _cross_validated(original, kin, folds)}
+    kin = FoldKinematics(original, data, [data.split, *folds])
+    before = {"val": cross_validated(original, kin, folds)}
     if data.split.test:
         before["test"] = kin.metrics(original, data.split.test)
     model = copy.deepcopy(original)
@@ -206,7 +164,7 @@ def tune(config: TuneConfig, log: Callable[[str], None] = print,
     log(f"{len(folds)} fold(s); unrolled RLS on every {strides}-th fit sample")
     result = optimize(model, fold_data, config.parameters, config.steps, config.lr,
                       config.progress, config.fold_mean)
-    after = {"val": _cross_validated(model, kin, folds)}
+    after = {"val": cross_validated(model, kin, folds)}
     refit_consequents(model, *kin.part(data.split.train))
     _sync_config(model)
     model.metadata = {**original.metadata, "tuned": {
