@@ -239,22 +239,25 @@ class GPIT2PFL(nn.Module):
         return self.rls.H
 
     def _fit_consequents(self, regressors: Tensor, targets: Tensor, weights: Tensor,
-                         bar: tqdm | None = None) -> RLSState:
+                         bar: tqdm | None = None, differentiable: bool = False) -> RLSState:
         """Runs RLS-DFF over the whole sequence (eq 12-14), in chunks for the progress bar.
 
         Local mode: rule j's RLS sees every sample weighted by its FCM grade. Global mode: one
         RLS on ``[lambda_1 Z, ..., lambda_l Z]`` with unit weights, fitting the blended output.
+        ``differentiable`` keeps the autograd graph through the unrolled recursion (tuning); it
+        grows with N, so plain fits run without it.
         """
         if self.config.rls_mode == "global":
             regressors = global_regressor(regressors, weights)
             weights = torch.ones_like(weights[:, :1])
-        state = self.rls.init_state()
-        for start in range(0, regressors.shape[0], _RLS_CHUNK):
-            stop = start + _RLS_CHUNK
-            state = self.rls.fit(regressors[start:stop], targets[start:stop],
-                                 weights[start:stop], state=state)
-            if bar is not None:
-                bar.set_postfix_str(f"RLS {min(stop, regressors.shape[0])}/{regressors.shape[0]}")
+        with torch.set_grad_enabled(differentiable):
+            state = self.rls.init_state()
+            for start in range(0, regressors.shape[0], _RLS_CHUNK):
+                stop = start + _RLS_CHUNK
+                state = self.rls.fit(regressors[start:stop], targets[start:stop],
+                                     weights[start:stop], state=state)
+                if bar is not None:
+                    bar.set_postfix_str(f"RLS {min(stop, len(regressors))}/{len(regressors)}")
         return state
 
     # ------------------------------------------------------------------ inference

@@ -161,7 +161,7 @@ def hyperparameters(model: GPIT2PFL) -> dict[str, float | list[float]]:
 def _consequents(model: GPIT2PFL, position: Tensor, regressors: Tensor,
                  targets: Tensor) -> Tensor:
     weights = model.membership.prior(position)
-    state = model._fit_consequents(regressors, targets, weights)
+    state = model._fit_consequents(regressors, targets, weights, differentiable=True)
     if model.config.rls_mode == "global":
         return split_global(state.H, model.n_rules)
     return state.H
