@@ -19,6 +19,11 @@ _REDUCERS = ("exact", "km", "ekm", "soft")
 class GPIT2PFLConfig:
     """Hyperparameters of GP-IT2PFL. Equation numbers refer to the paper.
 
+    The defaults ``n_rules = 8``, ``chi = 1.5`` were chosen by leave-one-episode-out
+    cross-validation on the four shipped datasets (``trainers/defaults_cv.json``): they lower the
+    held-out error against the paper's ``l = 4``, ``chi = 2`` on all four tasks. The paper's
+    settings are :meth:`paper`.
+
     Attributes:
         n_rules: number of fuzzy rules l; ``None`` picks it by subtractive clustering (step 2).
         cluster_radius: subtractive-clustering influence radius (used when ``n_rules is None``).
@@ -54,9 +59,9 @@ class GPIT2PFLConfig:
         progress: show progress bars while fitting.
     """
 
-    n_rules: int | None = 4
+    n_rules: int | None = 8
     cluster_radius: float = 0.5
-    chi: float = 2.0
+    chi: float = 1.5
     fcm_max_iter: int = 300
     fcm_tol: float = 1e-6
     degree: int = 2
@@ -119,6 +124,11 @@ class GPIT2PFLConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.gp_iterations < 0:
             raise ValueError(f"gp_iterations must be >= 0, got {self.gp_iterations}")
+
+    @classmethod
+    def paper(cls, **overrides) -> GPIT2PFLConfig:
+        """The paper's settings (l = 4 rules, chi = 2, alpha = 1.96, sigma_eps = 0.1)."""
+        return cls(**{"n_rules": 4, "chi": 2.0, "alpha": 1.96, "sigma_eps": 0.1, **overrides})
 
     def to_dict(self) -> dict:
         """A JSON-friendly dict (tuples become lists)."""

@@ -1,0 +1,60 @@
+"""Leave-one-episode-out cross-validation: every fold equals an independent fit on the raw
+parquet rows of the other episodes, scored on the held-out one."""
+
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from torch_it2pf.data.splits import Segment
+from torch_it2pf.metrics import mean_axis_rmse
+from torch_it2pf.registry import make_model
+from torch_it2pf.training.config import ModelConfig
+from torch_it2pf.training.cross_validation import cross_validate, run_cross_validation
+
+ROOT = Path(__file__).resolve().parents[1]
+PEG = ROOT / "datasets" / "peg_transfer"
+
+
+def _columns(root: Path, keys: list[str]) -> dict[str, np.ndarray]:
+    tables = [pq.read_table(f) for f in sorted((root / "data").glob("**/*.parquet"))]
+    return {k: np.concatenate([np.stack(t.column(k).to_numpy(zero_copy_only=False)).reshape(
+        t.num_rows, -1) for t in tables]).astype(np.float64) for k in keys}
+
+
+def test_folds_equal_independent_leave_one_episode_out_fits(tmp_path):
+    recipe = {"experiment": "tiny", "output_dir": str(tmp_path / "cv"),
+              "input": "observation.leader_ee[x,y,z]", "output": "observation.follower_ee[z]",
+              "tasks": {"Peg": {"root": str(PEG)}, "Missing": {"root": str(tmp_path / "no")}},
+              "models": {"TSK2": {"name": "linear_tsk", "n_rules": 2}}}
+    path = tmp_path / "recipe.json"
+    path.write_text(json.dumps(recipe))
+    messages = []
+    tasks = run_cross_validation(path, log=messages.append)
+    assert list(tasks) == ["Peg"] and any("[Missing] skipped" in m for m in messages)
+    folds = tasks["Peg"]["candidates"]["TSK2"]["folds"]
+    cols = _columns(PEG, ["observation.leader_ee", "observation.follower_ee", "episode_index"])
+    episode = cols["episode_index"][:, 0].astype(np.int64)
+    x, y = cols["observation.leader_ee"][:, :3], cols["observation.follower_ee"][:, 2:3]
+    assert [f["episode"] for f in folds] == sorted(np.unique(episode).tolist())
+    for fold in folds[:2]:
+        train, test = episode != fold["episode"], episode == fold["episode"]
+        model = make_model("linear_tsk", n_rules=2).fit(x[train], y[train], 0.01, episode[train])
+        expected = mean_axis_rmse(y[test], model.predict(x[test], 0.01, episode[test]))
+        assert fold["mean_axis_rmse"] == pytest.approx(expected, rel=1e-9)
+        assert fold["n_samples"] == int(test.sum())
+    scores = [f["mean_axis_rmse"] for f in folds]
+    summary = tasks["Peg"]["candidates"]["TSK2"]
+    assert summary["mean_axis_rmse"] == pytest.approx(np.mean(scores))
+    assert summary["fold_std"] == pytest.approx(np.std(scores))
+    table = (tmp_path / "cv" / "results.md").read_text()
+    assert f"**{np.mean(scores):.4g}" in table
+
+
+def test_single_episode_dataset_is_refused():
+    data = SimpleNamespace(source=SimpleNamespace(root="one", episodes=[Segment(0, 0, 500)]))
+    with pytest.raises(ValueError, match="needs >= 2 episodes, the dataset has 1"):
+        cross_validate(data, ModelConfig("linear_tsk", {}))

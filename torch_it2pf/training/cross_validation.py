@@ -1,0 +1,140 @@
+"""Leave-one-episode-out cross-validation of model configurations across datasets.
+
+How the model defaults were chosen, and how a user compares settings on their own data without
+touching a test split. A recipe (``trainers/defaults_cv.json``) names the tasks (datasets with
+``root``, ``repo_id`` and optional ``input`` / ``output`` that override the recipe's), the
+input/output selections and the candidate models (registry names with config overrides). For
+every task and candidate, each episode in turn is held out, the model is fitted on the others
+and scored on it; the score of a candidate on a task is the mean over held-out episodes of the
+mean axis RMSE (Table I's metric). :func:`run_cross_validation` writes ``results.md`` (tasks by
+candidates, the best per task in bold, and the spread over folds) and ``results.json`` (every
+fold's metrics) into the recipe's ``output_dir``. Run::
+
+    python -m torch_it2pf.training.cross_validation trainers/defaults_cv.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from torch_it2pf.data.splits import split_dataset
+from torch_it2pf.training.command_line import run_cli
+from torch_it2pf.training.config import DataConfig, DatasetConfig, ModelConfig
+from torch_it2pf.training.evaluation import part_metrics
+from torch_it2pf.training.overrides import load_config_file
+from torch_it2pf.training.prepared import PreparedData, prepare_data
+from torch_it2pf.training.trainer import fit_model, write_json
+
+__all__ = ["cross_validate", "main", "run_cross_validation"]
+
+_KEYS = {"experiment", "description", "output_dir", "input", "output", "tasks", "models"}
+
+
+def cross_validate(data: PreparedData, spec: ModelConfig) -> list[dict]:
+    """Leave-one-episode-out scores of one candidate on one dataset.
+
+    Args:
+        data: a prepared dataset with at least two episodes (its own split is ignored).
+        spec: registry model name and config overrides.
+
+    Returns:
+        one dict per held-out episode: ``{"episode": e, **part_metrics on episode e}``.
+    """
+    episodes = [s.episode for s in data.source.episodes]
+    if len(episodes) < 2:
+        raise ValueError(f"{data.source.root}: leave-one-episode-out needs >= 2 episodes, "
+                         f"the dataset has {len(episodes)}")
+    folds = []
+    for held_out in episodes:
+        split = split_dataset(data.source.episodes, data.fps,
+                              train_episodes=[e for e in episodes if e != held_out],
+                              test_episodes=[held_out])
+        fold = data.with_split(split)
+        model = fit_model(spec, fold, progress=False)
+        metrics = part_metrics(model, fold.part("test"), fold.dt, fold.output_names)
+        folds.append({"episode": held_out, **metrics})
+    return folds
+
+
+def _markdown(recipe: dict, tasks: dict) -> str:
+    labels = list(next(iter(tasks.values()))["candidates"])
+    lines = [f"# {recipe.get('experiment', 'cross-validation')}", "",
+             recipe.get("description", ""), "",
+             "Mean axis RMSE (Table I's metric, output units) averaged over the held-out "
+             "episodes, leave one episode out; best per task in bold; `(+- s)` is the standard "
+             "deviation over folds.", "",
+             "| task | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
+    for task, entry in tasks.items():
+        scores = {c: entry["candidates"][c]["mean_axis_rmse"] for c in labels}
+        best = min(scores, key=scores.get)
+        cells = []
+        for c in labels:
+            cell = f"{scores[c]:.4g} (+- {entry['candidates'][c]['fold_std']:.2g})"
+            cells.append(f"**{cell}**" if c == best else cell)
+        lines.append(f"| {task} | " + " | ".join(cells) + " |")
+    lines += ["", "Candidates (registry name and overrides):", ""]
+    lines += [f"- {label}: `{json_spec}`" for label, json_spec in recipe["models"].items()]
+    lines += ["", "Datasets:", ""]
+    lines += [f"- {task}: {entry['dataset']}" for task, entry in tasks.items()]
+    return "\n".join(lines) + "\n"
+
+
+def run_cross_validation(path: str | Path, output_dir: str | None = None, log=print) -> dict:
+    """Runs the recipe at ``path`` (module docstring) and writes its results.
+
+    Tasks whose dataset directory does not exist are skipped with a message.
+    """
+    recipe = load_config_file(path)
+    unknown = sorted(set(recipe) - _KEYS)
+    if unknown:
+        raise ValueError(f"recipe {path} has unknown key(s) {unknown}; valid: {sorted(_KEYS)}")
+    for key in ("tasks", "models"):
+        if key not in recipe:
+            raise ValueError(f"recipe {path} lacks {key!r}")
+    out = Path(output_dir or recipe.get("output_dir", f"outputs/{Path(path).stem}"))
+    tasks = {}
+    for label, task in recipe["tasks"].items():
+        if not Path(task["root"]).exists():
+            log(f"[{label}] skipped: {task['root']} does not exist")
+            continue
+        data = prepare_data(DataConfig(dataset=DatasetConfig(task["root"], task.get("repo_id")),
+                                       input=task.get("input", recipe.get("input")),
+                                       output=task.get("output", recipe.get("output"))))
+        candidates = {}
+        for name, spec in recipe["models"].items():
+            spec = dict(spec)
+            log(f"[{label}] {name}")
+            folds = cross_validate(data, ModelConfig(spec.pop("name"), spec))
+            scores = np.array([f["mean_axis_rmse"] for f in folds])
+            candidates[name] = {"mean_axis_rmse": float(scores.mean()),
+                                "fold_std": float(scores.std()), "folds": folds}
+        tasks[label] = {"dataset": data.source.describe(), "candidates": candidates}
+    if not tasks:
+        raise ValueError(f"recipe {path}: none of its datasets exists")
+    write_json(out / "results.json", {"recipe": str(path), "tasks": tasks})
+    (out / "results.md").write_text(_markdown(recipe, tasks))
+    log((out / "results.md").read_text())
+    return tasks
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m torch_it2pf.training.cross_validation RECIPE [--output-dir DIR]``."""
+    parser = argparse.ArgumentParser(prog="python -m torch_it2pf.training.cross_validation",
+                                     description="Leave-one-episode-out cross-validation.")
+    parser.add_argument("recipe", help="recipe file, e.g. trainers/defaults_cv.json")
+    parser.add_argument("--output-dir", default=None, help="override the recipe's output_dir")
+    args = parser.parse_args(argv)
+
+    def run() -> int:
+        run_cross_validation(args.recipe, args.output_dir)
+        return 0
+
+    return run_cli(run)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
