@@ -6,18 +6,24 @@ a fitted model (``R <= 8``, at most 256 vertices) evaluating ``f`` at all ``2^R`
 is one small matrix product with a constant 0/1 matrix: no sort, no gather, no switch-point
 bookkeeping, so at batch 1 it takes less time than
 :func:`~torch_it2pf.type_reduction.reduce_exact` (``benchmarks/streaming.py``, breakdown
-section). Same conventions: a vertex with a zero
-denominator is not admissible, and when nothing fires (every upper weight 0) the weights become
-ones (the unweighted mean of the rule outputs).
+section). Its work grows as ``rows * 2^R`` while the sort-based reducer's grows as
+``rows * R log R``: measured at float64, p = 3, one thread, the two break even near
+``rows * 2^R = 4096`` (R = 4 at 256 rows, R = 8 at 16 rows; at R = 8 and 4096 rows vertices are
+48x slower), so the exporter enumerates only up to :data:`VERTEX_BUDGET`. Same conventions: a
+vertex with a zero denominator is not admissible, and when nothing fires (every upper weight 0)
+the weights become ones (the unweighted mean of the rule outputs).
 """
 
 import torch
 from torch import Tensor
 
-__all__ = ["MAX_VERTEX_RULES", "reduce_vertices", "vertex_matrix"]
+__all__ = ["MAX_VERTEX_RULES", "VERTEX_BUDGET", "reduce_vertices", "vertex_matrix"]
 
 #: Largest rule count for which the exporter reduces by vertex enumeration.
 MAX_VERTEX_RULES = 8
+
+#: Largest ``rows * 2^R`` for which vertex enumeration is used (the measured break-even).
+VERTEX_BUDGET = 4096
 
 
 def vertex_matrix(n_rules: int, dtype: torch.dtype) -> Tensor:

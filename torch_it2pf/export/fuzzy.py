@@ -8,8 +8,9 @@ of tensor operations, not their size, sets the cost:
 * the regressor ``Z_i`` (eq 11) with all blocks in one product (:mod:`._regressor`), and the
   consequents ``H (l, p, D)`` laid out as one ``(D, p l)`` matrix, so every rule output is one
   product ``Z_i H``;
-* exact type reduction by enumerating the ``2^l`` vertices for ``l <= 8`` rules
-  (:mod:`._vertex_reduction`); the library's reducer otherwise and for ``km``, ``ekm``, ``soft``.
+* exact type reduction by enumerating the ``2^l`` vertices for ``l <= 8`` rules when a block
+  is small (``rows * 2^l <= 4096``: the streaming step; :mod:`._vertex_reduction`); the
+  library's reducer otherwise and for ``km``, ``ekm``, ``soft``.
 
 Streaming state: ``(mean (B, n, 3), cov (B, n, 3, 3), started (B,) bool)`` of the derivative
 filter (eq 7); ``init_state`` gives ``started = False`` and the first ``step`` of a stream
@@ -27,7 +28,7 @@ from torch_it2pf.type_reduction import type_reduce
 from ._gp_posterior import CachedGPPosterior
 from ._metadata import ExportMetadata
 from ._regressor import fused_polynomial_regressor
-from ._vertex_reduction import MAX_VERTEX_RULES, reduce_vertices, vertex_matrix
+from ._vertex_reduction import MAX_VERTEX_RULES, VERTEX_BUDGET, reduce_vertices, vertex_matrix
 from .base import Predictor
 
 __all__ = ["FuzzyPredictor"]
@@ -67,6 +68,7 @@ class FuzzyPredictor(Predictor):
     chi: float
     block_rows: int
     vertex_reduction: bool
+    vertex_rows: int
     #: Attributes that describe the model (kept by ``torch.jit.freeze``); the others steer the
     #: computation and are folded into constants when freezing.
     METADATA_ATTRIBUTES = ("n_rules", "membership", "regressor", "type_reducer", "chi")
@@ -97,6 +99,7 @@ class FuzzyPredictor(Predictor):
         self.gp = CachedGPPosterior(gp, used=cfg.membership == "gp")
         self.vertex_reduction = (cfg.type_reducer == "exact" and gp.n_rules <= MAX_VERTEX_RULES)
         vertices = vertex_matrix(min(gp.n_rules, MAX_VERTEX_RULES), dtype)
+        self.vertex_rows = VERTEX_BUDGET // vertices.size(0)  # largest block reduced by vertices
         self.register_buffer("vertices", vertices.to(gp.centers.device))
 
     def _state_shapes(self, batch: int) -> list[list[int]]:
@@ -119,7 +122,7 @@ class FuzzyPredictor(Predictor):
             reg = fused_polynomial_regressor(pos, vel, acc, self.degree, self.bias, self.terms)
         rules = (reg @ self.consequents).reshape(pos.size(0), self.n_outputs, self.n_rules)
         lower, upper = self._firing(pos)
-        if self.vertex_reduction:
+        if self.vertex_reduction and pos.size(0) <= self.vertex_rows:
             y_l, y_r = reduce_vertices(rules, lower.unsqueeze(-2), upper.unsqueeze(-2),
                                        self.vertices)
         else:
