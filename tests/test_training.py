@@ -204,6 +204,17 @@ def test_handover_timing_closed_form():
     assert timing["true_s"] == pytest.approx(2.00) and timing["predicted_s"] == pytest.approx(2.01)
     assert timing["difference_s"] == pytest.approx(0.01)
     assert handover_timing(true, np.zeros(500), 0.6, 0.01)["difference_s"] is None
+    chatter = pred.copy()
+    chatter[100:110] = 0.7  # 0.1 s above the threshold at 1.00 s: shorter than the hold
+    assert handover_timing(true, chatter, 0.6, 0.01)["predicted_s"] == pytest.approx(2.01)
+    assert handover_timing(true, chatter, 0.6, 0.01, hold_s=0.1)["predicted_s"] == \
+        pytest.approx(1.00)
+    assert handover_timing(true, chatter, 0.6, 0.01, hold_s=0.0)["predicted_s"] == \
+        pytest.approx(1.00)
+    late = np.where(t < 4.9, 0.3, 0.9)  # opens 0.1 s before the end: holds to the end
+    assert handover_timing(true, late, 0.6, 0.01)["predicted_s"] == pytest.approx(4.90)
+    with pytest.raises(ValueError, match="hold_s must be >= 0"):
+        handover_timing(true, pred, 0.6, 0.01, hold_s=-1.0)
     with pytest.raises(ValueError, match="differ in shape"):
         handover_timing(true, pred[:-1], 0.6, 0.01)
 
@@ -237,7 +248,8 @@ def test_experiment_recipe_writes_tables_and_figures(tmp_path):
     for episode in ("3",):
         theta = cols["observation.follower_ee"][cols["episode_index"][:, 0] == int(episode), 4]
         above = theta > threshold
-        expected = np.flatnonzero(above[1:] & ~above[:-1])[0] * 0.01 + 0.01
+        rises = np.flatnonzero(above[1:] & ~above[:-1]) + 1
+        expected = next(r for r in rises if above[r:r + 25].all()) * 0.01  # holds 0.25 s
         assert results["handover"]["episodes"][episode]["TSK"]["true_s"] == pytest.approx(
             expected)
     markdown = (tmp_path / "results" / "results.md").read_text()

@@ -30,7 +30,7 @@ from torch_it2pf.training.config import (
     TuneConfig,
 )
 from torch_it2pf.training.evaluation import comparison_table, predict_part
-from torch_it2pf.training.handover import handover_timing
+from torch_it2pf.training.handover import HOLD_S, handover_timing
 from torch_it2pf.training.overrides import build_config, load_config_file
 from torch_it2pf.training.prepared import Part, PreparedData
 from torch_it2pf.training.trainer import slug, train, write_json, write_plots
@@ -42,7 +42,8 @@ _KEYS = {"experiment", "description", "output_dir", "runs_dir", "input", "output
          "tasks", "models", "tuned", "handover"}
 
 
-def _handover_rows(models: dict, data: PreparedData, axis: str, threshold: float | None) -> dict:
+def _handover_rows(models: dict, data: PreparedData, axis: str, threshold: float | None,
+                   hold_s: float) -> dict:
     names = data.output_names
     if axis not in names:
         raise ValueError(f"handover axis {axis!r} is not an output; outputs are {names}")
@@ -50,14 +51,14 @@ def _handover_rows(models: dict, data: PreparedData, axis: str, threshold: float
     train_theta = data.part("train").y[:, k]
     level = 0.5 * (train_theta.min() + train_theta.max()) if threshold is None else threshold
     test = data.part("test")
-    rows: dict = {"threshold_rad": float(level), "episodes": {}}
+    rows: dict = {"threshold_rad": float(level), "hold_s": hold_s, "episodes": {}}
     for piece, segment in zip(test.pieces(), test.segments, strict=True):
         episode = {}
         for label, model in models.items():
             sub = Part(test.x[piece], test.y[piece], test.episode_index[piece], (segment,))
             episode[label] = handover_timing(test.y[piece, k], predict_part(model, sub,
                                                                              data.dt)[0][:, k],
-                                             level, data.dt)
+                                             level, data.dt, hold_s)
         rows["episodes"][str(segment.episode)] = episode
     return rows
 
@@ -90,8 +91,9 @@ def _task(label: str, task: dict, recipe: dict, out: Path, runs_dir: Path, log) 
              "output_names": data.output_names, "results": results,
              "figures": [str(f.relative_to(out)) for f in figures]}
     if "handover" in recipe:
-        entry["handover"] = _handover_rows(models, data, recipe["handover"].get("axis", "theta"),
-                                           recipe["handover"].get("threshold"))
+        ho = recipe["handover"]
+        entry["handover"] = _handover_rows(models, data, ho.get("axis", "theta"),
+                                           ho.get("threshold"), ho.get("hold_s", HOLD_S))
     return entry
 
 
@@ -108,8 +110,9 @@ def _markdown(recipe: dict, tasks: dict) -> str:
                   comparison_table(entry["results"], entry["output_names"])]
         if "handover" in entry:
             ho = entry["handover"]
-            lines += ["", f"Jaw opening time (first rise through {ho['threshold_rad']:.3g} rad), "
-                      "s from the episode start; difference = predicted - true:", "",
+            lines += ["", f"Jaw opening time (first rise through {ho['threshold_rad']:.3g} rad "
+                      f"that stays above it for {ho['hold_s']:g} s), s from the episode start; "
+                      "difference = predicted - true:", "",
                       "| episode | true | " + " | ".join(f"{m} (diff)" for m in models) + " |",
                       "|---" * (len(models) + 2) + "|"]
             for episode, row in ho["episodes"].items():
