@@ -1,6 +1,6 @@
 """GP-IT2PFL evaluation against peer libraries: PyIT2FLS (IT2 TSK) and GPyTorch (exact GP).
 
-A GP-IT2PFL model (registry defaults: l = 4 rules, m = 256 GP observations, eq 11 regressor of
+A GP-IT2PFL model (registry defaults: l = 8 rules, m = 256 GP observations, eq 11 regressor of
 D = 28 columns) is fitted on 4 episodes of the synthetic coupled-limb data and evaluated on a
 held-out episode, on the same inputs by every contender; each comparison checks that both sides
 compute the same numbers while it times them.
@@ -23,7 +23,8 @@ compute the same numbers while it times them.
   Cholesky) and the exported module's scripted membership (cached factors), at 1 and at 1000
   queries.
 
-Run: ``python benchmarks/peers.py [--quick] [--threads 1]``.
+Run: ``python benchmarks/peers.py [--quick] [--threads 1]`` (the results file was measured with
+``--threads 1``: on a shared 2-core machine a second torch thread waits for preempted workers).
 """
 
 from __future__ import annotations
