@@ -11,6 +11,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from torch_it2pf.models import GPIT2PFLConfig
 from torch_it2pf.registry import load_model
 from torch_it2pf.training import (
     DatasetConfig,
@@ -62,7 +63,8 @@ def test_train_writes_checkpoint_config_metrics_and_plots(ball_run):
         assert (out / name).is_file(), name
     assert (out / "plots/predictions_episode4.png").read_bytes()[:4] == b"\x89PNG"
     resolved = json.loads((out / "train_config.json").read_text())
-    assert resolved["model"]["n_rules"] == 3 and resolved["model"]["chi"] == 2.0
+    # the resolved config records the overrides and every default it ran with
+    assert resolved["model"]["n_rules"] == 3 and resolved["model"]["chi"] == GPIT2PFLConfig().chi
     rerun = parse_args(TrainConfig, ["--config", str(out / "train_config.json")], "t", "")
     assert rerun.model.params["gp_observations"] == 48 and rerun.split == config.split
 
