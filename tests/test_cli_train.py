@@ -11,6 +11,8 @@ import pytest
 from torch_it2pf.cli import evaluate as eval_cli
 from torch_it2pf.cli import train as train_cli
 from torch_it2pf.cli import tune as tune_cli
+from torch_it2pf.training import TrainConfig
+from torch_it2pf.training.command_line import parse_args
 
 ROOT = Path(__file__).resolve().parents[1]
 BALL = str(ROOT / "datasets" / "hand_foot_ball")
@@ -121,3 +123,13 @@ def test_eval_and_tune_errors(tmp_path, capsys):
     assert eval_cli.main(["--checkpoints", str(gp / "checkpoint"), "--dataset.root", block]) == 2
     _one_error_line(capsys, r"recorded split belongs to .*hand_foot_ball; for .*hand_foot_block "
                             r"give a split, e.g. --split.test 0.2")
+
+
+def test_switching_model_on_the_command_line_drops_the_files_model_fields():
+    config = str(ROOT / "trainers" / "hand_foot_ball.json")
+    nn = parse_args(TrainConfig, ["--config", config, "--model.name", "neural_network",
+                                  "--model.max_epochs", "3"], "it2pf-train", "")
+    assert nn.model.name == "neural_network" and nn.model.params == {"max_epochs": 3}
+    same = parse_args(TrainConfig, ["--config", config, "--model.name", "gp_it2pfl"],
+                      "it2pf-train", "")
+    assert same.model.params["n_rules"] == 4 and same.model.params["chi"] == 2.0

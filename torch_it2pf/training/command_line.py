@@ -34,7 +34,9 @@ def parse_args(cls: type, argv: Sequence[str], prog: str, description: str) -> o
     """Builds config ``cls`` from ``argv``.
 
     ``--config FILE`` (JSON or YAML) is read first, whatever its position; then every
-    ``--a.b VALUE`` / ``--a.b=VALUE`` overrides it (a bare ``--flag`` means ``true``).
+    ``--a.b VALUE`` / ``--a.b=VALUE`` overrides it (a bare ``--flag`` means ``true``). A
+    ``--model.name`` that names another model than the file's drops the file's model fields
+    (they belong to that other model's config class).
 
     Args:
         cls: a config dataclass of :mod:`torch_it2pf.training.config`.
@@ -70,6 +72,10 @@ def parse_args(cls: type, argv: Sequence[str], prog: str, description: str) -> o
     for key, value in pairs:
         if key == "config":
             data = merge_configs(data, load_config_file(value))
+    model = data.get("model")
+    names = [value for key, value in pairs if key == "model.name"]
+    if isinstance(model, dict) and names and names[-1] != model.get("name", names[-1]):
+        data["model"] = {}
     for key, value in pairs:
         if key != "config":
             node = data
