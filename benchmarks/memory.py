@@ -4,9 +4,10 @@ number of unrolled samples.
 
 Each measurement runs in a fresh Python process (one per model and N), so that one fit's
 allocator cache does not hide the next one's: the child builds the synthetic coupled-limb data of
-``benchmarks/model.py`` (same configs), reads its peak resident set size (``ru_maxrss``), runs
-the job and reads it again; the difference is the extra memory the job needed at its peak (after
-a warm-up fit on 300 samples, so that loading kernels and one-time buffers is not counted). The
+``benchmarks/model.py`` (same configs), runs a warm-up fit on 300 samples (loading kernels and
+one-time buffers is not the fit's cost), resets the kernel's peak resident set size to the
+current one (``/proc/self/clear_refs``, Linux), runs the job and reads the peak (``VmHWM``); the
+difference is the extra memory the job needed at its peak. The
 file sizes come from ``model.save`` and :func:`torch_it2pf.export.export_model` after the
 smallest fit. The tuning rows time nothing: they fit GP-IT2PFL on 4000 samples and take one
 ``tuning_objective(...).backward()`` over ``max_fit_samples`` unrolled RLS steps (the graph is
@@ -30,13 +31,21 @@ from torch_it2pf.registry import MODEL_NAMES
 HERE = Path(__file__).resolve().parent
 
 CHILD = """
-import json, os, resource, sys, tempfile
+import json, os, sys, tempfile
 import torch
 sys.path.insert(0, {here!r})
 from model import bench_model, benchmark_data
 
-def peak_mb():
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+def status_mb(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key + ":"):
+            return int(line.split()[1]) / 1024.0
+    raise RuntimeError(f"/proc/self/status has no {{key}}")
+
+def start():  # resets the peak (VmHWM) to the current resident set; returns the current MB
+    with open("/proc/self/clear_refs", "w") as f:
+        f.write("5")
+    return status_mb("VmRSS")
 
 job = json.loads(sys.argv[1])
 if job["threads"] is not None:
@@ -45,11 +54,11 @@ train, _ = benchmark_data(job["n"], 1)
 x, y, e = train.x[:job["n"]], train.y[:job["n"]], train.episode_index[:job["n"]]
 # warm-up on 300 samples: loads kernels and one-time buffers, which are not the fit's own cost
 bench_model(job["model"], job["quick"]).fit(x[:300], y[:300], train.dt, e[:300])
-out = {{"baseline_mb": peak_mb()}}
 model = bench_model(job["model"], job["quick"])
+out = {{"baseline_mb": start()}}
 if job["kind"] == "fit":
     model.fit(x, y, train.dt, e)
-    out["peak_increase_mb"] = peak_mb() - out["baseline_mb"]
+    out["peak_increase_mb"] = status_mb("VmHWM") - out["baseline_mb"]
     if job["sizes"]:
         from torch_it2pf.export import export_model
         with tempfile.TemporaryDirectory() as tmp:
@@ -65,11 +74,12 @@ else:
     kin = model.features(x, train.dt, e)
     fit_kin = type(kin)(*(t[:half] for t in kin))
     val_kin = type(kin)(*(t[half:] for t in kin))
-    tuning_objective(model, tuning_data(model, fit_kin, y[:half], val_kin, y[half:], 10)).backward()
+    warm = tuning_data(model, fit_kin, y[:half], val_kin, y[half:], 10)
+    tuning_objective(model, warm).backward()
     data = tuning_data(model, fit_kin, y[:half], val_kin, y[half:], job["unrolled"])
-    out["baseline_mb"] = peak_mb()
+    out["baseline_mb"] = start()
     tuning_objective(model, data).backward()
-    out["peak_increase_mb"] = peak_mb() - out["baseline_mb"]
+    out["peak_increase_mb"] = status_mb("VmHWM") - out["baseline_mb"]
 print(json.dumps(out))
 """
 
