@@ -43,8 +43,11 @@ def status_mb(key):
     raise RuntimeError(f"/proc/self/status has no {{key}}")
 
 def start():  # resets the peak (VmHWM) to the current resident set; returns the current MB
-    with open("/proc/self/clear_refs", "w") as f:
-        f.write("5")
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:  # no reset here: the peak then also counts what came before
+        out["peak_reset"] = False
     return status_mb("VmRSS")
 
 job = json.loads(sys.argv[1])
@@ -55,7 +58,8 @@ x, y, e = train.x[:job["n"]], train.y[:job["n"]], train.episode_index[:job["n"]]
 # warm-up on 300 samples: loads kernels and one-time buffers, which are not the fit's own cost
 bench_model(job["model"], job["quick"]).fit(x[:300], y[:300], train.dt, e[:300])
 model = bench_model(job["model"], job["quick"])
-out = {{"baseline_mb": start()}}
+out = {{"peak_reset": True}}
+out["baseline_mb"] = start()
 if job["kind"] == "fit":
     model.fit(x, y, train.dt, e)
     out["peak_increase_mb"] = status_mb("VmHWM") - out["baseline_mb"]
