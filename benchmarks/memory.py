@@ -5,9 +5,11 @@ number of unrolled samples.
 Each measurement runs in a fresh Python process (one per model and N), so that one fit's
 allocator cache does not hide the next one's: the child builds the synthetic coupled-limb data of
 ``benchmarks/model.py`` (same configs), runs a warm-up fit on 300 samples (loading kernels and
-one-time buffers is not the fit's cost), resets the kernel's peak resident set size to the
-current one (``/proc/self/clear_refs``, Linux), runs the job and reads the peak (``VmHWM``); the
-difference is the extra memory the job needed at its peak. The
+one-time buffers is not the fit's cost), returns freed heap to the system (``malloc_trim``),
+resets the kernel's peak resident set size to the current one (``/proc/self/clear_refs``,
+Linux), runs the job and reads the peak (``VmHWM``); the difference is the extra memory the job
+needed at its peak. The child runs with a fixed glibc mmap threshold so that freed tensors leave
+the resident set (else the numbers depend on what was freed before). The
 file sizes come from ``model.save`` and :func:`torch_it2pf.export.export_model` after the
 smallest fit. The tuning rows time nothing: they fit GP-IT2PFL on 4000 samples and take one
 ``tuning_objective(...).backward()`` over ``max_fit_samples`` unrolled RLS steps (the graph is
@@ -19,6 +21,7 @@ Run: ``python benchmarks/memory.py [--quick] [--threads 1]``.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -31,7 +34,7 @@ from torch_it2pf.registry import MODEL_NAMES
 HERE = Path(__file__).resolve().parent
 
 CHILD = """
-import json, os, sys, tempfile
+import ctypes, json, os, sys, tempfile
 import torch
 sys.path.insert(0, {here!r})
 from model import bench_model, benchmark_data
@@ -43,6 +46,7 @@ def status_mb(key):
     raise RuntimeError(f"/proc/self/status has no {{key}}")
 
 def start():  # resets the peak (VmHWM) to the current resident set; returns the current MB
+    ctypes.CDLL("libc.so.6").malloc_trim(0)  # freed heap back to the system first
     try:
         with open("/proc/self/clear_refs", "w") as f:
             f.write("5")
@@ -90,8 +94,12 @@ print(json.dumps(out))
 
 def run_child(job: dict) -> dict:
     """Runs one measurement in a fresh process; returns its JSON result."""
+    # A fixed mmap threshold: every large tensor is its own mapping, returned to the system when
+    # freed, so the resident set tracks the live tensors (glibc otherwise raises the threshold
+    # after frees and keeps freed blocks resident).
+    env = {**os.environ, "MALLOC_MMAP_THRESHOLD_": "131072"}
     result = subprocess.run([sys.executable, "-c", CHILD.format(here=str(HERE)), json.dumps(job)],
-                            capture_output=True, text=True, timeout=1800)
+                            capture_output=True, text=True, timeout=1800, env=env)
     if result.returncode != 0:
         raise RuntimeError(f"memory child {job} failed:\n{result.stderr[-2000:]}")
     return json.loads(result.stdout.strip().splitlines()[-1])
