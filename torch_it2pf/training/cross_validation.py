@@ -16,6 +16,7 @@ fold's metrics) into the recipe's ``output_dir``. Run::
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -77,7 +78,7 @@ def _markdown(recipe: dict, tasks: dict) -> str:
             cells.append(f"**{cell}**" if c == best else cell)
         lines.append(f"| {task} | " + " | ".join(cells) + " |")
     lines += ["", "Candidates (registry name and overrides):", ""]
-    lines += [f"- {label}: `{json_spec}`" for label, json_spec in recipe["models"].items()]
+    lines += [f"- {label}: `{json.dumps(spec)}`" for label, spec in recipe["models"].items()]
     lines += ["", "Datasets:", ""]
     lines += [f"- {task}: {entry['dataset']}" for task, entry in tasks.items()]
     return "\n".join(lines) + "\n"
