@@ -118,6 +118,16 @@ def test_config_validation():
         GPIT2PFLConfig.from_dict({"n_rulez": 3})
 
 
+def test_paper_preset_and_overrides():
+    paper = GPIT2PFLConfig.paper(degree=3)
+    assert (paper.n_rules, paper.chi, paper.alpha, paper.sigma_eps, paper.degree) == \
+        (4, 2.0, 1.96, 0.1, 3)
+    assert GPIT2PFLConfig.paper().to_dict() == {**GPIT2PFLConfig().to_dict(), "n_rules": 4,
+                                                "chi": 2.0}
+    with pytest.raises(ValueError, match="chi must be > 1"):
+        GPIT2PFLConfig.paper(chi=0.5)
+
+
 def _poke(t, value):
     out = t.clone()
     out[5, 1] = value
