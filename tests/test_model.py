@@ -161,3 +161,14 @@ def test_predict_and_step_reject_bad_input(model):
         model.step(torch.zeros(2, 3), model.init_state(1))
     with pytest.raises(RuntimeError, match="not fitted"):
         GPIT2PFL().predict(torch.zeros(10, 3), DT)
+
+
+def test_type1_ablation_stores_no_gp_observations(tmp_path, data):
+    train, _ = data.split(test_episodes=[3])
+    model = GPIT2PFL(GPIT2PFLConfig(membership="type1", n_rules=3)).fit(
+        train.x, train.y, DT, train.episode_index)
+    assert model.membership.train_x.shape[0] == 0 and model.membership.chol.numel() == 0
+    loaded = GPIT2PFL.load(model.save(tmp_path / "type1"))
+    assert (tmp_path / "type1" / "model.safetensors").stat().st_size < 50_000
+    torch.testing.assert_close(loaded.predict(train.x[:200], DT),
+                               model.predict(train.x[:200], DT), rtol=0, atol=0)

@@ -187,7 +187,8 @@ class GPIT2PFL(nn.Module):
             centers = self._cluster(kin.position)
             bar.set_postfix_str(f"{centers.shape[0]} rules")
             bar.update()
-            m = min(cfg.gp_observations, x_t.shape[0])
+            # the type-1 ablation has no GP: no observations, no cached factors to store
+            m = 0 if cfg.membership == "type1" else min(cfg.gp_observations, x_t.shape[0])
             self._allocate(n, p, centers.shape[0], m, dt)
             self.input_scaler.load_state_dict(scaler.state_dict())
             self.membership.centers.copy_(centers)

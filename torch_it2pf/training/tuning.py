@@ -202,7 +202,8 @@ def refit_consequents(model: GPIT2PFL, kin: Kinematics, y: object) -> GPIT2PFL:
     and targets ``y (N, p)`` with the current hyperparameters (FCM centres, scaling and GP
     observation points unchanged); returns ``model``."""
     model = _check(model)
-    model.membership.refresh()
+    if model.config.membership == "gp":
+        model.membership.refresh()
     targets = (_targets(model, y, kin.position.shape[0], "y") - model.output_mean) / \
         model.output_std
     weights = model.membership.prior(kin.position)
