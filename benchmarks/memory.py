@@ -15,7 +15,7 @@ smallest fit. The tuning rows time nothing: they fit GP-IT2PFL on 4000 samples a
 ``tuning_objective(...).backward()`` over ``max_fit_samples`` unrolled RLS steps (the graph is
 what grows).
 
-Run: ``python benchmarks/memory.py [--quick] [--threads 1]``.
+Linux only (``/proc/self/status``). Run: ``python benchmarks/memory.py [--quick] [--threads 1]``.
 """
 
 from __future__ import annotations
@@ -46,7 +46,10 @@ def status_mb(key):
     raise RuntimeError(f"/proc/self/status has no {{key}}")
 
 def start():  # resets the peak (VmHWM) to the current resident set; returns the current MB
-    ctypes.CDLL("libc.so.6").malloc_trim(0)  # freed heap back to the system first
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)  # freed heap back to the system first (glibc)
+    except (OSError, AttributeError):
+        out["malloc_trim"] = False
     try:
         with open("/proc/self/clear_refs", "w") as f:
             f.write("5")
