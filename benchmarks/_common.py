@@ -22,6 +22,8 @@ __all__ = [
     "RESULTS_DIR",
     "base_parser",
     "environment",
+    "load_average_since",
+    "parse_args",
     "print_table",
     "time_call",
     "write_json",
@@ -108,3 +110,23 @@ def base_parser(description: str) -> argparse.ArgumentParser:
     parser.add_argument("--output", type=Path, default=None,
                         help="JSON path (default: benchmarks/results/<name>.json for full runs)")
     return parser
+
+
+def parse_args(parser: argparse.ArgumentParser,
+               default_threads: int | None = None) -> argparse.Namespace:
+    """Parses the command line and applies ``--threads`` (else ``default_threads``, else torch's
+    choice) with ``torch.set_num_threads``."""
+    args = parser.parse_args()
+    threads = args.threads if args.threads is not None else default_threads
+    if threads is not None:
+        torch.set_num_threads(threads)
+    return args
+
+
+def load_average_since(start_1min: float, note: str = "") -> dict[str, float]:
+    """Prints and returns ``{"start_1min", "end_1min"}``: the 1-minute load average when a run
+    started (``os.getloadavg()[0]`` then) and now, how busy the shared machine was."""
+    load = {"start_1min": start_1min, "end_1min": os.getloadavg()[0]}
+    print(f"\nload average (1 min) {start_1min:.2f} -> {load['end_1min']:.2f} on "
+          f"{os.cpu_count()} CPUs{note}")
+    return load

@@ -22,7 +22,15 @@ import os
 from functools import partial
 
 import torch
-from _common import RESULTS_DIR, base_parser, print_table, time_call, write_json
+from _common import (
+    RESULTS_DIR,
+    base_parser,
+    load_average_since,
+    parse_args,
+    print_table,
+    time_call,
+    write_json,
+)
 
 from torch_it2pf.clustering import fcm_membership
 from torch_it2pf.filtering import (
@@ -193,9 +201,7 @@ def local_global_rows(feature_sizes, n_train, n_test, repeats):
 
 
 def main() -> None:
-    args = base_parser(__doc__.splitlines()[0]).parse_args()
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
+    args = parse_args(base_parser(__doc__.splitlines()[0]))
     if args.quick:
         rule_counts, feature_sizes, rls_n, grad_n = (1, 4), (10, 28), 200, 50
         batch_sizes, ukf_steps, filt_steps, repeats = (1, 16), 20, 50, 2
@@ -257,11 +263,7 @@ def main() -> None:
         ],
     )
 
-    load = {"start_1min": load_start, "end_1min": os.getloadavg()[0], "cpu_count": os.cpu_count()}
-    print(
-        f"\nload average (1 min) {load['start_1min']:.2f} -> {load['end_1min']:.2f} "
-        f"on {load['cpu_count']} CPUs: timings on a busy machine are slower"
-    )
+    load_average_since(load_start, ": timings on a busy machine are slower")
 
     output = args.output or (None if args.quick else RESULTS_DIR / "estimation.json")
     if output is not None:

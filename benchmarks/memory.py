@@ -26,8 +26,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-import torch
-from _common import RESULTS_DIR, base_parser, print_table, write_json
+from _common import RESULTS_DIR, base_parser, parse_args, print_table, write_json
 
 from torch_it2pf.registry import MODEL_NAMES
 
@@ -70,7 +69,7 @@ out["baseline_mb"] = start()
 if job["kind"] == "fit":
     model.fit(x, y, train.dt, e)
     out["peak_increase_mb"] = status_mb("VmHWM") - out["baseline_mb"]
-    if job["sizes"]:
+    if job["file_sizes"]:
         from torch_it2pf.export import export_model
         with tempfile.TemporaryDirectory() as tmp:
             path = model.save(os.path.join(tmp, "checkpoint"))
@@ -109,10 +108,7 @@ def run_child(job: dict) -> dict:
 
 
 def main() -> None:
-    parser = base_parser(__doc__.split("\n")[0])
-    args = parser.parse_args()
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)  # recorded in the JSON; each child sets its own
+    args = parse_args(base_parser(__doc__.split("\n")[0]))  # each child sets its own threads
     models = ("gp_it2pfl", "neural_network") if args.quick else MODEL_NAMES
     sizes = (1000,) if args.quick else (1000, 10000, 100000)
     unrolled = (100,) if args.quick else (250, 500, 1000, 2000)
@@ -122,7 +118,7 @@ def main() -> None:
     for name in models:
         for n in sizes:
             job = {"kind": "fit", "model": name, "n": n, "quick": args.quick,
-                   "threads": args.threads, "sizes": n == sizes[0]}
+                   "threads": args.threads, "file_sizes": n == sizes[0]}
             row = {"model": name, "N": n, **run_child(job)}
             fit_rows.append(row)
             print(f"  {name} N={n}: peak +{row['peak_increase_mb']:.0f} MB", flush=True)

@@ -27,7 +27,15 @@ import os
 import time
 
 import torch
-from _common import RESULTS_DIR, base_parser, print_table, time_call, write_json
+from _common import (
+    RESULTS_DIR,
+    base_parser,
+    load_average_since,
+    parse_args,
+    print_table,
+    time_call,
+    write_json,
+)
 
 from torch_it2pf.registry import MODEL_NAMES, make_model
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
@@ -84,9 +92,7 @@ def main() -> None:
     parser = base_parser(__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=None,
                         help="training sizes N (default 1e3 4e3 1e4 1e5; quick 500 1000)")
-    args = parser.parse_args()
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
+    args = parse_args(parser)
     sizes = args.sizes or ([500, 1000] if args.quick else [1000, 4000, 10_000, 100_000])
     n_test, step_repeats, warmup, predict_repeats = ((1, 20, 3, 2) if args.quick
                                                      else (10, 500, 20, 5))
@@ -130,9 +136,7 @@ def main() -> None:
                                                   ".3g"),
                         ("step_median_us", "step median us", ".0f"),
                         ("step_p99_us", "step p99 us", ".0f")])
-    load = {"start_1min": load_start, "end_1min": os.getloadavg()[0]}
-    print(f"\nload average (1 min) {load['start_1min']:.2f} -> {load['end_1min']:.2f} on "
-          f"{os.cpu_count()} CPUs")
+    load = load_average_since(load_start)
     output = args.output or (None if args.quick else RESULTS_DIR / "model.json")
     if output is not None:
         configs = QUICK_CONFIGS if args.quick else BENCH_CONFIGS

@@ -34,7 +34,15 @@ import os
 import gpytorch
 import numpy as np
 import torch
-from _common import RESULTS_DIR, base_parser, print_table, time_call, write_json
+from _common import (
+    RESULTS_DIR,
+    base_parser,
+    load_average_since,
+    parse_args,
+    print_table,
+    time_call,
+    write_json,
+)
 from model import benchmark_data
 from pyit2fls.pyit2fls import (
     IT2TSK,
@@ -254,9 +262,7 @@ def gp_rows(gp, z, query_counts, repeats):
 
 
 def main() -> None:
-    args = base_parser(__doc__.splitlines()[0]).parse_args()
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
+    args = parse_args(base_parser(__doc__.splitlines()[0]))
     if args.quick:
         n_train, config, subset, repeats, queries = 1000, {"gp_observations": 64,
                                                            "gp_iterations": 5}, 20, 2, (1, 50)
@@ -288,9 +294,7 @@ def main() -> None:
                      ("median_us", "median us", ".4g"),
                      ("gpytorch_over_this", "GPyTorch time / this", ".3g"),
                      ("max_abs_diff", "max |diff| vs GPyTorch", ".2e")])
-    load = {"start_1min": load_start, "end_1min": os.getloadavg()[0]}
-    print(f"\nload average (1 min) {load['start_1min']:.2f} -> {load['end_1min']:.2f} on "
-          f"{os.cpu_count()} CPUs")
+    load = load_average_since(load_start)
     output = args.output or (None if args.quick else RESULTS_DIR / "peers.json")
     if output is not None:
         path = write_json(output, {"quick": args.quick, "n_train": n_train, "config": config,

@@ -32,7 +32,15 @@ import time
 from pathlib import Path
 
 import torch
-from _common import RESULTS_DIR, base_parser, print_table, time_call, write_json
+from _common import (
+    RESULTS_DIR,
+    base_parser,
+    load_average_since,
+    parse_args,
+    print_table,
+    time_call,
+    write_json,
+)
 from model import bench_model, benchmark_data
 
 from torch_it2pf.clustering import fcm_membership
@@ -180,8 +188,7 @@ def throughput_rows(exported, x, batches, max_steps, repeats, warmup):
 
 
 def main() -> None:
-    args = base_parser(__doc__.splitlines()[0]).parse_args()
-    torch.set_num_threads(args.threads or 1)
+    args = parse_args(base_parser(__doc__.splitlines()[0]), default_threads=1)
     n_train, repeats, warmup, batches, steps = ((1000, 20, 3, (1, 16), 10) if args.quick
                                                 else (4000, 2000, 50, (1, 16, 256, 4096), 50))
     load_start = os.getloadavg()[0]
@@ -216,9 +223,7 @@ def main() -> None:
     print_table(throughput, [("model", "model", "s"), ("batch", "B", "d"), ("steps", "T", "d"),
                              ("forward_samples_per_s", "forward", ".3g"),
                              ("step_samples_per_s", "step", ".3g")])
-    load = {"start_1min": load_start, "end_1min": os.getloadavg()[0]}
-    print(f"\nload average (1 min) {load['start_1min']:.2f} -> {load['end_1min']:.2f} on "
-          f"{os.cpu_count()} CPUs")
+    load = load_average_since(load_start)
     output = args.output or (None if args.quick else RESULTS_DIR / "streaming.json")
     if output is not None:
         path = write_json(output, {"quick": args.quick, "n_train": n_train, "load_average": load,

@@ -20,7 +20,7 @@ from functools import partial
 
 import numpy as np
 import torch
-from _common import RESULTS_DIR, base_parser, print_table, time_call, write_json
+from _common import RESULTS_DIR, base_parser, parse_args, print_table, time_call, write_json
 from pyit2fls.pyit2fls import EKM_algorithm, KM_algorithm
 
 from torch_it2pf.type_reduction import TypeReducer, karnik_mendel, type_reduce
@@ -124,9 +124,7 @@ def latency_rows(calls):
 
 def main() -> None:
     parser = base_parser(__doc__.splitlines()[0])
-    args = parser.parse_args()
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
+    args = parse_args(parser)
     if args.quick:
         sizes, repeats, subset, py_repeats, dtypes, calls = (1000, 10_000), 2, 100, 1, \
             (torch.float64,), 200

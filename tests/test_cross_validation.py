@@ -6,8 +6,8 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
-import pyarrow.parquet as pq
 import pytest
+from _parquet import parquet_columns
 
 from torch_it2pf.data.splits import Segment
 from torch_it2pf.metrics import mean_axis_rmse
@@ -17,12 +17,6 @@ from torch_it2pf.training.cross_validation import cross_validate, run_cross_vali
 
 ROOT = Path(__file__).resolve().parents[1]
 PEG = ROOT / "datasets" / "peg_transfer"
-
-
-def _columns(root: Path, keys: list[str]) -> dict[str, np.ndarray]:
-    tables = [pq.read_table(f) for f in sorted((root / "data").glob("**/*.parquet"))]
-    return {k: np.concatenate([np.stack(t.column(k).to_numpy(zero_copy_only=False)).reshape(
-        t.num_rows, -1) for t in tables]).astype(np.float64) for k in keys}
 
 
 def test_folds_equal_independent_leave_one_episode_out_fits(tmp_path):
@@ -36,7 +30,8 @@ def test_folds_equal_independent_leave_one_episode_out_fits(tmp_path):
     tasks = run_cross_validation(path, log=messages.append)
     assert list(tasks) == ["Peg"] and any("[Missing] skipped" in m for m in messages)
     folds = tasks["Peg"]["candidates"]["TSK2"]["folds"]
-    cols = _columns(PEG, ["observation.leader_ee", "observation.follower_ee", "episode_index"])
+    cols = parquet_columns(PEG, ["observation.leader_ee", "observation.follower_ee",
+                                 "episode_index"])
     episode = cols["episode_index"][:, 0].astype(np.int64)
     x, y = cols["observation.leader_ee"][:, :3], cols["observation.follower_ee"][:, 2:3]
     assert [f["episode"] for f in folds] == sorted(np.unique(episode).tolist())

@@ -8,8 +8,8 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
 import pytest
+from _parquet import parquet_columns
 
 from torch_it2pf.models import GPIT2PFLConfig
 from torch_it2pf.registry import load_model
@@ -35,12 +35,6 @@ SMALL = {"gp_observations": 48, "gp_iterations": 10, "n_rules": 3}
 
 def _quiet(_message: str) -> None:
     pass
-
-
-def _parquet_columns(root: Path, keys: list[str]) -> dict[str, np.ndarray]:
-    tables = [pq.read_table(f) for f in sorted((root / "data").glob("**/*.parquet"))]
-    return {k: np.concatenate([np.stack(t.column(k).to_numpy(zero_copy_only=False)).reshape(
-        t.num_rows, -1) for t in tables]).astype(np.float64) for k in keys}
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +65,7 @@ def test_train_writes_checkpoint_config_metrics_and_plots(ball_run):
 
 def test_metrics_match_an_independent_computation(ball_run):
     config, result = ball_run
-    cols = _parquet_columns(BALL, ["observation.leader_ee", "observation.follower_ee",
+    cols = parquet_columns(BALL, ["observation.leader_ee", "observation.follower_ee",
                                    "episode_index"])
     episode = cols["episode_index"][:, 0]
     model = load_model(Path(config.output_dir) / "checkpoint")
@@ -243,7 +237,7 @@ def test_experiment_recipe_writes_tables_and_figures(tmp_path):
     assert list(results["results"]) == ["TSK", "TSK tuned"]
     assert results["results"]["TSK"]["rmse_theta_deg"] == pytest.approx(
         np.degrees(results["results"]["TSK"]["rmse_theta"]))
-    cols = _parquet_columns(peg, ["observation.follower_ee", "episode_index"])
+    cols = parquet_columns(peg, ["observation.follower_ee", "episode_index"])
     train_theta = cols["observation.follower_ee"][np.isin(cols["episode_index"][:, 0], [0, 1]), 4]
     threshold = 0.5 * (train_theta.min() + train_theta.max())
     assert results["handover"]["threshold_rad"] == pytest.approx(threshold, rel=1e-6)

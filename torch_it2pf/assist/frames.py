@@ -52,6 +52,8 @@ class FrameRecorder:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
+        from torch_it2pf.training.plots import save_figure
+
         if not self.frames or panels < 1:
             raise ValueError(f"need recorded frames and panels >= 1 (have {len(self.frames)} "
                              f"frames, panels = {panels})")
@@ -64,9 +66,4 @@ class FrameRecorder:
             ax.axis("off")
         if title:
             fig.suptitle(title, fontsize=10)
-        fig.tight_layout()
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        return path
+        return save_figure(fig, path, dpi=100)

@@ -42,6 +42,8 @@ def plot_traces(episodes: dict[str, AssistEpisode], components: list[str], path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from torch_it2pf.training.plots import save_figure
+
     fig, axes = plt.subplots(len(components), 1, figsize=(9, 2.4 * len(components)),
                              sharex=True, squeeze=False)
     for ax, comp in zip(axes[:, 0], components, strict=True):
@@ -60,12 +62,7 @@ def plot_traces(episodes: dict[str, AssistEpisode], components: list[str], path:
     axes[0, 0].legend(fontsize=8, loc="best")
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=90)
 
 
 def main(argv: list[str] | None = None) -> int:

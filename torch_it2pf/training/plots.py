@@ -23,7 +23,7 @@ import torch  # noqa: E402
 from torch_it2pf.models import GPIT2PFL  # noqa: E402
 from torch_it2pf.training.evaluation import is_angle  # noqa: E402
 
-__all__ = ["plot_membership", "plot_predictions"]
+__all__ = ["plot_membership", "plot_predictions", "save_figure"]
 
 
 def plot_membership(model: GPIT2PFL, x: np.ndarray, dt: float, path: str | Path,
@@ -54,7 +54,7 @@ def plot_membership(model: GPIT2PFL, x: np.ndarray, dt: float, path: str | Path,
     axes[0, 0].legend(loc="upper right", fontsize=7, ncol=3)
     axes[-1, 0].set_xlabel("time (s)")
     fig.suptitle(title or "IT2 membership functions per rule")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_predictions(y_true: np.ndarray, predictions: dict[str, np.ndarray], names: list[str],
@@ -79,13 +79,14 @@ def plot_predictions(y_true: np.ndarray, predictions: dict[str, np.ndarray], nam
     axes[0, 0].legend(loc="upper right", fontsize=7, ncol=min(4, len(predictions) + 1))
     axes[-1, 0].set_xlabel("time (s)")
     fig.suptitle(title or "actual vs predicted")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig: plt.Figure, path: str | Path) -> Path:
+def save_figure(fig: plt.Figure, path: str | Path, dpi: int = 110) -> Path:
+    """Lays out ``fig``, writes it as PNG to ``path`` (parents created), closes it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
