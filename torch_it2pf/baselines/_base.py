@@ -188,17 +188,22 @@ class BaseRegressor(nn.Module):
     @classmethod
     def load(cls, path: str | Path) -> Self:
         """Restores a model written by :meth:`save`; raises ``CheckpointError`` if it cannot."""
-        _, config, tensors, extra = load_checkpoint(path, expected_kind=cls.kind)
-        try:
+        def build(config: dict, extra: dict) -> Self:
             model = cls(cls.config_class(**config))
-            dims = {k: extra.pop(k) for k in ("n_inputs", "n_outputs", "dt")}
-            metadata = dict(extra.pop("metadata", {}))
-            model._allocate(int(dims["n_inputs"]), int(dims["n_outputs"]), float(dims["dt"]),
-                            extra)
-        except (TypeError, ValueError, KeyError) as err:
+            rest = {k: v for k, v in extra.items() if k not in ("n_inputs", "n_outputs", "dt",
+                                                                  "metadata")}
+            model._allocate(int(extra["n_inputs"]), int(extra["n_outputs"]), float(extra["dt"]),
+                            rest)
+            return model
+
+        # build runs first without data (meta or fake tensors) against the tensor file's header
+        _, config, tensors, extra = load_checkpoint(path, expected_kind=cls.kind, build=build)
+        try:
+            model = build(config, extra)
+        except (TypeError, ValueError, KeyError, RuntimeError) as err:
             raise CheckpointError(f"checkpoint {path} has an invalid config: {err!r}") from err
-        expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
-        check_tensor_shapes(tensors, expected, path)
+        check_tensor_shapes(tensors, {k: tuple(v.shape) for k, v in model.state_dict().items()},
+                            path)
         model.load_state_dict(tensors)
-        model.metadata = metadata
+        model.metadata = dict(extra.get("metadata", {}))
         return model

@@ -357,16 +357,23 @@ class GPIT2PFL(nn.Module):
     @classmethod
     def load(cls, path: str | Path) -> GPIT2PFL:
         """Restores a model written by :meth:`save`; raises ``CheckpointError`` if it cannot."""
-        _, config, tensors, extra = load_checkpoint(path, expected_kind=cls.kind)
-        try:
+        def build(config: dict, extra: dict) -> GPIT2PFL:
             model = cls(GPIT2PFLConfig.from_dict(config))
             model._allocate(int(extra["n_inputs"]), int(extra["n_outputs"]),
                             int(extra["n_rules"]), int(extra["n_observations"]),
                             float(extra["dt"]))
-        except (TypeError, ValueError, KeyError) as err:
+            return model
+
+        # build runs first without data (meta or fake tensors) against the tensor file's header;
+        # beta* = 1 is a raw +inf
+        _, config, tensors, extra = load_checkpoint(path, expected_kind=cls.kind, build=build,
+                                                    infinite_ok=("rls.raw_beta_star",))
+        try:
+            model = build(config, extra)
+        except (TypeError, ValueError, KeyError, RuntimeError) as err:
             raise CheckpointError(f"checkpoint {path} has an invalid config: {err!r}") from err
-        expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
-        check_tensor_shapes(tensors, expected, path)
+        check_tensor_shapes(tensors, {k: tuple(v.shape) for k, v in model.state_dict().items()},
+                            path)
         model.load_state_dict(tensors)
         model.metadata = dict(extra.get("metadata", {}))
         return model
