@@ -26,6 +26,7 @@ from torch import Tensor, nn
 
 from torch_it2pf.clustering import fcm_membership
 from torch_it2pf.membership._gpytorch_model import MembershipExactGP
+from torch_it2pf.membership.base import MembershipLayer
 from torch_it2pf.membership.posterior import (
     cholesky_with_jitter,
     interval_bounds,
@@ -40,8 +41,12 @@ def _inverse_softplus(value: Tensor) -> Tensor:
     return value + torch.log(-torch.expm1(-value))
 
 
-class GPMembership(nn.Module):
+class GPMembership(MembershipLayer):
     """Interval type-2 membership functions of ``l`` rules from a batched GP (eq 15-20).
+
+    A :class:`~torch_it2pf.membership.MembershipLayer`: ``forward(z)`` returns ``(lower, upper)``
+    like the other membership layers (eager mode only; exported models evaluate the posterior
+    through :mod:`torch_it2pf.export`).
 
     Constrained hyperparameters are stored raw: ``chi = 1 + softplus(raw_chi)``,
     ``alpha = softplus(raw_alpha)``, and softplus for the kernel variance, length scale and noise
@@ -83,6 +88,10 @@ class GPMembership(nn.Module):
     @property
     def n_rules(self) -> int:
         return self.centers.shape[0]
+
+    @property
+    def n_inputs(self) -> int:
+        return self.centers.shape[1]
 
     @property
     def chi(self) -> Tensor:

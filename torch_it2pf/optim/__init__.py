@@ -2,5 +2,6 @@
 
 from .global_rls import global_regressor, split_global
 from .rls import RLSDFF, RLSState
+from .rls_optimizer import RLSDFFOptimizer
 
-__all__ = ["RLSDFF", "RLSState", "global_regressor", "split_global"]
+__all__ = ["RLSDFF", "RLSDFFOptimizer", "RLSState", "global_regressor", "split_global"]
