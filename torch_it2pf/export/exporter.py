@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 import torch
@@ -27,6 +28,9 @@ from .baselines import GPRegressionPredictor, NeuralNetworkPredictor
 from .fuzzy import FuzzyPredictor
 
 __all__ = ["EXPORTABLE", "build_predictor", "export_checkpoint", "export_model", "metadata_of"]
+
+# bounds a model does not know are infinite by design
+_UNBOUNDED = frozenset({"input_lower", "input_upper", "workspace_lower", "workspace_upper"})
 
 _PREDICTORS: tuple[tuple[type, type[Predictor]], ...] = (
     (GPIT2PFL, FuzzyPredictor),
@@ -76,8 +80,17 @@ def export_model(model: nn.Module, path: str | Path, *, freeze: bool = False
 
     Returns:
         The scripted module (as saved).
+
+    Raises:
+        ValueError: the model holds NaN or inf values; nothing is written. The file is written
+            to a temporary sibling and renamed into place, so a failed export leaves no file.
     """
     predictor = build_predictor(model)
+    bad = sorted(name for name, t in predictor.state_dict().items() if t.is_floating_point()
+                 and (bool(torch.isnan(t).any())
+                      or (name not in _UNBOUNDED and not bool(torch.isfinite(t).all()))))
+    if bad:
+        raise ValueError(f"the model's tensor(s) {bad} hold NaN or inf; refusing to export it")
     scripted = torch.jit.script(predictor)
     if freeze:
         methods = _METHODS + (_DETAIL_METHODS if isinstance(predictor, FuzzyPredictor) else ())
@@ -87,8 +100,13 @@ def export_model(model: nn.Module, path: str | Path, *, freeze: bool = False
                                                                *buffers])
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.jit.save(scripted, str(path),
-                   _extra_files={"metadata.json": predictor.metadata_json.encode()})
+    temp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        torch.jit.save(scripted, str(temp),
+                       _extra_files={"metadata.json": predictor.metadata_json.encode()})
+        os.replace(temp, path)
+    finally:
+        temp.unlink(missing_ok=True)
     return scripted
 
 
