@@ -8,10 +8,13 @@ STAMP := $(VENV)/.installed
 
 venv: $(STAMP)
 
-$(STAMP): pyproject.toml
+# gym-aloha (its bimanual ViperX MJCF is a test fixture) pins an older mujoco than ours, so it is
+# installed without its dependencies; the LeRobot plugins under plugins/ are separate distributions.
+$(STAMP): pyproject.toml Makefile $(wildcard plugins/*/pyproject.toml)
 	@test -x $(PY) || "$$(tools/find-python.sh)" -m venv $(VENV)
 	$(PY) -m pip install --upgrade --quiet pip
 	$(PY) -m pip install --quiet -e '.[dev,bench]'
+	$(PY) -m pip install --quiet --no-deps 'gym-aloha>=0.1.1,<0.2'
 	@touch $(STAMP)
 
 demo: $(STAMP)

@@ -2,10 +2,12 @@
 
 A joint-space dataset (e.g. a bimanual arm whose ``observation.state`` holds both arms' joints) can
 be learnt in task space: :class:`ForwardKinematicsFeature` builds a ``pytorch_kinematics``
-serial chain from an MJCF (``build_chain_from_mjcf``) or URDF (``build_serial_chain_from_urdf``)
-file, ending at a configurable link, body or site, and maps the selected joint columns ``(N, dof)``
-to the end-effector position ``(N, 3)`` (``x, y, z`` in the model's root frame, the model's length
-unit) in float64. The derived feature then behaves like a dataset feature named ``name``.
+serial chain from an MJCF file (with its ``<include>`` files and assets, as MuJoCo resolves them)
+or a URDF file (``package://`` or relative mesh paths are fine: meshes are not read), ending at a
+configurable link, body or site (:mod:`torch_it2pf.sim.descriptions`), and maps the selected joint
+columns ``(N, dof)`` to the end-effector position ``(N, 3)`` (``x, y, z`` in the model's root
+frame, the model's length unit) in float64. The derived feature then behaves like a dataset
+feature named ``name``.
 """
 
 from __future__ import annotations
@@ -19,44 +21,21 @@ from torch_it2pf.data.selection import ColumnSelection, resolve_selection, selec
 
 __all__ = ["ForwardKinematicsFeature", "build_serial_chain"]
 
-_MJCF_SUFFIXES = (".xml", ".mjcf")
 _CHUNK = 65536
 
 
 def build_serial_chain(model: str | Path, end_link: str):
-    """A float64 ``pytorch_kinematics.SerialChain`` from the model file's root to ``end_link``.
+    """A float64 ``pytorch_kinematics.SerialChain`` from the model file's root to ``end_link``
+    (see :func:`torch_it2pf.sim.descriptions.load_serial_chain`: MJCF includes and assets are
+    resolved like MuJoCo does, URDF mesh paths are never opened).
 
     Raises:
         ValueError: if the file is missing, of an unknown type, does not parse, or has no frame
-            ``end_link`` (the message lists its frames).
+            ``end_link`` (the message lists the candidates).
     """
-    import pytorch_kinematics as pk
+    from torch_it2pf.sim.descriptions import load_serial_chain
 
-    # Re-keys pytorch-kinematics' MJCF joint-type map for mujoco's NumPy joint types
-    # (DESIGN.md section 4); importing the module applies the fix.
-    import torch_it2pf.sim.kinematics  # noqa: F401
-
-    path = Path(model)
-    if not path.is_file():
-        raise ValueError(f"kinematic model file {path} does not exist; give the path of an MJCF "
-                         "(.xml) or URDF (.urdf) file")
-    suffix = path.suffix.lower()
-    if suffix not in (*_MJCF_SUFFIXES, ".urdf"):
-        raise ValueError(f"kinematic model {path} must be MJCF ({', '.join(_MJCF_SUFFIXES)}) or "
-                         f"URDF (.urdf), got suffix {suffix!r}")
-    text = path.read_text()
-    try:
-        if suffix == ".urdf":
-            chain = pk.build_chain_from_urdf(text)
-        else:
-            chain = pk.build_chain_from_mjcf(text)
-    except Exception as err:  # the parsers raise assorted types
-        raise ValueError(f"cannot build a kinematic chain from {path}: {err}") from err
-    frames = chain.get_frame_names(exclude_fixed=False)
-    if end_link not in frames:
-        raise ValueError(f"{path} has no link, body or site {end_link!r}; set end_link to one "
-                         f"of: {', '.join(frames)}")
-    return pk.SerialChain(chain, end_link).to(dtype=torch.float64)
+    return load_serial_chain(model, end_link)
 
 
 class ForwardKinematicsFeature:
@@ -64,7 +43,7 @@ class ForwardKinematicsFeature:
 
     Args:
         name: key of the derived feature (no ``.`` or brackets), e.g. ``left_ee``.
-        model: path of an MJCF or URDF file.
+        model: path of an MJCF or URDF file (a robot description as shipped, includes and all).
         joints: selection spec of the joint columns in chain order, e.g.
             ``observation.state[0:7]`` (see :mod:`torch_it2pf.data.selection`).
         end_link: link, body or site where the chain ends (our MJCF arms: site ``ee``).

@@ -61,12 +61,32 @@ def option_rows(cls: type, prefix: str = "") -> list[tuple[str, str]]:
         elif dataclasses.is_dataclass(hint):
             rows += option_rows(hint, f"{prefix}{f.name}.")
         elif typing.get_origin(hint) is dict and args and dataclasses.is_dataclass(args[1]):
-            rows += [(f"{name}.NAME.{g.name}", f"{args[1].__name__}.{g.name}")
+            docs, item_hints = _attribute_docs(args[1]), typing.get_type_hints(args[1])
+            rows += [(f"{name}.NAME.{g.name}",
+                      f"{getattr(item_hints[g.name], '__name__', item_hints[g.name])}, default "
+                      f"{g.default!r}: "
+                      + docs.get(g.name, f"{args[1].__name__}.{g.name}").replace("``", ""))
                      for g in dataclasses.fields(args[1])]
         else:
             default = f.default_factory() if f.default is dataclasses.MISSING else f.default
             rows.append((name, f"{getattr(hint, '__name__', str(hint))}, default {default!r}"))
     return rows
+
+
+def _attribute_docs(cls: type) -> dict[str, str]:
+    """``{field: description}`` from the ``Attributes:`` section of a dataclass's docstring."""
+    docs, name, inside = {}, None, False
+    for line in (cls.__doc__ or "").splitlines():
+        text = line.strip()
+        if text == "Attributes:":
+            inside = True
+        elif inside and text:
+            head, sep, rest = text.partition(": ")
+            if sep and head.isidentifier():
+                name, docs[head] = head, rest
+            elif name is not None:
+                docs[name] += " " + text
+    return docs
 
 
 def _options(cls: type, prefix: str = "") -> list[str]:
