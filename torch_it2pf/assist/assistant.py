@@ -119,11 +119,19 @@ class Assistant:
         self.last, self.raw_target = None, None
 
     def __call__(self, leader_target: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
-        """The follower's target ``(d,)`` for this step, from the leader's ``(d_l,)``."""
+        """The follower's target ``(d,)`` for this step, from the leader's ``(d_l,)``.
+
+        A leader sample with NaN or inf gives a NaN prediction (:meth:`StreamingPredictor.step`):
+        the safety layer holds (``nonfinite_hold``); without one the last command is repeated.
+        """
         if self._default is None:
             raise RuntimeError("call reset(obs) before the first step")
         self.last = self.predictor.step(self.signals.model_input(leader_target, obs))
-        self.raw_target = self.signals.compose(self.last.y, self._default)
-        if self.safety is None:
-            return self.raw_target.copy()
-        return self.safety(self.raw_target, self.last.distance, self.last.width)
+        target = self.signals.compose(self.last.y, self._default)
+        if self.safety is not None:
+            self.raw_target = target
+            return self.safety(target, self.last.distance, self.last.width)
+        if not np.all(np.isfinite(target)):  # no safety layer: repeat the last command
+            target = self._default if self.raw_target is None else self.raw_target
+        self.raw_target = target
+        return target.copy()

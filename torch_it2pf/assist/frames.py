@@ -1,4 +1,4 @@
-"""Frame strips of closed-loop episodes (offscreen MuJoCo rendering, set ``MUJOCO_GL=egl``).
+"""Frame strips of closed-loop episodes (offscreen MuJoCo rendering, with or without a display).
 
 :class:`FrameRecorder` is an ``on_step`` callback of :func:`torch_it2pf.assist.runner.run_episode`
 that renders every ``every``-th step; :meth:`FrameRecorder.save_strip` writes evenly spaced frames

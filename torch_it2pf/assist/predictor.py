@@ -4,10 +4,8 @@
 baselines) or a module written by :func:`torch_it2pf.export.export_model`, and gives per control
 step the prediction with the two safety scores of :mod:`torch_it2pf.assist.monitor`:
 
-* eager GP-IT2PFL: ``model.step`` advances the stream; ``model.infer`` on the new filter state
-  (the same kinematics the step used, so its crisp output equals the step's) gives the
-  type-reduced interval (eq 21-22);
-* exported fuzzy modules: ``step_details`` gives the interval directly;
+* GP-IT2PFL, eager or exported: ``step_details`` gives the type-reduced interval (eq 21-22)
+  with the prediction (both run the model's one inference module);
 * baselines (eager or exported): ``step``; no interval (width NaN).
 """
 
@@ -24,7 +22,6 @@ from torch import nn
 from torch_it2pf.assist.monitor import grade_weighted_distance, interval_width, zscore_distance
 from torch_it2pf.baselines._base import BaseRegressor
 from torch_it2pf.models import GPIT2PFL
-from torch_it2pf.models._features import Kinematics
 
 __all__ = ["StepResult", "StreamingPredictor"]
 
@@ -64,8 +61,8 @@ class StreamingPredictor:
             self._dtype = model.dtype_
             if self.has_interval:
                 self._mean, self._std = model.input_scaler.mean, model.input_scaler.std
-                self._centers = model.membership.centers
-                self._chi = float(model.membership.chi.detach())
+                core = model.inference()
+                self._centers, self._chi = core.centers, float(core.chi)
                 self._scale = model.output_std
             else:
                 n = self.n_inputs
@@ -87,7 +84,7 @@ class StreamingPredictor:
         self._mean, self._std = module.input_mean, module.input_std
         self._dtype = module.input_mean.dtype
         if self.has_interval:
-            self._centers, self._chi = module.centers, float(module.chi)
+            self._centers, self._chi = module.core.centers, float(module.chi)
             self._scale = module.output_scale
 
     def reset(self) -> None:
@@ -101,23 +98,34 @@ class StreamingPredictor:
         return zscore_distance(x, self._mean, self._std)
 
     @torch.no_grad()
-    def step(self, x: np.ndarray) -> StepResult:
-        """Feed the leader sample ``x (n,)``; returns the prediction and its scores."""
+    def step(self, x: np.ndarray | None) -> StepResult:
+        """Feed the leader sample ``x (n,)``; returns the prediction and its scores.
+
+        A missing sample (``None``) or one with a NaN or inf does not advance the stream: the
+        result is all NaN, which the safety layer's ``nonfinite_hold`` turns into holding the
+        last safe target, and the next finite sample continues the stream where it was.
+
+        Raises:
+            ValueError: if ``x`` has another shape than ``(n,)``.
+        """
         if self._state is None:
             raise RuntimeError("call reset() before the first step")
-        x = np.asarray(x, dtype=np.float64)
-        if x.shape != (self.n_inputs,) or not np.all(np.isfinite(x)):
-            raise ValueError(f"x must be finite with shape ({self.n_inputs},), got {x.shape}: {x}")
+        x = np.full(self.n_inputs, np.nan) if x is None else np.asarray(x, dtype=np.float64)
+        if x.shape != (self.n_inputs,):
+            raise ValueError(f"x must have shape ({self.n_inputs},), got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            return StepResult(np.full(self.n_outputs, np.nan), math.nan, math.nan)
         xt = torch.as_tensor(x, dtype=self._dtype).reshape(1, -1)
         width = math.nan
         if self.exported and self.has_interval:
             y, y_l, y_r, _, _, self._state = self.model.step_details(xt, self._state)
             width = float(interval_width(y_l, y_r, self._scale)[0])
+        elif self.has_interval:
+            pred, self._state = self.model.step_details(xt, self._state)
+            y = pred.y
+            width = float(interval_width(pred.y_lower, pred.y_upper, self._scale)[0])
         else:
             y, self._state = self.model.step(xt, self._state)
-            if self.has_interval:
-                pred = self.model.infer(Kinematics(*self._state.mean.unbind(-1)))
-                width = float(interval_width(pred.y_lower, pred.y_upper, self._scale)[0])
         return StepResult(y[0].double().numpy().copy(), float(self._distance(xt)[0]), width)
 
     @torch.no_grad()

@@ -85,10 +85,12 @@ class SignalMap:
         return cls(INPUT_SOURCES[in_key], in_idx, out_idx, len(target_names["follower"]),
                    out_key)
 
-    def model_input(self, leader_target: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
-        """The model's input ``(n,)`` at this step."""
-        source = leader_target if self.input_source == "leader_target" else obs["leader_pose"]
-        return np.asarray(source, dtype=np.float64)[list(self.input_index)]
+    def model_input(self, leader_target: np.ndarray | None,
+                    obs: dict[str, np.ndarray]) -> np.ndarray | None:
+        """The model's input ``(n,)`` at this step; None when the leader sample is missing."""
+        source = leader_target if self.input_source == "leader_target" else obs.get("leader_pose")
+        return None if source is None else np.asarray(source, dtype=np.float64)[
+            list(self.input_index)]
 
     def compose(self, y: np.ndarray, default: np.ndarray) -> np.ndarray:
         """The follower's full target: ``default (d,)`` with the predicted ``y (p,)`` written in."""

@@ -33,6 +33,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from torch_it2pf.sim.headless import require_renderer_backend
 from torch_it2pf.sim.limb import Limb
 from torch_it2pf.sim.scene import limbs_for, load_model
 from torch_it2pf.sim.tasks import TASK_CLASSES
@@ -182,10 +183,12 @@ class TeleopEnv:
         return self.task.success(self.data)
 
     def render(self, camera: str = "overview", width: int = 640, height: int = 480) -> np.ndarray:
-        """Offscreen RGB image of shape ``(height, width, 3)``, uint8 (set ``MUJOCO_GL=egl``)."""
+        """Offscreen RGB image of shape ``(height, width, 3)``, uint8; works without a display
+        (:mod:`torch_it2pf.sim.headless` picks EGL there)."""
         if self._renderer is None or (self._renderer.height, self._renderer.width) != (height,
                                                                                          width):
             self.close()
+            require_renderer_backend()
             self._renderer = mujoco.Renderer(self.model, height, width)
         self._renderer.update_scene(self.data, camera=camera)
         return self._renderer.render()

@@ -1,4 +1,4 @@
-"""Offscreen pictures of a scripted episode (set ``MUJOCO_GL=egl`` on a headless machine)."""
+"""Offscreen pictures of a scripted episode (headless too: :mod:`torch_it2pf.sim.headless`)."""
 
 from __future__ import annotations
 
