@@ -21,7 +21,8 @@ from nbclient import NotebookClient
 
 NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
 EXPECTED = ("01_quickstart.ipynb", "02_hand_foot_table1.ipynb",
-            "03_peg_transfer_handover.ipynb", "04_tuning_by_gradient.ipynb")
+            "03_peg_transfer_handover.ipynb", "04_tuning_by_gradient.ipynb",
+            "05_build_your_own.ipynb")
 KERNEL = "it2pf-test-python"
 _PROBE = "import sys\nprint(sys.executable)"
 
@@ -40,7 +41,7 @@ def _kernel_manager(directory: Path) -> AsyncKernelManager:
                               kernel_spec_manager=KernelSpecManager(kernel_dirs=[str(directory)]))
 
 
-def test_the_four_notebooks_are_there() -> None:
+def test_the_five_notebooks_are_there() -> None:
     assert tuple(sorted(p.name for p in NOTEBOOK_DIR.glob("*.ipynb"))) == EXPECTED
 
 
