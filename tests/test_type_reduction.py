@@ -88,6 +88,40 @@ def test_matches_vertex_enumeration(method, cases):
         torch.testing.assert_close(y_r, expected_r, rtol=0, atol=1e-12)
 
 
+def wide_cases(n_cases, n_rules, generator):
+    """Firing bounds log-uniform over 1e-20..1e9, so one rule can outweigh another by 1e29."""
+    shape = (n_cases, n_rules)
+    exponents = -20 + 29 * torch.rand((2,) + shape, generator=generator, dtype=F64)
+    a, b = 10.0 ** exponents
+    w_lower, w_upper = torch.minimum(a, b), torch.maximum(a, b)
+    w_lower = torch.where(torch.rand(shape, generator=generator, dtype=F64) < 0.2, 0.0, w_lower)
+    y = 200 * torch.rand(shape, generator=generator, dtype=F64) - 100
+    return y, w_lower, w_upper
+
+
+@pytest.mark.parametrize("method", ["km", "ekm", "exact"])
+def test_wide_range_weights_match_vertex_enumeration(method):
+    """KM and EKM must not stop at a switch point that only rounding makes look converged."""
+    generator = torch.Generator().manual_seed(16)
+    for n_rules in (2, 3, 5, 8):
+        y, w_lower, w_upper = wide_cases(4000, n_rules, generator)
+        expected_l, expected_r = brute_force(y, w_lower, w_upper)
+        y_l, y_r = reduce(method, y, w_lower, w_upper)
+        torch.testing.assert_close(y_l, expected_l, rtol=0, atol=1e-11)
+        torch.testing.assert_close(y_r, expected_r, rtol=0, atol=1e-11)
+
+
+@pytest.mark.parametrize("method", ["km", "ekm", "exact"])
+def test_wide_range_example_from_issue_16(method):
+    """Rule 2 outweighs rule 1 by 1e14 at the upper bound; y_r is rule 1's output alone."""
+    y = torch.tensor([-68.9328, -69.1887], dtype=F64)
+    w_lower = torch.tensor([5.0767e-6, 0.0], dtype=F64)
+    w_upper = torch.tensor([1.1005e-5, 1.5024e9], dtype=F64)
+    y_l, y_r = reduce(method, y, w_lower, w_upper)
+    assert float(y_r) == -68.9328
+    assert abs(float(y_l) + 69.1887) < 1e-12
+
+
 @pytest.mark.parametrize("method", TYPE_REDUCTION_METHODS)
 def test_hand_computed_cases(method):
     # zero lower weights and a dead first rule: the weighted average of 2 and 3 only

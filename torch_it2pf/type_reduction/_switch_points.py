@@ -19,7 +19,8 @@ Conventions shared by all reducers:
 import torch
 from torch import Tensor
 
-__all__ = ["admissible_range", "sort_rules", "switch_point_candidates", "vertex_average"]
+__all__ = ["admissible_range", "settle_left", "sort_rules", "switch_point_candidates",
+           "vertex_average"]
 
 
 def sort_rules(y: Tensor, w_lower: Tensor, w_upper: Tensor) -> tuple[Tensor, Tensor, Tensor]:
@@ -126,3 +127,68 @@ def vertex_average(y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor, k: Tensor
     index = torch.arange(y_sorted.shape[-1], device=y_sorted.device)
     weights = torch.where(index < k, w_upper, w_lower)
     return (weights * y_sorted).sum(-1, keepdim=True) / weights.sum(-1, keepdim=True)
+
+
+def _near_tie_candidates(y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor, y_prime: Tensor,
+                         k_min: Tensor, k_max: Tensor) -> tuple[Tensor, Tensor]:
+    """Lowest left candidate over the switch points between the rules within rounding of ``y'``.
+
+    Returns ``(k, average)``, each ``(*batch, 1)``.
+    """
+    n_rules = y_sorted.shape[-1]
+    one = torch.ones((), dtype=y_sorted.dtype, device=y_sorted.device)
+    eps = torch.nextafter(one, 2 * one) - one  # torch.finfo is not scriptable
+    band = 4 * n_rules * eps * y_sorted.abs().amax(-1, keepdim=True)
+    low = torch.searchsorted(y_sorted, y_prime - band, right=False)
+    high = torch.searchsorted(y_sorted, y_prime + band, right=True)
+    low = torch.maximum(torch.minimum(low, k_max), k_min)
+    high = torch.maximum(torch.minimum(high, k_max), k_min)
+    best_k = low
+    best = vertex_average(y_sorted, w_lower, w_upper, low)
+    for offset in range(1, int((high - low).max()) + 1):
+        candidate = torch.minimum(low + offset, high)
+        value = vertex_average(y_sorted, w_lower, w_upper, candidate)
+        lower = value < best
+        best_k = torch.where(lower, candidate, best_k)
+        best = torch.where(lower, value, best)
+    return best_k, best
+
+
+def settle_left(y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor, k: Tensor, k_min: Tensor,
+                k_max: Tensor) -> Tensor:
+    """Left endpoint by KM steps from switch point ``k``, each kept only if it lowers the average.
+
+    The KM stopping test ``y_(k-1) <= y' < y_k`` is fooled where ``y'`` lies within rounding of a
+    rule's output: one rule outweighing the others by 1e14 puts ``y'`` within an ulp of that
+    rule's output, and the test then accepts a switch point whose average is far from the minimum.
+    Here every average comes from direct summation, a step is taken only where it lowers the
+    average (so nothing oscillates), and at the fixed point the switch points between the rules
+    within ``4 R eps max|y|`` of ``y'`` are evaluated directly; as the left candidates fall and then
+    rise with the switch point, the descent ends at the true minimum.
+
+    Args:
+        y_sorted: ``(*batch, R)`` rule outputs in ascending order.
+        w_lower: ``(*batch, R)`` lower weights in the same order.
+        w_upper: ``(*batch, R)`` upper weights in the same order.
+        k: ``(*batch, 1)`` admissible starting switch points.
+        k_min: ``(*batch, 1)`` smallest, ``k_max`` largest admissible switch point.
+
+    Returns:
+        ``(*batch,)`` left endpoints.
+    """
+    y_prime = vertex_average(y_sorted, w_lower, w_upper, k)
+    n_rules = y_sorted.shape[-1]
+    for _ in range((n_rules + 1) * (n_rules + 1) + 1):  # each sample's y' only ever falls
+        k_next = torch.searchsorted(y_sorted, y_prime, right=True)
+        k_next = torch.maximum(torch.minimum(k_next, k_max), k_min)
+        y_next = vertex_average(y_sorted, w_lower, w_upper, k_next)
+        lower = y_next < y_prime
+        if not bool(lower.any()):
+            k_next, y_next = _near_tie_candidates(y_sorted, w_lower, w_upper, y_prime, k_min,
+                                                  k_max)
+            lower = y_next < y_prime
+            if not bool(lower.any()):
+                break
+        k = torch.where(lower, k_next, k)
+        y_prime = torch.where(lower, y_next, y_prime)
+    return y_prime.squeeze(-1)

@@ -4,13 +4,14 @@ EKM (Wu and Mendel 2009) changes three things in KM: it starts from the switch p
 ``round(R / 2.4)`` (left) and ``round(R / 1.7)`` (right), which are close to the answer for typical
 rule bases; it tests convergence on the switch point rather than on the average; and it updates
 the numerator and denominator incrementally, adding or removing only the rules between the old and
-the new switch point. Two safeguards are added to the published algorithm, neither of which
-changes the switch point it converges to:
+the new switch point. Two safeguards are added to the published algorithm:
 
 * where an incrementally updated denominator drops below ``sqrt(eps)`` times the sum of the upper
   weights (so cancellation may have eaten its digits), the sums are refreshed directly;
-* the returned endpoint is the average at the converged switch point by direct summation, which
-  removes the rounding drift of the incremental updates.
+* the converged switch point is confirmed by
+  :func:`~torch_it2pf.type_reduction._switch_points.settle_left` on directly summed averages
+  (weights spanning many orders of magnitude can leave incremental sums, and KM's stopping test
+  itself, wrong); the endpoint it returns is a direct sum, free of the incremental rounding drift.
 
 The right endpoint is computed as the left endpoint of the negated outputs; in that mirrored
 order the initial right switch point ``round(R / 1.7)`` becomes ``R - round(R / 1.7)``.
@@ -19,7 +20,7 @@ order the initial right switch point ``round(R / 1.7)`` becomes ``R - round(R / 
 import torch
 from torch import Tensor
 
-from ._switch_points import admissible_range, sort_rules, vertex_average
+from ._switch_points import admissible_range, settle_left, sort_rules
 
 __all__ = ["reduce_ekm"]
 
@@ -69,7 +70,7 @@ def ekm_left(y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor, k_start: int) -
             fresh_numerator, fresh_denominator = _sums(y_sorted, w_lower, w_upper, k)
             numerator = torch.where(stale, fresh_numerator, numerator)
             denominator = torch.where(stale, fresh_denominator, denominator)
-    return vertex_average(y_sorted, w_lower, w_upper, k).squeeze(-1)
+    return settle_left(y_sorted, w_lower, w_upper, k, k_min, k_max)
 
 
 def reduce_ekm(y: Tensor, w_lower: Tensor, w_upper: Tensor) -> tuple[Tensor, Tensor]:

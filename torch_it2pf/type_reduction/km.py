@@ -4,22 +4,20 @@ Karnik and Mendel (2001) find the switch point of eq 21-22 by a fixed-point iter
 the average with mid-interval weights, put the rules whose output lies at or below the current
 average at their upper weight and the others at their lower weight, recompute, and stop when the
 switch point no longer moves. The iteration is monotone and converges in at most ``R`` steps to the
-exact endpoint. Here every sample of the batch iterates in lock-step until none moves; the right
-endpoint is the left endpoint of the negated outputs, ``y_r(y) = -y_l(-y)``.
+exact endpoint in exact arithmetic; in floating point its stopping test is fooled where the average
+lies within rounding of a rule's output, so the steps are taken by
+:func:`~torch_it2pf.type_reduction._switch_points.settle_left`, which keeps a step only where it
+lowers the average and checks the near-ties at the end. Every sample of the batch iterates in
+lock-step until none moves; the right endpoint is the left endpoint of the negated outputs,
+``y_r(y) = -y_l(-y)``.
 """
 
 import torch
 from torch import Tensor
 
-from ._switch_points import admissible_range, sort_rules, vertex_average
+from ._switch_points import admissible_range, settle_left, sort_rules
 
 __all__ = ["reduce_km"]
-
-
-def _switch_point(y_sorted: Tensor, y_prime: Tensor, k_min: Tensor, k_max: Tensor) -> Tensor:
-    """Number of rules with ``y <= y_prime``, clamped to the admissible range; ``(*batch, 1)``."""
-    k = torch.searchsorted(y_sorted, y_prime, right=True)
-    return torch.maximum(torch.minimum(k, k_max), k_min)
 
 
 def km_left(y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor) -> Tensor:
@@ -36,15 +34,9 @@ def km_left(y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor) -> Tensor:
     k_min, k_max = admissible_range(w_lower, w_upper)
     mid = 0.5 * (w_lower + w_upper)
     y_prime = (mid * y_sorted).sum(-1, keepdim=True) / mid.sum(-1, keepdim=True)
-    k = _switch_point(y_sorted, y_prime, k_min, k_max)
-    y_prime = vertex_average(y_sorted, w_lower, w_upper, k)
-    for _ in range(y_sorted.shape[-1]):
-        k_next = _switch_point(y_sorted, y_prime, k_min, k_max)
-        if bool(torch.equal(k_next, k)):
-            break
-        k = k_next
-        y_prime = vertex_average(y_sorted, w_lower, w_upper, k)
-    return y_prime.squeeze(-1)
+    k = torch.searchsorted(y_sorted, y_prime, right=True)
+    k = torch.maximum(torch.minimum(k, k_max), k_min)
+    return settle_left(y_sorted, w_lower, w_upper, k, k_min, k_max)
 
 
 def reduce_km(y: Tensor, w_lower: Tensor, w_upper: Tensor) -> tuple[Tensor, Tensor]:
