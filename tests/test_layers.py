@@ -175,7 +175,8 @@ def test_layer_scripts_for_every_reducer(method):
 def gp_model():
     data = make_coupled_limb_benchmark(n_episodes=3, samples_per_episode=300, seed=2)
     train, test = data.split(test_episodes=[2])
-    config = GPIT2PFLConfig(gp_observations=48, gp_iterations=10)
+    # the paper's unbounded consequents: no input or output saturation outside the blocks
+    config = GPIT2PFLConfig.paper(n_rules=5, gp_observations=48, gp_iterations=10)
     return GPIT2PFL(config).fit(train.x, train.y, DT, train.episode_index), train, test
 
 
@@ -232,3 +233,23 @@ def test_bad_input_raises_clear_errors():
         PolynomialOperatorLayer(2, 1, 0)
     with pytest.raises(ValueError, match="degree"):
         PolynomialOperatorLayer(2, 1, 3, degree=0)
+
+
+def test_readme_block_table_names_public_exports():
+    """Every block the README's "Building your own model" table lists is in its package's
+    ``__all__``, and every class and function added there for building models is listed."""
+    import importlib
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## Building your own model", 1)[1].split("\n## ", 1)[0]
+    listed = re.findall(r"^\| `(\w+)\.(\w+)` \|", section, flags=re.MULTILINE)
+    assert len(listed) == 7
+    for package, name in listed:
+        module = importlib.import_module(f"torch_it2pf.{package}")
+        assert name in module.__all__, f"{package}.{name} is not exported"
+    blocks = {("membership", "GaussianIT2Membership"), ("membership", "FCMMembership"),
+              ("membership", "MembershipLayer"), ("membership", "normalized_firing"),
+              ("polynomial", "PolynomialOperatorLayer"), ("optim", "RLSDFFOptimizer")}
+    assert blocks <= set(listed)
