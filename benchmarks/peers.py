@@ -55,8 +55,8 @@ from pyit2fls.pyit2fls import (
 )
 
 from torch_it2pf.export import build_predictor
-from torch_it2pf.export._gp_posterior import CachedGPPosterior
 from torch_it2pf.membership._gpytorch_model import MembershipExactGP
+from torch_it2pf.membership.cached_posterior import CachedGPPosterior
 from torch_it2pf.models import GPIT2PFL, GPIT2PFLConfig
 from torch_it2pf.type_reduction import karnik_mendel
 

@@ -14,12 +14,11 @@ import torch
 
 from torch_it2pf.cli.export import main as export_main
 from torch_it2pf.export import build_predictor, export_model
-from torch_it2pf.export._gp_posterior import CachedGPPosterior
-from torch_it2pf.export._regressor import fused_polynomial_regressor
-from torch_it2pf.export._vertex_reduction import reduce_vertices, vertex_matrix
 from torch_it2pf.export.verify import eager_forward, probe_inputs
+from torch_it2pf.membership.cached_posterior import CachedGPPosterior
 from torch_it2pf.models import GPIT2PFL
-from torch_it2pf.polynomial import polynomial_regressor_core
+from torch_it2pf.models._vertex_reduction import reduce_vertices, vertex_matrix
+from torch_it2pf.polynomial import polynomial_operator_core, polynomial_regressor_core
 from torch_it2pf.registry import MODEL_NAMES, make_model
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
 from torch_it2pf.type_reduction import karnik_mendel
@@ -355,9 +354,13 @@ def test_config_variants_export_with_parity(config):
 @pytest.mark.parametrize(("degree", "terms"), [(2, ["za", "zv", "zz"]), (3, ["zz"]),
                                                (1, ["zv", "za"]), (4, ["zz", "za"])])
 @pytest.mark.parametrize("bias", [True, False])
-def test_fused_regressor_equals_the_library_regressor(degree, terms, bias):
+def test_fused_regressor_equals_the_blockwise_operator(degree, terms, bias):
+    """The one-product regressor against eq 9-10 evaluated block by block."""
     generator = torch.Generator().manual_seed(degree)
     z, v, a = torch.randn(3, 25, 4, generator=generator, dtype=torch.float64)
-    expected = polynomial_regressor_core(z, v, a, degree, bias, terms)
-    torch.testing.assert_close(fused_polynomial_regressor(z, v, a, degree, bias, terms),
-                               expected, rtol=1e-13, atol=1e-13)
+    alphas = {"za": a, "zv": v, "zz": z}
+    blocks = [polynomial_operator_core(z, alphas[t], degree) for t in terms]
+    if bias:
+        blocks.append(torch.ones_like(z[:, :1]))
+    torch.testing.assert_close(polynomial_regressor_core(z, v, a, degree, bias, terms),
+                               torch.cat(blocks, -1), rtol=1e-13, atol=1e-13)

@@ -123,7 +123,8 @@ def test_paper_preset_and_overrides():
     assert (paper.n_rules, paper.chi, paper.alpha, paper.sigma_eps, paper.degree) == \
         (4, 2.0, 1.96, 0.1, 3)
     assert GPIT2PFLConfig.paper().to_dict() == {**GPIT2PFLConfig().to_dict(), "n_rules": 4,
-                                                "chi": 2.0}
+                                                "chi": 2.0, "input_margin": None,
+                                                "output_margin": None}
     with pytest.raises(ValueError, match="chi must be > 1"):
         GPIT2PFLConfig.paper(chi=0.5)
 

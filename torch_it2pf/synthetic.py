@@ -25,6 +25,11 @@ grasp, hold in transport (the follower tightens with speed) and reopen on releas
 constants (tau_r, tau_g, psi_max, d, f_n) vary per episode like an operator's style, so held-out
 episodes test generalisation. The law is a plausible coordination model, not the GP-IT2PFL model.
 
+An :class:`OperatorProfile` shifts what a second person would do differently: the speed (the same
+task in fewer samples), where in the areas the object is placed and how widely placements vary,
+how long the holds (pauses) last, and how much tremor and noise the limbs carry. ``PROFILES``
+holds the named ones the cross-operator recipe trains on one and tests on another.
+
 Both limbs get physiological tremor (two sinusoids of 8-12 Hz per channel; RMS ``tremor_std``) and
 Gaussian measurement noise (std ``noise_std``), more on the leader: a foot is noisier than a hand.
 ``x_clean``/``y_clean`` are the motions before measurement noise (tremor included).
@@ -39,7 +44,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-__all__ = ["CoupledLimbData", "make_coupled_limb_benchmark"]
+__all__ = ["CoupledLimbData", "OperatorProfile", "PROFILES", "make_coupled_limb_benchmark"]
 
 _CHANNELS = ("x", "y", "z", "theta")
 _V0 = 0.25  # m/s, speed scale of the speed-dependent couplings
@@ -50,6 +55,36 @@ _AREAS = tuple((np.array(c), np.array(h)) for c, h in [
     ((0.51, 0.00, 0.10), (0.04, 0.02, 0.02)),
     ((0.44, 0.10, 0.14), (0.04, 0.02, 0.02)),
 ])
+
+
+@dataclasses.dataclass(frozen=True)
+class OperatorProfile:
+    """How one operator performs the task (see the module docstring).
+
+    Attributes:
+        speed: movements take ``1 / speed`` of the nominal samples per episode.
+        offset: ``(3,)`` shift of every area's centre in m (where this person works).
+        spread: scale of the areas' half-widths (how widely placements vary).
+        hold: scale of the share of each phase spent holding still (pauses, hesitation).
+        tremor, noise: scales of the tremor RMS and measurement noise std of both limbs.
+    """
+
+    speed: float = 1.0
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    spread: float = 1.0
+    hold: float = 1.0
+    tremor: float = 1.0
+    noise: float = 1.0
+
+
+#: Named operator profiles: a nominal one, a brisk one (fast, short pauses, more tremor) and a
+#: wide one (works further forward and to the left, placements vary twice as much, hesitates).
+PROFILES = {
+    "nominal": OperatorProfile(),
+    "brisk": OperatorProfile(speed=1.4, offset=(0.0, -0.02, 0.01), hold=0.5, tremor=2.0,
+                             noise=1.5),
+    "wide": OperatorProfile(speed=0.85, offset=(0.04, 0.03, 0.0), spread=2.0, hold=2.0),
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,11 +152,15 @@ def _min_jerk(a: np.ndarray, b: np.ndarray, tau: np.ndarray, duration: float,
     return pos, vel
 
 
-def _leader(rng: np.random.Generator, n: int, dt: float) -> dict[str, np.ndarray]:
+def _leader(rng: np.random.Generator, n: int, dt: float, profile: OperatorProfile
+            ) -> dict[str, np.ndarray]:
     """Leader motion of one episode of ``n`` samples: position/velocity ``p, v (n, 3)``, jaw angle
     and rate ``th, om (n, 1)``, ``phase (n,)``, and the task geometry the follower couples to."""
     width, squeeze = rng.uniform(0.12, 0.16), rng.uniform(0.005, 0.015)
-    start, obj, place = (rng.uniform(centre - half, centre + half) for centre, half in _AREAS)
+    offset = np.asarray(profile.offset)
+    start, obj, place = (rng.uniform(centre + offset - profile.spread * half,
+                                     centre + offset + profile.spread * half)
+                         for centre, half in _AREAS)
     held = width - 2 * squeeze  # plate separation while holding
     grasped = obj + [0, squeeze - width / 2, rng.uniform(0.01, 0.03)]
     placed = place - [0, held / 2, 0]
@@ -133,6 +172,8 @@ def _leader(rng: np.random.Generator, n: int, dt: float) -> dict[str, np.ndarray
     shares = np.array([0.3, 0.15, 0.35, 0.2]) * np.exp(rng.uniform(-0.2, 0.2, 4))
     bounds = np.round(np.concatenate([[0], np.cumsum(shares) / shares.sum()]) * n).astype(int)
     moving = rng.uniform(0.7, 0.95, 4)  # share of each phase spent moving, then a hold
+    if profile.hold != 1.0:
+        moving = 1.0 - np.clip(profile.hold * (1.0 - moving), 0.0, 0.9)
     out = {"p": np.zeros((n, 3)), "v": np.zeros((n, 3)), "th": np.zeros((n, 1)),
            "om": np.zeros((n, 1)), "phase": np.zeros(n, dtype=np.int64)}
     for k in range(4):
@@ -197,7 +238,7 @@ def make_coupled_limb_benchmark(
     n_episodes: int = 8, samples_per_episode: int = 1000, dt: float = 0.01,
     noise_std: float | tuple[float, float] = (0.002, 0.0005),
     tremor_std: float | tuple[float, float] = (0.001, 0.0005), seed: int = 0,
-    n_inputs: int = 3, n_outputs: int = 3,
+    n_inputs: int = 3, n_outputs: int = 3, profile: OperatorProfile | str = "nominal",
 ) -> CoupledLimbData:
     """Generates the benchmark described in the module docstring.
 
@@ -210,19 +251,32 @@ def make_coupled_limb_benchmark(
         seed: episode ``k`` depends only on ``seed`` and ``k`` (not on the noise levels).
         n_inputs: 3 (leader xyz) or 4 (xyz + jaw angle).
         n_outputs: 3 (follower xyz) or 4 (xyz + jaw angle).
+        profile: an :class:`OperatorProfile` or a name in :data:`PROFILES`; its ``speed``
+            divides the samples each episode's task takes (``samples_per_episode`` stays the
+            number of samples, the rest is a final hold).
     """
+    if isinstance(profile, str):
+        if profile not in PROFILES:
+            raise ValueError(f"unknown operator profile {profile!r}; valid: {sorted(PROFILES)}")
+        profile = PROFILES[profile]
     if n_inputs not in (3, 4) or n_outputs not in (3, 4):
         raise ValueError(f"n_inputs and n_outputs must be 3 or 4, got {n_inputs}, {n_outputs}")
     if n_episodes < 1 or samples_per_episode < 20 or not dt > 0:
         raise ValueError(f"need n_episodes >= 1, samples_per_episode >= 20 and dt > 0, got "
                          f"{n_episodes}, {samples_per_episode}, {dt}")
-    noise = np.broadcast_to(np.asarray(noise_std, dtype=float), (2,))
-    tremor = np.broadcast_to(np.asarray(tremor_std, dtype=float), (2,))
+    noise = profile.noise * np.broadcast_to(np.asarray(noise_std, dtype=float), (2,))
+    tremor = profile.tremor * np.broadcast_to(np.asarray(tremor_std, dtype=float), (2,))
     if (noise < 0).any() or (tremor < 0).any():
         raise ValueError(f"noise_std and tremor_std must be >= 0, got {noise_std}, {tremor_std}")
     parts = []
     for rng in map(np.random.default_rng, np.random.SeedSequence(seed).spawn(n_episodes)):
-        leader = _leader(rng, samples_per_episode, dt)
+        task = min(samples_per_episode, max(20, round(samples_per_episode / profile.speed)))
+        leader = _leader(rng, task, dt, profile)
+        if task < samples_per_episode:  # a faster operator holds the final pose
+            leader = {k: np.concatenate([v, np.repeat(v[-1:], samples_per_episode - task, 0)])
+                      if isinstance(v, np.ndarray) else v for k, v in leader.items()}
+            leader["v"][task:] = 0.0
+            leader["om"][task:] = 0.0
         follower = _track(_follower_target(rng, leader), 2 * np.pi * rng.uniform(2.5, 4.0), dt)
         x_clean = np.hstack([leader["p"], leader["th"]]) + tremor[0] * _tremor(
             rng, samples_per_episode, 4, dt)

@@ -84,7 +84,7 @@ class StreamingPredictor:
         self._mean, self._std = module.input_mean, module.input_std
         self._dtype = module.input_mean.dtype
         if self.has_interval:
-            self._centers, self._chi = module.core.centers, float(module.chi)
+            self._centers, self._chi = module.centers, float(module.chi)
             self._scale = module.output_scale
 
     def reset(self) -> None:

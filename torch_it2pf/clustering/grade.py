@@ -13,7 +13,7 @@ from torch import Tensor
 
 from ._checks import check_finite
 
-__all__ = ["fcm_membership"]
+__all__ = ["fcm_grades", "fcm_membership"]
 
 
 def _smallest_normal(dtype: torch.dtype) -> float:
@@ -25,7 +25,12 @@ def _smallest_normal(dtype: torch.dtype) -> float:
     return 1.1754943508222875e-38  # float32 and bfloat16
 
 
-def _fcm_membership_core(z: Tensor, centers: Tensor, chi: float) -> Tensor:
+def fcm_grades(z: Tensor, centers: Tensor, chi: Tensor) -> Tensor:
+    """:func:`fcm_membership` with ``chi`` a 0-d tensor and no validation (eq 6).
+
+    The form the scriptable inference core calls: ``chi`` stays a tensor, so gradients reach it
+    when tuning and TorchScript keeps one signature. ``(*batch, n), (l, n) -> (*batch, l)``.
+    """
     sq_dist = (z.unsqueeze(-2) - centers).square().sum(-1)
     logits = torch.log(sq_dist.clamp_min(_smallest_normal(sq_dist.dtype))) * (-1.0 / (chi - 1.0))
     return torch.softmax(logits, dim=-1)
@@ -47,7 +52,8 @@ def fcm_membership(z: Tensor, centers: Tensor, chi: float = 2.0) -> Tensor:
     """
     if not torch.jit.is_scripting():
         _check_membership_args(z, centers, chi)
-    return _fcm_membership_core(z, centers, chi)
+        return fcm_grades(z, centers, torch.as_tensor(chi, dtype=z.dtype, device=z.device))
+    return fcm_grades(z, centers, torch.tensor(chi, dtype=z.dtype, device=z.device))
 
 
 @torch.jit.unused

@@ -54,6 +54,12 @@ class GPIT2PFLConfig:
         process_noise: derivative filter white-jerk intensity (z-score units / s^3).
         measurement_noise: derivative filter measurement std (z-score units).
         scale_outputs: z-score the outputs for fitting and undo it on predict.
+        input_margin: the consequent inputs (filtered z-scores, velocities, accelerations)
+            saturate smoothly beyond their training range widened by this fraction of its
+            span (:mod:`torch_it2pf.models.bounds`); ``None`` evaluates the polynomial
+            consequents anywhere (the paper).
+        output_margin: the type-reduced interval saturates smoothly beyond the training
+            output range widened by this fraction of its span; ``None``: unbounded (paper).
         seed: seed of FCM initialisation and GP observation sampling.
         dtype: ``float64`` or ``float32``.
         progress: show progress bars while fitting.
@@ -86,6 +92,8 @@ class GPIT2PFLConfig:
     process_noise: float = 1000.0
     measurement_noise: float = 0.05
     scale_outputs: bool = True
+    input_margin: float | None = 0.25
+    output_margin: float | None = 0.1
     seed: int = 0
     dtype: str = "float64"
     progress: bool = False
@@ -112,9 +120,10 @@ class GPIT2PFLConfig:
             raise ValueError(f"beta0 must be in (0, 1], got {self.beta0}")
         if self.beta_star < 0.0:
             raise ValueError(f"beta_star must be >= 0, got {self.beta_star}")
-        for name in ("kernel_outputscale", "kernel_lengthscale"):
+        for name in ("kernel_outputscale", "kernel_lengthscale", "input_margin",
+                     "output_margin"):
             value = getattr(self, name)
-            if value is not None and value <= 0.0:
+            if value is not None and not value > 0.0:
                 raise ValueError(f"{name} must be > 0 or None, got {value}")
         if self.type_reducer == "soft" and (self.temperature is None or self.temperature <= 0):
             raise ValueError("type_reducer='soft' needs a temperature > 0, got "
@@ -127,8 +136,10 @@ class GPIT2PFLConfig:
 
     @classmethod
     def paper(cls, **overrides) -> GPIT2PFLConfig:
-        """The paper's settings (l = 4 rules, chi = 2, alpha = 1.96, sigma_eps = 0.1)."""
-        return cls(**{"n_rules": 4, "chi": 2.0, "alpha": 1.96, "sigma_eps": 0.1, **overrides})
+        """The paper's settings (l = 4 rules, chi = 2, alpha = 1.96, sigma_eps = 0.1) and its
+        unbounded consequents (no input or output saturation)."""
+        return cls(**{"n_rules": 4, "chi": 2.0, "alpha": 1.96, "sigma_eps": 0.1,
+                      "input_margin": None, "output_margin": None, **overrides})
 
     def to_dict(self) -> dict:
         """A JSON-friendly dict (tuples become lists)."""

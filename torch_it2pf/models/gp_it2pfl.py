@@ -13,7 +13,12 @@ Choices the paper leaves open (see README, "Deviations"):
 * outputs are z-scored as well and the scaling is undone on predict (``scale_outputs``);
 * the RLS weight of a sample for rule j is its FCM grade (eq 6) at the filtered input;
 * the derivative filter restarts at every episode boundary, the RLS continues (one model);
-* an optional constant column in Z_i (``bias``).
+* an optional constant column in Z_i (``bias``);
+* bounded extrapolation (``input_margin``, ``output_margin``, :mod:`torch_it2pf.models.bounds`).
+
+All inference runs through one scriptable module, :class:`~torch_it2pf.models.FuzzyInference`,
+built from the fitted state (and rebuilt whenever a parameter or buffer changes): ``predict``,
+``step``, the exported predictor and tuning (with differentiable substitutes for its buffers).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from typing import NamedTuple, Self
 
 import torch
 from torch import Tensor, nn
+from torch.func import functional_call
 from tqdm.auto import tqdm
 
 from torch_it2pf._checkpoint import (
@@ -39,10 +45,11 @@ from torch_it2pf._validation import (
     validate_predict_data,
 )
 from torch_it2pf.clustering import ZScore, fuzzy_c_means, subtractive_clustering
-from torch_it2pf.filtering import DerivativeFilter
 from torch_it2pf.membership import GPMembership
 from torch_it2pf.models._features import Kinematics, kinematics
+from torch_it2pf.models.bounds import support_bounds
 from torch_it2pf.models.config import GPIT2PFLConfig
+from torch_it2pf.models.inference import FuzzyInference, inference_tensors
 from torch_it2pf.optim import RLSDFF, RLSState, global_regressor, split_global
 from torch_it2pf.polynomial import linear_regressor, polynomial_regressor_core
 from torch_it2pf.type_reduction import TypeReducer
@@ -102,6 +109,10 @@ class GPIT2PFL(nn.Module):
         #: JSON-serialisable facts about the data (feature names, fps, workspace bounds); saved
         #: with the checkpoint and carried into exported modules.
         self.metadata: dict = {}
+        # The inference module and the (id, version) of every tensor it was built from; kept
+        # out of the module tree, so it is neither saved nor counted twice.
+        object.__setattr__(self, "_core", None)
+        object.__setattr__(self, "_core_key", None)
 
     # ------------------------------------------------------------------ structure
     def n_regressors(self, n: int) -> int:
@@ -116,6 +127,14 @@ class GPIT2PFL(nn.Module):
         self.input_scaler = ZScore(n, dtype=dtype)
         self.register_buffer("output_mean", torch.zeros(p, dtype=dtype))
         self.register_buffer("output_std", torch.ones(p, dtype=dtype))
+        # training support of the consequent inputs (rows: position, velocity, acceleration) and
+        # of the normalised outputs, with their saturation margins (models/bounds.py)
+        self.register_buffer("support_lower", torch.zeros(3, n, dtype=dtype))
+        self.register_buffer("support_upper", torch.zeros(3, n, dtype=dtype))
+        self.register_buffer("support_margin", torch.ones(3, n, dtype=dtype))
+        self.register_buffer("output_lower", torch.zeros(p, dtype=dtype))
+        self.register_buffer("output_upper", torch.zeros(p, dtype=dtype))
+        self.register_buffer("output_margin", torch.ones(p, dtype=dtype))
         self.membership = GPMembership(
             torch.zeros(l, n, dtype=dtype), cfg.chi, alpha=cfg.alpha,
             outputscale=cfg.kernel_outputscale or 0.01,
@@ -124,9 +143,6 @@ class GPIT2PFL(nn.Module):
         rls_rules, rls_width = (1, l * width) if cfg.rls_mode == "global" else (l, width)
         self.rls = RLSDFF(rls_rules, rls_width, p, beta0=cfg.beta0, beta_star=cfg.beta_star,
                           delta=cfg.rls_delta, dtype=dtype)
-        self.derivative_filter = DerivativeFilter(
-            dt, process_noise=cfg.process_noise, measurement_noise=cfg.measurement_noise,
-            dtype=dtype)
         self.type_reducer = TypeReducer(cfg.type_reducer, cfg.temperature).to(dtype)
 
     @property
@@ -197,6 +213,7 @@ class GPIT2PFL(nn.Module):
             bar.update()
             regressors = self.regressor(kin)
             targets = (y_t - self.output_mean) / self.output_std
+            self._fit_support(kin, targets)
             weights = self.membership.prior(kin.position)
             bar.update()
             self.rls.store_state(self._fit_consequents(regressors, targets, weights, bar))
@@ -223,6 +240,20 @@ class GPIT2PFL(nn.Module):
         self.output_mean.copy_(y.mean(dim=0))
         # A constant output column (e.g. a gripper that never moves) keeps unit scale.
         self.output_std.copy_(torch.where(std > 0, std, torch.ones_like(std)))
+
+    def _fit_support(self, kin: Kinematics, targets: Tensor) -> None:
+        """Training ranges of the consequent inputs and normalised outputs (models/bounds.py)."""
+        cfg = self.config
+        margin = 0.0 if cfg.input_margin is None else cfg.input_margin
+        for row, values in enumerate(kin):
+            lower, upper, width = support_bounds(values, margin)
+            self.support_lower[row], self.support_upper[row] = lower, upper
+            self.support_margin[row] = width
+        margin = 0.0 if cfg.output_margin is None else cfg.output_margin
+        lower, upper, width = support_bounds(targets, margin)
+        self.output_lower.copy_(lower)
+        self.output_upper.copy_(upper)
+        self.output_margin.copy_(width)
 
     def _fit_membership(self, z_filtered: Tensor, z_measured: Tensor) -> None:
         cfg = self.config
@@ -262,23 +293,38 @@ class GPIT2PFL(nn.Module):
         return state
 
     # ------------------------------------------------------------------ inference
+    def inference(self) -> FuzzyInference:
+        """The scriptable inference module of the current fitted state (rebuilt when a
+        parameter or buffer has changed since it was built)."""
+        self._require_fitted()
+        try:
+            key = tuple((id(t), t._version) for t in (*self.parameters(), *self.buffers()))
+        except RuntimeError:  # inference-mode tensors keep no version counter
+            key = None
+        if self._core is None or key is None or key != self._core_key:
+            with torch.no_grad():
+                object.__setattr__(self, "_core", FuzzyInference(self))
+            object.__setattr__(self, "_core_key", key)
+        return self._core
+
     def infer(self, kin: Kinematics, consequents: Tensor | None = None,
               refactorize: bool = False) -> Prediction:
         """Rules, firing intervals and type reduction on precomputed kinematics, in output units.
+
+        Runs :meth:`inference`; with ``consequents`` or ``refactorize`` its buffers are replaced
+        by differentiable ones (:func:`~torch_it2pf.models.inference_tensors`), so gradients
+        reach the hyperparameters (tuning).
 
         Args:
             kin: filtered z-scores and their derivatives, each ``(N, n)``.
             consequents: ``(l, p, D)`` H to use instead of the fitted ones (tuning).
             refactorize: recompute the GP factors so gradients reach its hyperparameters.
         """
-        h = self.consequents() if consequents is None else consequents
-        rule_outputs = torch.einsum("nd,lpd->npl", self.regressor(kin), h)
-        lower, upper = self.firing_interval(kin.position, refactorize=refactorize)
-        crisp, y_l, y_r = self.type_reducer(rule_outputs, lower.unsqueeze(-2),
-                                            upper.unsqueeze(-2))
-        scale, shift = self.output_std, self.output_mean
-        return Prediction(crisp * scale + shift, y_l * scale + shift, y_r * scale + shift,
-                          lower, upper, rule_outputs * scale.unsqueeze(-1) + shift.unsqueeze(-1))
+        core = self.inference()
+        if consequents is None and not refactorize:
+            return Prediction(*core(*kin))
+        tensors = inference_tensors(self, consequents, refactorize)
+        return Prediction(*functional_call(core, tensors, tuple(kin), strict=False))
 
     def features(self, x: object, dt: float, episode_index: object = None,
                  causal: bool | None = None) -> Kinematics:
@@ -328,21 +374,26 @@ class GPIT2PFL(nn.Module):
         Returns:
             ``(y_t (B, p), new_state)``.
         """
+        out, (mean, cov, started) = self.inference().step(self._stream_input(x_t, state),
+                                                          tuple(state))
+        return out[0], StreamState(mean, cov, started)
+
+    @torch.no_grad()
+    def step_details(self, x_t: object, state: StreamState) -> tuple[Prediction, StreamState]:
+        """:meth:`step` with the interval, firing bounds and rule outputs of the step."""
+        out, (mean, cov, started) = self.inference().step(self._stream_input(x_t, state),
+                                                          tuple(state))
+        return Prediction(*out), StreamState(mean, cov, started)
+
+    def _stream_input(self, x_t: object, state: StreamState) -> Tensor:
+        """``x_t`` as a validated ``(B, n)`` tensor matching ``state``."""
         self._require_fitted()
         x_t = as_float_tensor(x_t, "x_t", self.dtype_).to(self.rls.H.device)
         check_matrix(x_t, "x_t", n_columns=self.n_inputs)
         if state.mean.shape != (x_t.shape[0], self.n_inputs, 3):
             raise ValueError(f"state is for a batch of {tuple(state.mean.shape[:2])} but x_t is "
                              f"{tuple(x_t.shape)}; call init_state({x_t.shape[0]})")
-        z = self.input_scaler.transform(x_t)
-        fresh_mean, fresh_cov = self.derivative_filter.init_state(z)
-        pos, vel, acc, mean, cov = self.derivative_filter.step(z, state.mean, state.cov)
-        started = state.started.reshape(-1, 1, 1)
-        mean = torch.where(started, mean, fresh_mean)
-        cov = torch.where(started.unsqueeze(-1), cov, fresh_cov)
-        kin = Kinematics(mean[..., 0], mean[..., 1], mean[..., 2])
-        y_t = self.infer(kin).y
-        return y_t, StreamState(mean, cov, torch.ones_like(state.started))
+        return x_t
 
     # ------------------------------------------------------------------ checkpoints
     def save(self, path: str | Path) -> Path:

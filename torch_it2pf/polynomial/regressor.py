@@ -11,15 +11,29 @@ import torch
 from torch import Tensor
 
 from ._validation import POLYNOMIAL_TERMS, check_degree, check_terms, check_vectors
-from .operator import polynomial_operator_core
 
 __all__ = ["linear_regressor", "polynomial_regressor", "polynomial_regressor_core"]
+
+
+def _powers(x: Tensor, degree: int) -> Tensor:
+    """``(*batch, d)`` powers ``x^0 .. x^(d-1)`` of ``x (*batch,)`` by repeated products."""
+    powers = [torch.ones_like(x)]
+    for _ in range(degree - 1):
+        powers.append(powers[-1] * x)
+    return torch.stack(powers, dim=-1)
 
 
 def polynomial_regressor_core(
     z: Tensor, v: Tensor | None, a: Tensor | None, degree: int, bias: bool, terms: list[str]
 ) -> Tensor:
     """Polynomial regressor without validation (TorchScript-compatible).
+
+    Entry ``(p, g)`` of a block ``<z, alpha>`` (eq 9-10) is ``sum_e alpha_p^e z_g^(d-1-e)``,
+    the ``(p, g)`` entry of ``A Z^T`` with ``A[p, e] = alpha_p^e`` and ``Z[g, e] = z_g^(d-1-e)``;
+    stacking the ``alpha`` of every block gives all blocks from one batched matrix product
+    (14 tensor operations instead of 35 block by block for the paper's three blocks at d = 2,
+    which is what counts at batch 1 in a control loop). Equals
+    :func:`~torch_it2pf.polynomial.polynomial_operator_core` block by block up to rounding.
 
     Args:
         z: ``(*batch, n)`` z-scored inputs.
@@ -32,23 +46,29 @@ def polynomial_regressor_core(
     Returns:
         ``(*batch, len(terms) * n * n [+ 1])``.
     """
-    blocks: list[Tensor] = []
+    alphas: list[Tensor] = []
     for term in terms:
         if term == "zz":
-            blocks.append(polynomial_operator_core(z, z, degree))
+            alphas.append(z)
         elif term == "zv":
             if v is None:
                 raise ValueError("terms include 'zv' but v is None")
-            blocks.append(polynomial_operator_core(z, v, degree))
+            alphas.append(v)
         elif term == "za":
             if a is None:
                 raise ValueError("terms include 'za' but a is None")
-            blocks.append(polynomial_operator_core(z, a, degree))
+            alphas.append(a)
         else:
             raise ValueError("unknown polynomial term " + term + "; valid terms: za, zv, zz")
+    alpha_powers = _powers(torch.stack(alphas, dim=-2), degree)  # (*batch, K, n, d)
+    z_powers = _powers(z, degree).flip(-1).unsqueeze(-3)  # (*batch, 1, n, d), descending
+    blocks = alpha_powers @ z_powers.transpose(-1, -2)  # (*batch, K, n, n)
+    shape = list(z.shape[:-1])
+    shape.append(-1)
+    out = blocks.reshape(shape)
     if bias:
-        blocks.append(torch.ones_like(z[..., :1]))
-    return torch.cat(blocks, dim=-1)
+        out = torch.cat([out, torch.ones_like(z[..., :1])], dim=-1)
+    return out
 
 
 def polynomial_regressor(

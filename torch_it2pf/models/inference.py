@@ -1,0 +1,231 @@
+"""The one forward path of GP-IT2PFL: a scriptable module built from a fitted model.
+
+:class:`FuzzyInference` maps causal kinematics to the prediction (eq 6-23) and is what every
+caller runs: the eager ``GPIT2PFL.predict`` / ``step``, the exported TorchScript predictor,
+closed-loop assistance and gradient tuning. Tuning substitutes differentiable tensors for the
+buffers (:func:`inference_tensors` with ``refactorize=True`` and re-fitted consequents, through
+``torch.func.functional_call``), so it differentiates this very code.
+
+Per block of rows (chosen so that the ``(l, m, rows)`` GP kernel stays in cache):
+
+1. consequent inputs ``(z, v, a)`` saturated at the training support when ``input_margin`` is
+   set (:mod:`torch_it2pf.models.bounds`), the regressor ``Z_i`` (eq 11) and every rule output
+   ``Z_i H`` as one product with ``H`` laid out ``(D, p l)``;
+2. firing interval: FCM grade (eq 6) and the GP posterior band (eq 18-19) from cached factors;
+3. type reduction (eq 21-22): vertex enumeration for small blocks of at most 8 rules (the
+   streaming step), the library reducer otherwise; the interval is saturated at the training
+   output range when ``output_margin`` is set; crisp output (eq 23) and the output scaling undone.
+
+Streaming state: ``(mean (B, n, 3), cov (B, n, 3, 3), started (B,) bool)`` of the derivative
+filter (eq 7); ``started = False`` restarts a stream's filter on its next sample.
+"""
+
+
+import torch
+from torch import Tensor, nn
+
+from torch_it2pf.clustering import fcm_grades
+from torch_it2pf.filtering import DerivativeFilter
+from torch_it2pf.membership.cached_posterior import CachedGPPosterior, posterior_factors
+from torch_it2pf.models._vertex_reduction import (
+    MAX_VERTEX_RULES,
+    VERTEX_BUDGET,
+    reduce_vertices,
+    vertex_matrix,
+)
+from torch_it2pf.models.bounds import soft_clamp
+from torch_it2pf.polynomial import polynomial_regressor_core
+from torch_it2pf.type_reduction import type_reduce
+
+__all__ = ["FuzzyInference", "InferenceOutput", "StreamTuple", "inference_tensors"]
+
+#: Streaming state ``(mean, cov, started)``.
+StreamTuple = tuple[Tensor, Tensor, Tensor]
+#: ``(y, y_l, y_r)`` each ``(N, p)`` in output units, ``(lower, upper)`` each ``(N, l)``, and the
+#: rule outputs ``(N, p, l)`` in output units.
+InferenceOutput = tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]
+
+# Blocks of rows whose (l, m, rows) kernel matrix holds about 2**18 numbers (2 MiB in float64)
+# stay in cache: for l = 4, m = 256 and x (256, 50, 3), blocks of 256 rows gave about 2.1e4
+# samples/s, blocks of 4096 about 1e4.
+_BLOCK_ELEMENTS = 2**18
+_MAX_BLOCK_ROWS = 4096
+
+
+def inference_tensors(model, consequents: Tensor | None = None, refactorize: bool = False
+                      ) -> dict[str, Tensor]:
+    """Every tensor :class:`FuzzyInference` holds, computed from a fitted ``GPIT2PFL``.
+
+    Args:
+        model: a fitted :class:`~torch_it2pf.models.GPIT2PFL`.
+        consequents: ``(l, p, D)`` rule consequents to use instead of the fitted ones.
+        refactorize: recompute the GP factors from the current hyperparameters.
+
+    Returns:
+        ``{buffer name: tensor}``, differentiable where the inputs are (tuning).
+    """
+    h = model.consequents() if consequents is None else consequents
+    gp = model.membership
+    temperature = model.type_reducer.temperature
+    tensors = {
+        "input_mean": model.input_scaler.mean, "input_std": model.input_scaler.std,
+        "output_shift": model.output_mean, "output_scale": model.output_std,
+        "centers": gp.centers, "chi": gp.chi.reshape(()),
+        "consequents": h.permute(2, 1, 0).reshape(h.shape[2], -1),
+        "temperature": gp.centers.new_zeros(()) if temperature is None
+        else temperature.to(gp.centers.dtype).reshape(()),
+        "support_lower": model.support_lower, "support_upper": model.support_upper,
+        "support_margin": model.support_margin, "output_lower": model.output_lower,
+        "output_upper": model.output_upper, "output_margin": model.output_margin,
+    }
+    factors = posterior_factors(gp, used=model.config.membership == "gp", refactorize=refactorize)
+    tensors.update({f"gp.{name}": value for name, value in factors.items()})
+    return tensors
+
+
+class FuzzyInference(nn.Module):
+    """A fitted GP-IT2PFL (or ablation) as one scriptable module; see the module docstring.
+
+    Args:
+        model: a fitted :class:`~torch_it2pf.models.GPIT2PFL`.
+    """
+
+    n_inputs: int
+    n_outputs: int
+    n_rules: int
+    use_gp: bool
+    linear: bool
+    method: str
+    terms: list[str]
+    degree: int
+    bias: bool
+    saturate_inputs: bool
+    guard_outputs: bool
+    block_rows: int
+    vertex_reduction: bool
+    vertex_rows: int
+
+    def __init__(self, model) -> None:
+        super().__init__()
+        cfg = model.config
+        self.n_inputs, self.n_outputs = int(model.n_inputs), int(model.n_outputs)
+        self.n_rules = model.membership.n_rules
+        self.use_gp, self.linear = cfg.membership == "gp", cfg.regressor == "linear"
+        self.method = cfg.type_reducer
+        self.terms, self.degree, self.bias = list(cfg.terms), int(cfg.degree), bool(cfg.bias)
+        self.saturate_inputs = cfg.input_margin is not None
+        self.guard_outputs = cfg.output_margin is not None
+        with torch.no_grad():
+            tensors = inference_tensors(model)
+        self.gp = CachedGPPosterior(model.membership, used=self.use_gp)
+        for name, value in tensors.items():
+            if not name.startswith("gp."):
+                self.register_buffer(name, value.detach().clone())
+        m = self.gp.chol.shape[-1]
+        self.block_rows = min(_MAX_BLOCK_ROWS,
+                              max(16, _BLOCK_ELEMENTS // max(1, self.n_rules * m)))
+        self.vertex_reduction = self.method == "exact" and self.n_rules <= MAX_VERTEX_RULES
+        vertices = vertex_matrix(min(self.n_rules, MAX_VERTEX_RULES), self.centers.dtype)
+        self.vertex_rows = VERTEX_BUDGET // vertices.size(0)  # largest block reduced by vertices
+        self.register_buffer("vertices", vertices.to(self.centers.device))
+        self.derivative_filter = DerivativeFilter(
+            float(model.dt), process_noise=cfg.process_noise,
+            measurement_noise=cfg.measurement_noise, dtype=self.centers.dtype
+        ).to(self.centers.device)
+
+    # ------------------------------------------------------------------ rows
+    def rules(self, pos: Tensor, vel: Tensor, acc: Tensor) -> Tensor:
+        """Rule outputs ``(N, p, l)`` in normalised output units (eq 11)."""
+        if self.saturate_inputs:
+            lo, hi, margin = self.support_lower, self.support_upper, self.support_margin
+            pos = soft_clamp(pos, lo[0], hi[0], margin[0])
+            vel = soft_clamp(vel, lo[1], hi[1], margin[1])
+            acc = soft_clamp(acc, lo[2], hi[2], margin[2])
+        if self.linear:
+            reg = torch.cat([pos, torch.ones_like(pos[:, :1])], -1) if self.bias else pos
+        else:
+            reg = polynomial_regressor_core(pos, vel, acc, self.degree, self.bias, self.terms)
+        return (reg @ self.consequents).reshape(pos.size(0), self.n_outputs, self.n_rules)
+
+    def firing(self, pos: Tensor) -> tuple[Tensor, Tensor]:
+        """LMF and UMF ``(N, l)`` at filtered z-scores ``pos (N, n)`` (eq 6, 18-19)."""
+        prior = fcm_grades(pos, self.centers, self.chi)
+        if not self.use_gp:
+            return prior, prior
+        return self.gp(pos, prior)
+
+    def _block(self, pos: Tensor, vel: Tensor, acc: Tensor) -> InferenceOutput:
+        rules = self.rules(pos, vel, acc)
+        lower, upper = self.firing(pos)
+        if self.vertex_reduction and pos.size(0) <= self.vertex_rows:
+            y_l, y_r = reduce_vertices(rules, lower.unsqueeze(-2), upper.unsqueeze(-2),
+                                       self.vertices)
+        else:
+            temperature: Tensor | None = None
+            if self.method == "soft":
+                temperature = self.temperature
+            y_l, y_r = type_reduce(self.method, rules, lower.unsqueeze(-2), upper.unsqueeze(-2),
+                                   temperature)
+        if self.guard_outputs:
+            y_l = soft_clamp(y_l, self.output_lower, self.output_upper, self.output_margin)
+            y_r = soft_clamp(y_r, self.output_lower, self.output_upper, self.output_margin)
+        shift, scale = self.output_shift, self.output_scale
+        crisp = 0.5 * (y_l + y_r)
+        return (crisp * scale + shift, y_l * scale + shift, y_r * scale + shift, lower, upper,
+                rules * scale.unsqueeze(-1) + shift.unsqueeze(-1))
+
+    def forward(self, pos: Tensor, vel: Tensor, acc: Tensor) -> InferenceOutput:
+        """Prediction from filtered z-scores and their derivatives, each ``(N, n)``.
+
+        Returns:
+            ``(y, y_l, y_r)`` each ``(N, p)`` in output units (eq 21-23), ``(lower, upper)``
+            each ``(N, l)`` (eq 19) and the rule outputs ``(N, p, l)`` in output units.
+        """
+        if pos.size(0) <= self.block_rows:
+            return self._block(pos, vel, acc)
+        parts: list[InferenceOutput] = []
+        for start in range(0, pos.size(0), self.block_rows):
+            stop = start + self.block_rows
+            parts.append(self._block(pos[start:stop], vel[start:stop], acc[start:stop]))
+        out: list[Tensor] = []
+        for k in range(6):
+            out.append(torch.cat([part[k] for part in parts]))
+        return out[0], out[1], out[2], out[3], out[4], out[5]
+
+    # ------------------------------------------------------------------ sequences and streams
+    @torch.jit.export
+    def filter_sequences(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Causal kinematics of ``B`` sequences ``x (B, T, n)``, flattened to ``(B T, n)``."""
+        z = (x - self.input_mean) / self.input_std
+        pos, vel, acc = self.derivative_filter.filter(z)
+        rows = x.size(0) * x.size(1)
+        return pos.reshape(rows, -1), vel.reshape(rows, -1), acc.reshape(rows, -1)
+
+    @torch.jit.export
+    def init_state(self, batch: int) -> StreamTuple:
+        """State of ``batch`` streams before their first sample."""
+        like, n = self.input_mean, self.n_inputs
+        return (like.new_zeros([batch, n, 3]), like.new_zeros([batch, n, 3, 3]),
+                torch.zeros([batch], dtype=torch.bool, device=like.device))
+
+    @torch.jit.export
+    def advance(self, x_t: Tensor, state: StreamTuple) -> StreamTuple:
+        """Filter state after sample ``x_t (B, n)``; a stream not yet started restarts on it."""
+        started = state[2]
+        z = (x_t - self.input_mean) / self.input_std
+        if bool(started.all()):
+            _, _, _, mean, cov = self.derivative_filter.step(z, state[0], state[1])
+        else:
+            mean, cov = self.derivative_filter.init_state(z)
+            if bool(started.any()):
+                _, _, _, old_mean, old_cov = self.derivative_filter.step(z, state[0], state[1])
+                mean = torch.where(started.reshape(-1, 1, 1), old_mean, mean)
+                cov = torch.where(started.reshape(-1, 1, 1, 1), old_cov, cov)
+        return mean, cov, torch.ones_like(started)
+
+    @torch.jit.export
+    def step(self, x_t: Tensor, state: StreamTuple) -> tuple[InferenceOutput, StreamTuple]:
+        """One streaming step: :meth:`forward` on the advanced filter state of ``x_t (B, n)``."""
+        state = self.advance(x_t, state)
+        mean = state[0]
+        return self.forward(mean[:, :, 0], mean[:, :, 1], mean[:, :, 2]), state
