@@ -210,6 +210,23 @@ def test_the_public_blocks_rebuild_gp_it2pfl(gp_model):
     torch.testing.assert_close(y, pred.y, rtol=0, atol=1e-9)
 
 
+def test_the_optimizer_in_global_mode_rebuilds_global_gp_it2pfl():
+    data = make_coupled_limb_benchmark(n_episodes=2, samples_per_episode=250, seed=3)
+    config = GPIT2PFLConfig.paper(n_rules=3, membership="type1", rls_mode="global")
+    model = GPIT2PFL(config).fit(data.x, data.y, DT, data.episode_index)
+    layer = PolynomialOperatorLayer(model.n_inputs, model.n_outputs, model.n_rules,
+                                    degree=config.degree, bias=config.bias, terms=config.terms)
+    kin = model.features(data.x, DT, data.episode_index)
+    weights, _ = FCMMembership(model.membership.centers, config.chi)(kin.position)
+    targets = (torch.as_tensor(data.y, dtype=F64) - model.output_mean) / model.output_std
+    rls = model.rls
+    optimizer = RLSDFFOptimizer([layer.consequents], beta0=rls.beta0.detach(),
+                                beta_star=rls.beta_star.detach(), delta=rls.delta.detach(),
+                                max_trace_ratio=rls.max_trace_ratio, mode="global")
+    optimizer.step(layer.regressor(*kin), targets, weights)
+    torch.testing.assert_close(layer.consequents.data, model.consequents(), rtol=0, atol=1e-9)
+
+
 def test_bad_input_raises_clear_errors():
     z, v, a, lower, upper = _inputs(11, (5,), 2, 3)
     layer = PolynomialOperatorLayer(2, 1, 3)

@@ -7,7 +7,7 @@ import pytest
 import torch
 from torch import nn
 
-from torch_it2pf.optim import RLSDFF, RLSDFFOptimizer
+from torch_it2pf.optim import RLSDFF, RLSDFFOptimizer, global_regressor, split_global
 from torch_it2pf.polynomial import PolynomialOperatorLayer
 
 F64 = torch.float64
@@ -83,6 +83,23 @@ def test_float_hyperparameters_and_a_closure_give_the_same_fit():
     # floats vs the module's softplus/sigmoid round trip of the same values: 1e-12
     torch.testing.assert_close(param.data, ref.H, rtol=0, atol=1e-12)
     torch.testing.assert_close(opt.state[param]["P"], ref.P, rtol=0, atol=1e-12)
+
+
+def test_global_mode_equals_fit_on_the_global_regressor():
+    n, l, p, d = 150, 3, 2, 4
+    z, y, w = _problem(6, n, l, p, d)
+    z[:, 3] = 0.0  # never excited: the trace bound binds
+    module = RLSDFF(1, l * d, p, beta0=0.85, beta_star=50.0, delta=10.0)
+    ref = _reference(module, global_regressor(z, w), y, torch.ones(n, 1, dtype=F64))
+    assert float(torch.diagonal(ref.P[0]).sum()) == pytest.approx(l * d * 10.0, rel=1e-12)
+    param = nn.Parameter(torch.zeros(l, p, d, dtype=F64))
+    opt = _optimizer(module, param, mode="global")
+    opt.step(z[:70], y[:70], w[:70])
+    for i in range(70, n):
+        opt.step(z[i], y[i], w[i])
+    torch.testing.assert_close(param.data, split_global(ref.H, l), rtol=0, atol=1e-12)
+    torch.testing.assert_close(opt.state[param]["P"], ref.P, rtol=0, atol=1e-12)
+    assert opt.rls_state().P.shape == (1, l * d, l * d)
 
 
 def test_a_linear_layer_weight_is_one_rule():
@@ -186,7 +203,7 @@ def test_gradients_through_unrolled_steps_match_central_differences():
     for k, grad in enumerate(grads):
         up, down = list(point), list(point)
         up[k], down[k] = point[k] + step, point[k] - step
-        numeric = (float(loss(*up)) - float(loss(*down))) / (2 * step)
+        numeric = (float(loss(*up).detach()) - float(loss(*down).detach())) / (2 * step)
         assert float(grad) == pytest.approx(numeric, rel=1e-6, abs=1e-10)
         assert float(grad) != 0.0
     # the differentiable recursion computes the same numbers as the plain one
@@ -209,6 +226,8 @@ def test_bad_input_raises_clear_errors():
         RLSDFFOptimizer([param], beta_star=torch.tensor(-1.0))
     with pytest.raises(ValueError, match="delta"):
         RLSDFFOptimizer([param], delta=0.0)
+    with pytest.raises(ValueError, match="unknown RLS mode 'blended'; valid modes: local, global"):
+        RLSDFFOptimizer([param], mode="blended")
     opt = RLSDFFOptimizer([param])
     z, y, w = torch.ones(4, 3, dtype=F64), torch.ones(4, 1, dtype=F64), torch.ones(4, 2, dtype=F64)
     with pytest.raises(ValueError, match="weights must lie"):

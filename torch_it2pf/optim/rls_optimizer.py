@@ -26,10 +26,14 @@ from torch import Tensor
 
 from ._checks import check_tensor
 from ._rls_core import rls_dff_fit_loop
+from .global_rls import global_regressor, split_global
 from .rls import RLSState
 
-__all__ = ["RLSDFFOptimizer"]
+__all__ = ["RLS_MODES", "RLSDFFOptimizer"]
 
+#: ``local``: one membership-weighted RLS per rule; ``global``: one RLS on the fuzzily weighted
+#: regressor ``[lambda_1 Z, ..., lambda_l Z]`` (see :mod:`torch_it2pf.optim.global_rls`).
+RLS_MODES = ("local", "global")
 _HYPERPARAMETERS = ("beta0", "beta_star", "delta", "max_trace_ratio")
 Batch = tuple[Tensor, Tensor] | tuple[Tensor, Tensor, Tensor | None]
 
@@ -55,6 +59,8 @@ def _check_group(group: dict) -> None:
     if not 0.0 < delta < float("inf") or not 0.0 < ratio < float("inf"):
         raise ValueError(f"delta and max_trace_ratio must be finite and > 0, got {delta}, "
                          f"{ratio}")
+    if group["mode"] not in RLS_MODES:
+        raise ValueError(f"unknown RLS mode {group['mode']!r}; valid modes: {', '.join(RLS_MODES)}")
     if isinstance(group["max_trace_ratio"], Tensor):
         raise ValueError("max_trace_ratio must be a number (it is not differentiable)")
     for param in group["params"]:
@@ -75,18 +81,24 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
         delta: prior covariance scale ``P0 = delta I``, ``> 0``; a float or a 0-d tensor.
         max_trace_ratio: trace bound ``trace(P) <= max_trace_ratio * delta * D``, a float > 0.
         differentiable: keep the autograd graph through the steps (see the module docstring).
+        mode: ``"local"`` (each rule its own RLS on ``Z`` weighted by its firing strength,
+            ``P (l, D, D)``) or ``"global"`` (one RLS on :func:`global_regressor` ``(N, l D)``
+            with unit weights, fitting the blended output; ``P (1, l D, l D)``, the trace bound
+            with ``l D`` for ``D``).
 
     Raises:
         ValueError: on other than exactly one parameter, a parameter not of shape ``(l, p, D)``
-            or ``(p, D)``, or hyperparameters outside their domains.
+            or ``(p, D)``, an unknown mode, or hyperparameters outside their domains.
     """
 
     def __init__(self, params: Iterable[Tensor] | Iterable[dict], *, beta0: float | Tensor = 0.99,
                  beta_star: float | Tensor = 1.0, delta: float | Tensor = 1000.0,
-                 max_trace_ratio: float = 1.0, differentiable: bool = False) -> None:
+                 max_trace_ratio: float = 1.0, differentiable: bool = False,
+                 mode: str = "local") -> None:
         self._graph: dict[Tensor, RLSState] = {}
         defaults = {"beta0": beta0, "beta_star": beta_star, "delta": delta,
-                    "max_trace_ratio": max_trace_ratio, "differentiable": bool(differentiable)}
+                    "max_trace_ratio": max_trace_ratio, "differentiable": bool(differentiable),
+                    "mode": mode}
         super().__init__(params, defaults)
 
     def add_param_group(self, param_group: dict) -> None:
@@ -110,8 +122,27 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
         return self.param_groups[0]["params"][0]
 
     def _shape(self) -> tuple[int, int, int]:
+        """``(l, p, D)`` of the parameter (``l = 1`` for a ``(p, D)`` one)."""
         param = self.parameter
         return tuple(param.shape) if param.dim() == 3 else (1, *param.shape)
+
+    def _global(self) -> bool:
+        return self.param_groups[0]["mode"] == "global"
+
+    def _fit_shape(self) -> tuple[int, int, int]:
+        """``(rules, p, features)`` of the recursion: ``(l, p, D)``, or ``(1, p, l D)`` global."""
+        n_rules, n_outputs, n_features = self._shape()
+        return (1, n_outputs, n_rules * n_features) if self._global() else self._shape()
+
+    def _to_fit_layout(self, h: Tensor) -> Tensor:
+        """``(l, p, D)`` to the recursion's layout (inverse of :func:`split_global`)."""
+        if not self._global():
+            return h
+        n_rules, n_outputs, n_features = self._shape()
+        return h.transpose(0, 1).reshape(1, n_outputs, n_rules * n_features)
+
+    def _to_rule_layout(self, h: Tensor) -> Tensor:
+        return split_global(h, self._shape()[0]) if self._global() else h
 
     def _hyperparameters(self) -> tuple[Tensor, Tensor, Tensor, float]:
         group, param = self.param_groups[0], self.parameter
@@ -121,21 +152,23 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
         return beta0, beta_star, delta, float(group["max_trace_ratio"])
 
     def _prior_covariance(self, delta: Tensor) -> Tensor:
-        n_rules, _, n_features = self._shape()
+        n_rules, _, n_features = self._fit_shape()
         param = self.parameter
         eye = torch.eye(n_features, dtype=param.dtype, device=param.device)
         return delta * eye.expand(n_rules, -1, -1)
 
     def rls_state(self) -> RLSState:
-        """The current estimate ``H (l, p, D)`` and covariances ``P (l, D, D)``.
+        """The current estimate ``H (l, p, D)`` and covariances ``P``.
 
-        After differentiable steps both carry the autograd graph of the recursion; otherwise
-        ``H`` is the parameter (viewed as ``(l, p, D)``) and ``P`` the stored covariances (the
-        prior ``delta I`` before the first step).
+        ``P`` is ``(l, D, D)`` in local mode and ``(1, l D, l D)`` in global mode. After
+        differentiable steps both carry the autograd graph of the recursion; otherwise ``H`` is
+        the parameter (viewed as ``(l, p, D)``) and ``P`` the stored covariances (the prior
+        ``delta I`` before the first step).
         """
         param = self.parameter
         if param in self._graph:
-            return self._graph[param]
+            h, p = self._graph[param]
+            return RLSState(self._to_rule_layout(h), p)
         stored = self.state[param].get("P")
         prior = stored if stored is not None else self._prior_covariance(self._hyperparameters()[2])
         return RLSState(param.view(self._shape()), prior)
@@ -198,11 +231,14 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
             h, p = self.rls_state()
             if differentiable and param not in self._graph:
                 h = h.detach()
-            n_features = self._shape()[2]
+            if self._global():
+                zs, ws = global_regressor(zs, ws), torch.ones_like(ws[:, :1])
+            n_features = self._fit_shape()[2]
             inv_max_trace = 1.0 / (ratio * n_features * delta)
-            h, p = rls_dff_fit_loop(h, p, zs, ys, ws, beta0, beta_star, inv_max_trace)
+            h, p = rls_dff_fit_loop(self._to_fit_layout(h), p, zs, ys, ws, beta0, beta_star,
+                                    inv_max_trace)
         with torch.no_grad():
-            param.copy_(h.detach().view_as(param))
+            param.copy_(self._to_rule_layout(h.detach()).view_as(param))
         state = self.state[param]
         state["P"] = p.detach()
         state["samples"] = int(state.get("samples", 0)) + zs.shape[0]
