@@ -146,6 +146,11 @@ def test_state_dict_round_trip_mid_stream_continues_bit_for_bit():
     assert torch.equal(resumed.data, whole.data)
     assert torch.equal(opt2.state[resumed]["P"], whole_opt.state[whole]["P"])
     assert not torch.equal(resumed.data, first.data)  # the second half did move the estimate
+    other = RLSDFFOptimizer([nn.Parameter(torch.zeros(l, p, d + 1, dtype=F64))], mode="global",
+                            **kwargs)
+    with pytest.raises(ValueError, match=r"state P must have shape \(2, 5, 5\)"):
+        other.load_state_dict(saved["optim"])  # another layer's state
+    assert other.param_groups[0]["mode"] == "global" and not other.state  # left as it was
 
 
 def test_online_adaptation_tracks_a_changed_law_only_with_forgetting():

@@ -35,7 +35,7 @@ __all__ = ["RLS_MODES", "RLSDFFOptimizer"]
 #: regressor ``[lambda_1 Z, ..., lambda_l Z]`` (see :mod:`torch_it2pf.optim.global_rls`).
 RLS_MODES = ("local", "global")
 _HYPERPARAMETERS = ("beta0", "beta_star", "delta", "max_trace_ratio")
-Batch = tuple[Tensor, Tensor] | tuple[Tensor, Tensor, Tensor | None]
+_Batch = tuple[Tensor, Tensor] | tuple[Tensor, Tensor, Tensor | None]
 
 
 def _as_float(name: str, value: float | Tensor) -> float:
@@ -196,7 +196,7 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
         return regressors, targets, weights
 
     def step(self, regressors: Tensor | None = None, targets: Tensor | None = None,
-             weights: Tensor | None = None, closure: Callable[[], Batch] | None = None) -> None:
+             weights: Tensor | None = None, closure: Callable[[], _Batch] | None = None) -> None:
         """Runs eq 12-14 over samples in order, updating the parameter and ``P`` in place.
 
         Args:
@@ -246,6 +246,23 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
             self._graph[param] = RLSState(h, p)
 
     def load_state_dict(self, state_dict: dict) -> None:
-        """Restores ``P``, the sample count and the hyperparameters (drops any autograd graph)."""
+        """Restores ``P``, the sample count and the hyperparameters (drops any autograd graph).
+
+        Raises:
+            ValueError: if the saved hyperparameters or ``P`` do not fit this parameter and mode.
+        """
+        previous = (self.param_groups[0].copy(), dict(self.state))
         super().load_state_dict(state_dict)
         self._graph.clear()
+        n_rules, _, n_features = self._fit_shape()
+        stored = self.state[self.parameter].get("P")
+        try:
+            _check_group(self.param_groups[0])
+            if stored is not None:
+                check_tensor("state P", stored, (n_rules, n_features, n_features),
+                             self.parameter.dtype)
+        except ValueError:
+            self.param_groups[0].update(previous[0])
+            self.state.clear()
+            self.state.update(previous[1])
+            raise
