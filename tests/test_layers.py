@@ -242,6 +242,10 @@ def test_bad_input_raises_clear_errors():
         layer(z, v, a, lower, upper, consequents=torch.zeros(3, 1, 5, dtype=F64))
     with pytest.raises(ValueError, match="w_lower"):
         layer(z, v, a, upper, lower)
+    with pytest.raises(ValueError, match=r"regressors must be a torch.float64 tensor of shape"):
+        layer.rule_outputs(torch.zeros(5, 4, dtype=F64))
+    with pytest.raises(ValueError, match="z contains NaN"):
+        layer.regressor(z * float("nan"), v, a)
     with pytest.raises(ValueError, match="unknown type-reduction method"):
         PolynomialOperatorLayer(2, 1, 3, reducer="centroid")
     with pytest.raises(ValueError, match="temperature"):

@@ -38,10 +38,9 @@ class LayerOutput(NamedTuple):
 
 
 @torch.jit.unused
-def _validate(z: Tensor, v: Tensor | None, a: Tensor | None, lower: Tensor, upper: Tensor,
-              consequents: Tensor | None, terms: list[str], n_inputs: int,
-              shape: torch.Size, dtype: torch.dtype) -> None:
-    """Eager-mode input checks (the scripted module skips them)."""
+def _check_kinematics(z: Tensor, v: Tensor | None, a: Tensor | None, terms: list[str],
+                      n_inputs: int, dtype: torch.dtype) -> None:
+    """Eager-mode checks of the regressor inputs (the scripted module skips them)."""
     for term, name, tensor in (("zv", "v", v), ("za", "a", a)):
         if term in terms and tensor is None:
             raise ValueError(f"terms include {term!r} but {name} is None")
@@ -50,10 +49,24 @@ def _validate(z: Tensor, v: Tensor | None, a: Tensor | None, lower: Tensor, uppe
         raise ValueError(f"z must have shape (*batch, {n_inputs}), got {tuple(z.shape)}")
     if z.dtype != dtype:
         raise ValueError(f"z has dtype {z.dtype} but the consequents have {dtype}")
+
+
+@torch.jit.unused
+def _check_rules(regressors: Tensor, consequents: Tensor | None, shape: torch.Size,
+                 dtype: torch.dtype) -> None:
+    """Eager-mode checks of the regressors and substitute consequents."""
+    if not isinstance(regressors, Tensor) or regressors.dim() < 1 \
+            or regressors.shape[-1] != shape[-1] or regressors.dtype != dtype:
+        raise ValueError(f"regressors must be a {dtype} tensor of shape (*batch, {shape[-1]})")
     if consequents is not None and (not isinstance(consequents, Tensor)
                                     or consequents.shape != shape or consequents.dtype != dtype):
         raise ValueError(f"consequents must be a {dtype} tensor of shape {tuple(shape)}")
-    expected = tuple(z.shape[:-1]) + (shape[0],)
+
+
+@torch.jit.unused
+def _check_firing(lower: Tensor, upper: Tensor, batch: tuple[int, ...], n_rules: int) -> None:
+    """Eager-mode shape checks of the firing interval (the reducer checks the values)."""
+    expected = tuple(batch) + (n_rules,)
     for name, bound in (("lower", lower), ("upper", upper)):
         if not isinstance(bound, Tensor) or tuple(bound.shape) != expected:
             raise ValueError(f"{name} must have shape (*batch, l) = {expected}, got "
@@ -125,7 +138,12 @@ class PolynomialOperatorLayer(nn.Module):
 
         Returns:
             ``(*batch, D)``.
+
+        Raises:
+            ValueError: (eager mode) on wrong shapes or dtypes, NaN/inf, or a missing ``v``/``a``.
         """
+        if not torch.jit.is_scripting():
+            _check_kinematics(z, v, a, self.terms, self.n_inputs, self.consequents.dtype)
         return polynomial_regressor_core(z, v, a, self.degree, self.bias, self.terms)
 
     def rule_outputs(self, regressors: Tensor, consequents: Tensor | None = None) -> Tensor:
@@ -138,7 +156,12 @@ class PolynomialOperatorLayer(nn.Module):
 
         Returns:
             ``(*batch, p, l)``.
+
+        Raises:
+            ValueError: (eager mode) on a wrong shape or dtype of either argument.
         """
+        if not torch.jit.is_scripting():
+            _check_rules(regressors, consequents, self.consequents.shape, self.consequents.dtype)
         h = self.consequents if consequents is None else consequents
         return torch.einsum("...d,lpd->...pl", regressors, h)
 
@@ -152,6 +175,10 @@ class PolynomialOperatorLayer(nn.Module):
 
         Returns:
             :class:`LayerOutput`.
+
+        Raises:
+            ValueError: (eager mode) on shapes that do not broadcast, NaN/inf, negative firing
+                strengths or ``lower > upper``.
         """
         y, y_l, y_r = self.type_reducer(rule_outputs, lower.unsqueeze(-2), upper.unsqueeze(-2))
         return LayerOutput(y, y_l, y_r, rule_outputs)
@@ -175,10 +202,9 @@ class PolynomialOperatorLayer(nn.Module):
             ValueError: (eager mode) on wrong shapes or dtypes, NaN/inf, a missing ``v`` or
                 ``a``, negative firing strengths or ``lower > upper``.
         """
-        if not torch.jit.is_scripting():
-            _validate(z, v, a, lower, upper, consequents, self.terms, self.n_inputs,
-                      self.consequents.shape, self.consequents.dtype)
         regressors = self.regressor(z, v, a)
+        if not torch.jit.is_scripting():
+            _check_firing(lower, upper, tuple(z.shape[:-1]), self.n_rules)
         return self.reduce(self.rule_outputs(regressors, consequents), lower, upper)
 
     def extra_repr(self) -> str:
