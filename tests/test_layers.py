@@ -10,7 +10,12 @@ from torch import Tensor, nn
 from torch_it2pf.membership import FCMMembership, GaussianIT2Membership, normalized_firing
 from torch_it2pf.models import GPIT2PFL, GPIT2PFLConfig
 from torch_it2pf.optim import RLSDFFOptimizer
-from torch_it2pf.polynomial import LayerOutput, PolynomialOperatorLayer, polynomial_regressor
+from torch_it2pf.polynomial import (
+    LayerOutput,
+    PolynomialOperatorLayer,
+    linear_regressor,
+    polynomial_regressor,
+)
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
 from torch_it2pf.type_reduction import TYPE_REDUCTION_METHODS
 
@@ -160,6 +165,19 @@ def test_custom_model_fits_by_rls_scripts_and_exports(tmp_path):
     torch.testing.assert_close(loaded(z, v, a), eager, rtol=0, atol=1e-12)
 
 
+def test_linear_regressor_is_first_order_tsk_and_scripts():
+    z, _, _, lower, upper = _inputs(12, (6,), 3, 2)
+    for bias in (True, False):
+        layer = _layer(3, 2, 2, 13, regressor="linear", bias=bias)
+        assert layer.n_features == 3 + int(bias)
+        torch.testing.assert_close(layer.regressor(z), linear_regressor(z, bias=bias), rtol=0,
+                                   atol=0)
+        out = layer(z, None, None, lower, upper)
+        scripted = torch.jit.script(layer)
+        torch.testing.assert_close(scripted(z, None, None, lower, upper).y, out.y, rtol=0,
+                                   atol=0)
+
+
 @pytest.mark.parametrize("method", TYPE_REDUCTION_METHODS)
 def test_layer_scripts_for_every_reducer(method):
     z, v, a, lower, upper = _inputs(9, (7,), 2, 3)
@@ -210,21 +228,38 @@ def test_the_public_blocks_rebuild_gp_it2pfl(gp_model):
     torch.testing.assert_close(y, pred.y, rtol=0, atol=1e-9)
 
 
-def test_the_optimizer_in_global_mode_rebuilds_global_gp_it2pfl():
-    data = make_coupled_limb_benchmark(n_episodes=2, samples_per_episode=250, seed=3)
-    config = GPIT2PFLConfig.paper(n_rules=3, membership="type1", rls_mode="global")
-    model = GPIT2PFL(config).fit(data.x, data.y, DT, data.episode_index)
+@pytest.mark.parametrize("overrides", [
+    {"membership": "type1"},                            # type1_pfl
+    {"terms": ("zz",), "bias": False},                  # it2pfl_no_cross, without the bias
+    {"regressor": "linear", "membership": "type1"},     # linear_tsk
+    {"rls_mode": "global", "membership": "type1"},
+], ids=["type1", "no_cross", "linear", "global"])
+def test_the_blocks_rebuild_the_ablations(overrides):
+    data = make_coupled_limb_benchmark(n_episodes=3, samples_per_episode=250, seed=3)
+    train, test = data.split(test_episodes=[2])
+    config = GPIT2PFLConfig.paper(n_rules=3, gp_observations=32, gp_iterations=5, **overrides)
+    model = GPIT2PFL(config).fit(train.x, train.y, DT, train.episode_index)
     layer = PolynomialOperatorLayer(model.n_inputs, model.n_outputs, model.n_rules,
-                                    degree=config.degree, bias=config.bias, terms=config.terms)
-    kin = model.features(data.x, DT, data.episode_index)
-    weights, _ = FCMMembership(model.membership.centers, config.chi)(kin.position)
-    targets = (torch.as_tensor(data.y, dtype=F64) - model.output_mean) / model.output_std
+                                    degree=config.degree, bias=config.bias, terms=config.terms,
+                                    regressor=config.regressor, reducer=config.type_reducer)
+    fcm = FCMMembership(model.membership.centers, config.chi)
+    kin = model.features(train.x, DT, train.episode_index)
+    weights, _ = fcm(kin.position)
+    targets = (torch.as_tensor(train.y, dtype=F64) - model.output_mean) / model.output_std
     rls = model.rls
     optimizer = RLSDFFOptimizer([layer.consequents], beta0=rls.beta0.detach(),
                                 beta_star=rls.beta_star.detach(), delta=rls.delta.detach(),
-                                max_trace_ratio=rls.max_trace_ratio, mode="global")
+                                max_trace_ratio=rls.max_trace_ratio, mode=config.rls_mode)
     optimizer.step(layer.regressor(*kin), targets, weights)
     torch.testing.assert_close(layer.consequents.data, model.consequents(), rtol=0, atol=1e-9)
+
+    pred = model.predict(test.x, DT, test.episode_index, details=True)
+    kin = model.features(test.x, DT, test.episode_index)
+    membership = fcm if config.membership == "type1" else model.membership
+    with torch.no_grad():
+        out = layer(*kin, *membership(kin.position))
+    y = out.y * model.output_std + model.output_mean
+    torch.testing.assert_close(y, pred.y, rtol=0, atol=1e-9)
 
 
 def test_bad_input_raises_clear_errors():
@@ -246,6 +281,8 @@ def test_bad_input_raises_clear_errors():
         layer.rule_outputs(torch.zeros(5, 4, dtype=F64))
     with pytest.raises(ValueError, match="z contains NaN"):
         layer.regressor(z * float("nan"), v, a)
+    with pytest.raises(ValueError, match="unknown regressor 'cubic'; valid regressors"):
+        PolynomialOperatorLayer(2, 1, 3, regressor="cubic")
     with pytest.raises(ValueError, match="unknown type-reduction method"):
         PolynomialOperatorLayer(2, 1, 3, reducer="centroid")
     with pytest.raises(ValueError, match="temperature"):

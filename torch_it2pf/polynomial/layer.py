@@ -18,7 +18,11 @@ from torch_it2pf.type_reduction import TypeReducer
 from ._validation import POLYNOMIAL_TERMS, check_degree, check_terms, check_vectors
 from .regressor import polynomial_regressor_core
 
-__all__ = ["LayerOutput", "PolynomialOperatorLayer"]
+__all__ = ["CONSEQUENT_REGRESSORS", "LayerOutput", "PolynomialOperatorLayer"]
+
+#: ``polynomial``: ``Z_i`` of eq 11; ``linear``: the first-order TSK regressor ``[z, 1]``
+#: (the linear ablation of Table I, :func:`~torch_it2pf.polynomial.linear_regressor`).
+CONSEQUENT_REGRESSORS = ("polynomial", "linear")
 
 
 class LayerOutput(NamedTuple):
@@ -40,7 +44,8 @@ class LayerOutput(NamedTuple):
 @torch.jit.unused
 def _check_kinematics(z: Tensor, v: Tensor | None, a: Tensor | None, terms: list[str],
                       n_inputs: int, dtype: torch.dtype) -> None:
-    """Eager-mode checks of the regressor inputs (the scripted module skips them)."""
+    """Eager-mode checks of the regressor inputs (the scripted module skips them); ``terms``
+    lists the blocks whose inputs are needed (none for the linear regressor)."""
     for term, name, tensor in (("zv", "v", v), ("za", "a", a)):
         if term in terms and tensor is None:
             raise ValueError(f"terms include {term!r} but {name} is None")
@@ -89,6 +94,8 @@ class PolynomialOperatorLayer(nn.Module):
         degree: ``d >= 1`` of the polynomial operator (eq 9).
         bias: append a constant-1 column to ``Z_i`` (not in the paper).
         terms: which regressor blocks, in which order; default the paper's ``("za", "zv", "zz")``.
+        regressor: ``"polynomial"`` (eq 11, ``D = len(terms) n^2 [+ 1]``) or ``"linear"``
+            (``[z, 1]``, ``D = n [+ 1]``; ``v``, ``a`` and ``terms`` are not used).
         reducer: type-reduction method (``exact``, ``km``, ``ekm`` or ``soft``).
         temperature: ``soft`` only (required there): initial temperature, in output units.
         dtype: dtype of the consequents.
@@ -98,8 +105,8 @@ class PolynomialOperatorLayer(nn.Module):
         type_reducer: the :class:`~torch_it2pf.type_reduction.TypeReducer`.
 
     Raises:
-        ValueError: on sizes below 1, a bad degree or terms, an unknown reducer, or a missing or
-            misplaced temperature.
+        ValueError: on sizes below 1, a bad degree or terms, an unknown regressor or reducer, or a
+            missing or misplaced temperature.
     """
 
     n_inputs: int
@@ -109,11 +116,12 @@ class PolynomialOperatorLayer(nn.Module):
     degree: int
     bias: bool
     terms: list[str]
+    linear: bool
 
     def __init__(self, n_inputs: int, n_outputs: int, n_rules: int, *, degree: int = 2,
                  bias: bool = True, terms: tuple[str, ...] = POLYNOMIAL_TERMS,
-                 reducer: str = "exact", temperature: float | None = None,
-                 dtype: torch.dtype = torch.float64) -> None:
+                 regressor: str = "polynomial", reducer: str = "exact",
+                 temperature: float | None = None, dtype: torch.dtype = torch.float64) -> None:
         super().__init__()
         sizes = {"n_inputs": n_inputs, "n_outputs": n_outputs, "n_rules": n_rules}
         for name, size in sizes.items():
@@ -123,13 +131,18 @@ class PolynomialOperatorLayer(nn.Module):
         self.degree = check_degree(degree)
         self.bias = bool(bias)
         self.terms = check_terms(terms)
-        self.n_features = len(self.terms) * n_inputs * n_inputs + int(self.bias)
+        if regressor not in CONSEQUENT_REGRESSORS:
+            raise ValueError(f"unknown regressor {regressor!r}; valid regressors: "
+                             f"{', '.join(CONSEQUENT_REGRESSORS)}")
+        self.linear = regressor == "linear"
+        width = n_inputs if self.linear else len(self.terms) * n_inputs * n_inputs
+        self.n_features = width + int(self.bias)
         self.consequents = nn.Parameter(
             torch.zeros(n_rules, n_outputs, self.n_features, dtype=dtype))
         self.type_reducer = TypeReducer(reducer, temperature).to(dtype)
 
     def regressor(self, z: Tensor, v: Tensor | None = None, a: Tensor | None = None) -> Tensor:
-        """The regressor ``Z_i`` the layer is linear in (eq 11).
+        """The regressor ``Z_i`` the layer is linear in (eq 11, or ``[z, 1]`` if linear).
 
         Args:
             z: ``(*batch, n)`` inputs (z-scores in GP-IT2PFL).
@@ -143,8 +156,13 @@ class PolynomialOperatorLayer(nn.Module):
             ValueError: (eager mode) on wrong shapes or dtypes, NaN/inf, or a missing ``v``/``a``.
         """
         if not torch.jit.is_scripting():
-            _check_kinematics(z, v, a, self.terms, self.n_inputs, self.consequents.dtype)
-        return polynomial_regressor_core(z, v, a, self.degree, self.bias, self.terms)
+            needed = [] if self.linear else self.terms
+            _check_kinematics(z, v, a, needed, self.n_inputs, self.consequents.dtype)
+        if not self.linear:
+            return polynomial_regressor_core(z, v, a, self.degree, self.bias, self.terms)
+        if self.bias:
+            return torch.cat([z, torch.ones_like(z[..., :1])], dim=-1)
+        return z
 
     def rule_outputs(self, regressors: Tensor, consequents: Tensor | None = None) -> Tensor:
         """``y^j = H^j Z_i`` for every rule (eq 11).
@@ -208,5 +226,7 @@ class PolynomialOperatorLayer(nn.Module):
         return self.reduce(self.rule_outputs(regressors, consequents), lower, upper)
 
     def extra_repr(self) -> str:
-        return (f"n_inputs={self.n_inputs}, n_outputs={self.n_outputs}, n_rules={self.n_rules}, "
-                f"degree={self.degree}, bias={self.bias}, terms={tuple(self.terms)}")
+        sizes = f"n_inputs={self.n_inputs}, n_outputs={self.n_outputs}, n_rules={self.n_rules}"
+        if self.linear:
+            return f"{sizes}, regressor='linear', bias={self.bias}"
+        return f"{sizes}, degree={self.degree}, bias={self.bias}, terms={tuple(self.terms)}"
