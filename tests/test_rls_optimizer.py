@@ -219,6 +219,34 @@ def test_gradients_through_unrolled_steps_match_central_differences():
     assert torch.equal(plain.data, layer.consequents.data)
 
 
+@pytest.mark.parametrize("mode", ["local", "global"])
+def test_gradients_equal_those_of_rlsdff_fit_for_its_raw_parameters(mode):
+    """Tuning through the optimizer (hyperparameters = RLSDFF's mapped raw parameters) gives the
+    gradients of tuning through RLSDFF.fit."""
+    n, l, p, d = 25, 2, 2, 3
+    z, y, w = _problem(7, n, l, p, d)
+    local = mode == "local"
+    module = RLSDFF(l if local else 1, d if local else l * d, p, beta0=0.9, beta_star=0.8,
+                    delta=4.0)
+    probe = torch.randn(l, p, d, dtype=F64, generator=torch.Generator().manual_seed(1))
+    raw = [module.raw_beta0, module.raw_beta_star, module.raw_delta]
+    if local:
+        h_fit = module.fit(z, y, w).H
+    else:
+        h_fit = split_global(module.fit(global_regressor(z, w), y, torch.ones(n, 1,
+                                                                              dtype=F64)).H, l)
+    expected = torch.autograd.grad((h_fit * probe).sum(), raw)
+    opt = RLSDFFOptimizer([nn.Parameter(torch.zeros(l, p, d, dtype=F64))], beta0=module.beta0,
+                          beta_star=module.beta_star, delta=module.delta,
+                          max_trace_ratio=module.max_trace_ratio, differentiable=True, mode=mode)
+    opt.step(z[:10], y[:10], w[:10])
+    opt.step(z[10:], y[10:], w[10:])
+    got = torch.autograd.grad((opt.rls_state().H * probe).sum(), raw)
+    for a, b in zip(got, expected, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-14)
+        assert float(b) != 0.0
+
+
 def test_bad_input_raises_clear_errors():
     param = nn.Parameter(torch.zeros(2, 1, 3, dtype=F64))
     with pytest.raises(ValueError, match="exactly one parameter"):
