@@ -178,6 +178,28 @@ def test_linear_regressor_is_first_order_tsk_and_scripts():
                                    atol=0)
 
 
+def test_float32_model_fits_and_predicts_like_float64():
+    gen = torch.Generator().manual_seed(14)
+    z, v, a = torch.randn(3, 400, 2, generator=gen, dtype=F64).unbind(0)
+    y = torch.stack([z[:, 0] - 0.3 * v[:, 1], 0.5 * a[:, 0] + z[:, 1]], -1)
+    centers = torch.randn(3, 2, generator=gen, dtype=F64)
+    outputs = {}
+    for dtype in (torch.float64, torch.float32):
+        membership = GaussianIT2Membership(centers.to(dtype))
+        layer = PolynomialOperatorLayer(2, 2, 3, reducer="soft", temperature=0.05, dtype=dtype)
+        assert layer.type_reducer.raw_temperature.dtype == dtype
+        zd, vd, ad, yd = (t.to(dtype) for t in (z, v, a, y))
+        optimizer = RLSDFFOptimizer([layer.consequents], beta0=0.999, beta_star=0.0, delta=1e2)
+        with torch.no_grad():
+            lower, upper = membership(zd)
+            optimizer.step(layer.regressor(zd, vd, ad), yd, normalized_firing(lower, upper))
+            outputs[dtype] = layer(zd, vd, ad, lower, upper).y
+    assert outputs[torch.float32].dtype == torch.float32
+    # float32 rounding through 400 RLS steps: about 1e-6 here
+    torch.testing.assert_close(outputs[torch.float32].double(), outputs[torch.float64],
+                               rtol=0, atol=1e-4)
+
+
 @pytest.mark.parametrize("method", TYPE_REDUCTION_METHODS)
 def test_layer_scripts_for_every_reducer(method):
     z, v, a, lower, upper = _inputs(9, (7,), 2, 3)
