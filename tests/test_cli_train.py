@@ -38,7 +38,12 @@ def _replace(argv: list[str], key: str, value: str) -> list[str]:
      r"unknown feature 'observation.leader'; available: observation.state \(14: .*"
      r"observation.leader_ee \(3: x, y, z\)"),
     (_replace(BASE, "--input", "observation.state[20:30]"),
-     r"observation.state\[20:30\] selects no elements; the feature has 14 \(indices 0..13\)"),
+     r"observation.state\[20:30\]: slice bound 20 is out of range for 14 elements"),
+    (_replace(BASE, "--input", "observation.state[3:99]"),
+     r"observation.state\[3:99\]: slice bound 99 is out of range for 14 elements"),
+    (_replace(BASE, "--input", "observation.state[7:7]"),
+     r"observation.state\[7:7\] selects no elements; the feature has 14 \(indices 0..13\)"),
+    ([*BASE, "--threads", "0"], r"threads must be >= 1, got 0"),
     (_replace(BASE, "--output", "observation.follower_ee[3]"),
      r"index 3 is out of range for 3 elements \(valid -3..2\)"),
     (_replace(BASE, "--output", "observation.follower_ee[x,w]"),
@@ -100,7 +105,9 @@ output_dir: {tmp_path / 'ignored'}
                           "--max_fit_samples", "200", "--output_dir", str(tmp_path / "tuned"),
                           "--plots", "false", "--progress", "false"]) == 0
     report = json.loads((tmp_path / "tuned" / "report.json").read_text())
-    assert len(report["history"]) == 3 and report["best_loss"] <= report["initial_loss"]
+    history = report["history"]
+    assert len(history) == 3 and history[0] == report["initial_loss"]
+    assert report["best_loss"] == min(history) < report["initial_loss"]  # the steps lowered it
 
 
 def test_eval_and_tune_errors(tmp_path, capsys):

@@ -92,10 +92,42 @@ def test_selection_by_names_slices_and_indices():
     ("observation.leader_ee[w]", r"no element named 'w'; its elements are x, y, z, roll, theta"),
     ("observation.state[0:7", r"cannot parse feature selection"),
     ("observation.state[1,1]", r"selects element '1' of observation.state twice"),
+    ("observation.state[3:99]",
+     r"slice bound 99 is out of range for 14 elements \(valid -14..14\)"),
+    ("observation.state[-15:]", r"slice bound -15 is out of range"),
+    ("observation.state[::0]", r"the slice step must not be 0"),
+    ('"observation.state[0]', r"cannot parse feature selection .*quote a key"),
 ])
 def test_selection_errors_name_the_fix(spec, message):
     with pytest.raises(ValueError, match=message):
         resolve_selection(spec, FEATURES)
+
+
+def test_quoted_keys_with_commas_and_brackets_round_trip():
+    features = {**FEATURES, "force[N],raw": {"dtype": "float32", "shape": (4,),
+                                             "names": ["a", "b", "c", "d"]},
+                "it's": {"dtype": "float32", "shape": (2,), "names": None}}
+    sel = resolve_selection('"force[N],raw"[1:3] , observation.state[0],it\'s[1]', features)
+    assert [(s.key, s.indices) for s in sel] == [("force[N],raw", (1, 2)),
+                                                 ("observation.state", (0,)), ("it's", (1,))]
+    assert [s.spec for s in sel] == ['"force[N],raw"[1:3]', "observation.state[0:1]",
+                                     '"it\'s"[1:2]']
+    assert resolve_selection([s.spec for s in sel], features) == sel
+    assert resolve_selection("'force[N],raw'", features)[0].indices == (0, 1, 2, 3)
+    assert resolve_selection("observation.state[-14:14]", features)[0].indices == tuple(range(14))
+
+
+def test_fps_must_match_the_timestamps(tiny_dataset, tmp_path):
+    import shutil
+
+    root = tmp_path / "tiny"
+    shutil.copytree(tiny_dataset, root)
+    info = json.loads((root / "meta" / "info.json").read_text())
+    info["fps"] = 10  # the frames are 1/50 s apart
+    (root / "meta" / "info.json").write_text(json.dumps(info))
+    with pytest.raises(ValueError, match=r"says fps = 10, but the timestamps advance by 0.02 s "
+                                         r"per frame \(50 fps\)"):
+        LeRobotSource(root)
 
 
 def _episodes(lengths):

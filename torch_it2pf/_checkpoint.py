@@ -44,8 +44,11 @@ __all__ = [
     "check_finite",
     "check_tensor_shapes",
     "load_checkpoint",
+    "process_alive",
     "read_header",
+    "replace_directory",
     "save_checkpoint",
+    "temporary_sibling",
 ]
 
 FORMAT_VERSION = 2
@@ -108,10 +111,7 @@ def save_checkpoint(
               "extra": extra or {}, "tensors": {name: list(t.shape) for name, t in flat.items()}}
     json.dumps(header)  # fails before any file is written
     _require_replaceable(directory)
-    directory.parent.mkdir(parents=True, exist_ok=True)
-    _remove_stale_temporaries(directory)
-    temp = directory.parent / f".{directory.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
-    temp.mkdir()
+    temp = temporary_sibling(directory)
     try:
         tensors_path = temp / TENSORS_FILE
         save_file(flat, str(tensors_path))
@@ -119,11 +119,35 @@ def save_checkpoint(
         _write_synced(tensors_path, None)
         _write_synced(temp / CONFIG_FILE, json.dumps(header, indent=2, sort_keys=True) + "\n")
         _fsync_directory(temp)
-        _swap_into_place(temp, directory)
+        replace_directory(temp, directory)
     finally:
-        _remove(temp)  # after the swap it holds the previous checkpoint
-    _fsync_directory(directory.parent)
+        _remove(temp)
     return directory
+
+
+def temporary_sibling(target: Path) -> Path:
+    """A new empty directory ``.NAME.tmp-PID-XXXXXXXX`` beside ``target`` (parents created).
+
+    Temporaries of ``target`` left by processes that no longer run are deleted first.
+    """
+    target.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temporaries(target)
+    temp = target.parent / f".{target.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
+    temp.mkdir()
+    return temp
+
+
+def replace_directory(source: Path, target: Path) -> None:
+    """Puts directory ``source`` at ``target`` in one atomic step and deletes the previous target.
+
+    ``source`` must be a sibling of ``target`` (same filesystem), e.g. from
+    :func:`temporary_sibling`. Readers see the old or the new directory, never a mix (where the
+    filesystem lacks an atomic exchange, ``target`` is briefly missing while the old one is
+    moved aside).
+    """
+    _swap_into_place(source, target)
+    _remove(source)  # after the swap it holds the previous target
+    _fsync_directory(target.parent)
 
 
 def _require_replaceable(directory: Path) -> None:
@@ -191,11 +215,12 @@ def _remove_stale_temporaries(directory: Path) -> None:
     with contextlib.suppress(OSError):
         for entry in directory.parent.iterdir():
             match = _TEMP.match(entry.name.removesuffix("-old"))
-            if match and match["name"] == directory.name and not _alive(int(match["pid"])):
+            if match and match["name"] == directory.name and not process_alive(int(match["pid"])):
                 _remove(entry)
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether a process with id ``pid`` runs (on this machine)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

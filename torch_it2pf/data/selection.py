@@ -8,8 +8,10 @@ items, each an index (``3``, ``-1``), a slice (``7:14``, ``::2``) or an element 
     observation.leader_ee[x,y,z,theta] by the names in the feature's ``names``
 
 Several specs join with commas outside the brackets (``observation.leader_ee[x,y],action[0]``).
-Specs are checked against a dataset's feature table (``ds.meta.features``); every mistake raises a
-``ValueError`` that names what exists, so the message says how to fix it.
+A key holding ``,``, ``[`` or ``]`` is quoted: ``"force[N],raw"[0:3]`` (or with ``'``). Slice
+bounds beyond the feature are errors, not clamped. Specs are checked against a dataset's feature
+table (``ds.meta.features``); every mistake raises a ``ValueError`` that names what exists, so
+the message says how to fix it.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ __all__ = ["ColumnSelection", "column_labels", "describe_features", "element_nam
            "resolve_selection", "select_columns", "split_specs", "split_top_level"]
 
 _SPEC = re.compile(r"^([^\[\]]+?)(?:\[([^\[\]]*)\])?$")
+_BODY = re.compile(r"^\[([^\[\]]*)\]$")
 _INDEX = re.compile(r"^-?\d+$")
 _SLICE = re.compile(r"^(-?\d*):(-?\d*)(?::(-?\d*))?$")
 
@@ -46,15 +49,25 @@ class ColumnSelection:
     def spec(self) -> str:
         """Canonical spec, by index slice when contiguous, e.g. ``observation.state[7:14]``."""
         first, last = self.indices[0], self.indices[-1]
+        key = self.key
+        if any(c in key for c in ",[]\"'") or key != key.strip():
+            key = f"'{key}'" if '"' in key else f'"{key}"'
         if self.indices == tuple(range(first, last + 1)):
-            return f"{self.key}[{first}:{last + 1}]"
-        return f"{self.key}[{','.join(str(i) for i in self.indices)}]"
+            return f"{key}[{first}:{last + 1}]"
+        return f"{key}[{','.join(str(i) for i in self.indices)}]"
 
 
 def split_top_level(text: str) -> list[str]:
-    """``text`` split at the commas outside square brackets, items stripped, empties dropped."""
-    depth, start, out = 0, 0, []
+    """``text`` split at the commas outside square brackets and outside a quoted key (a ``"`` or
+    ``'`` that opens an item), items stripped, empties dropped."""
+    depth, start, out, quote = 0, 0, [], ""
     for pos, char in enumerate(text):
+        if quote:
+            quote = "" if char == quote else quote
+            continue
+        if char in "\"'" and depth == 0 and not text[start:pos].strip():
+            quote = char
+            continue
         depth += {"[": 1, "]": -1}.get(char, 0)
         if char == "," and depth == 0:
             out.append(text[start:pos])
@@ -110,6 +123,12 @@ def _items(key: str, body: str, names: list[str]) -> list[int]:
             chosen.append(index % size)
         elif match := _SLICE.match(item):
             bounds = [int(g) if g not in (None, "") else None for g in match.groups()]
+            for bound in bounds[:2]:
+                if bound is not None and not -size <= bound <= size:
+                    raise ValueError(f"{key}[{item}]: slice bound {bound} is out of range for "
+                                     f"{size} elements (valid {-size}..{size})")
+            if bounds[2] == 0:
+                raise ValueError(f"{key}[{item}]: the slice step must not be 0")
             picked = list(range(size))[slice(*bounds)]
             if not picked:
                 raise ValueError(f"{key}[{item}] selects no elements; the feature has {size} "
@@ -121,6 +140,23 @@ def _items(key: str, body: str, names: list[str]) -> list[int]:
             raise ValueError(f"{key}[{item}]: no element named {item!r}; its elements are "
                              f"{', '.join(names)} (or use indices 0..{size - 1})")
     return chosen
+
+
+def _parse_spec(spec: str) -> tuple[str, str | None]:
+    """``(key, bracket body or None)`` of one spec, the key quoted or not."""
+    if spec[0] in "\"'":
+        close = spec.find(spec[0], 1)
+        rest = spec[close + 1:].strip() if close > 0 else None
+        body = _BODY.match(rest) if rest else None
+        if close > 1 and (rest == "" or body is not None):
+            return spec[1:close], body.group(1) if body else None
+    else:
+        match = _SPEC.match(spec)
+        if match is not None:
+            return match.group(1).strip(), match.group(2)
+    raise ValueError(f"cannot parse feature selection {spec!r}: expected 'key' or 'key[items]', "
+                     "e.g. 'observation.state[7:14]' or 'observation.leader_ee[x,y,z]' (quote a "
+                     "key holding , [ or ]: '\"my,key\"[0:3]')")
 
 
 def resolve_selection(specs: str | Sequence[str],
@@ -141,12 +177,7 @@ def resolve_selection(specs: str | Sequence[str],
     """
     out, seen = [], set()
     for spec in split_specs(specs):
-        match = _SPEC.match(spec)
-        if match is None:
-            raise ValueError(f"cannot parse feature selection {spec!r}: expected 'key' or "
-                             "'key[items]', e.g. 'observation.state[7:14]' or "
-                             "'observation.leader_ee[x,y,z]'")
-        key, body = match.group(1).strip(), match.group(2)
+        key, body = _parse_spec(spec)
         if key not in features:
             raise ValueError(f"unknown feature {key!r}; available: {describe_features(features)}")
         names = element_names(features[key])

@@ -68,8 +68,8 @@ class LeRobotSource:
             episode.
 
     Raises:
-        ValueError: if the path does not exist, is not a (finalised, v3) LeRobot dataset, or
-            LeRobot cannot open it.
+        ValueError: if the path does not exist, is not a (finalised, v3) LeRobot dataset,
+            LeRobot cannot open it, or its ``fps`` disagrees with its timestamps.
     """
 
     def __init__(self, root: str | Path, repo_id: str | None = None) -> None:
@@ -96,6 +96,29 @@ class LeRobotSource:
             episodes["episode_index"], episodes["dataset_from_index"],
             episodes["dataset_to_index"], strict=True)]
         self.n_frames = len(self.dataset.hf_dataset)
+        self._check_fps()
+
+    def _check_fps(self) -> None:
+        """Requires ``fps`` in info.json to match the timestamps (the model's dt is ``1 / fps``).
+
+        The median frame step within episodes must be ``1 / fps`` to 1%.
+        """
+        if "timestamp" not in self.dataset.meta.features or self.n_frames < 2:
+            return
+        table = self.dataset.hf_dataset.select_columns(["timestamp", "episode_index", "index"])
+        table = table.with_format("numpy")[:]
+        order = np.argsort(np.asarray(table["index"]), kind="stable")
+        time = np.asarray(table["timestamp"], dtype=np.float64).reshape(-1)[order]
+        episode = np.asarray(table["episode_index"]).reshape(-1)[order]
+        steps = np.diff(time)[episode[1:] == episode[:-1]]
+        if steps.size == 0:
+            return
+        step = float(np.median(steps))
+        if not step > 0 or abs(step * self.fps - 1.0) > 0.01:
+            measured = f"{1.0 / step:.6g} fps" if step > 0 else "they do not advance"
+            raise ValueError(f"{self.root / 'meta' / 'info.json'} says fps = {self.fps:g}, but "
+                             f"the timestamps advance by {step:.6g} s per frame ({measured}); "
+                             f"correct fps there (the model's sample time is 1 / fps)")
 
     def read(self, keys: Sequence[str]) -> dict[str, np.ndarray]:
         """Whole columns ``{key: (n_frames, size)}`` float64, row ``i`` = dataset index ``i``."""

@@ -102,11 +102,16 @@ class TrainConfig(DataConfig):
 
     model: ModelConfig = field(default_factory=ModelConfig)
     output_dir: str = "outputs/train"
+    #: replace an existing run in ``output_dir`` (it2pf-train refuses a non-empty one otherwise)
+    overwrite: bool = False
     plots: bool = True
     progress: bool = True
+    #: torch CPU threads of the console script (1: fastest for these small matrices, README)
+    threads: int = 1
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        _check_threads(self.threads)
         if not self.dataset.root:
             raise ValueError("dataset.root is required: --dataset.root DIR (a LeRobot dataset)")
         if not self.input or not self.output:
@@ -125,9 +130,11 @@ class EvalConfig(DataConfig):
     part: str = "test"
     output_dir: str = "outputs/eval"
     plots: bool = True
+    threads: int = 1
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        _check_threads(self.threads)
         if not self.checkpoints:
             raise ValueError("give at least one checkpoint: --checkpoints DIR[,DIR...]")
         if self.labels is not None and len(self.labels) != len(self.checkpoints):
@@ -154,6 +161,7 @@ class TuneConfig(DataConfig):
         temperature: initial soft type-reducer temperature (output z-score units) when the model
             uses another reducer.
         parameters: hyperparameters to tune (default all, see ``tuning.TUNABLE``).
+        threads: torch CPU threads of the console script.
     """
 
     checkpoint: str = ""
@@ -171,9 +179,11 @@ class TuneConfig(DataConfig):
     output_dir: str = "outputs/tune"
     plots: bool = True
     progress: bool = True
+    threads: int = 1
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        _check_threads(self.threads)
         if not self.checkpoint:
             raise ValueError("give the checkpoint to tune: --checkpoint DIR")
         if self.fold_mean not in ("geometric", "arithmetic"):
@@ -186,6 +196,11 @@ class TuneConfig(DataConfig):
         for name in ("lr", "temperature"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+
+
+def _check_threads(threads: int) -> None:
+    if threads < 1:
+        raise ValueError(f"threads must be >= 1, got {threads}")
 
 
 def config_to_dict(config: object) -> dict:

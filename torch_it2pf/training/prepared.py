@@ -130,7 +130,8 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
     """Opens, selects, derives and splits as ``config`` says (or with the given ``split``).
 
     Raises:
-        ValueError: naming the problem (path, feature, slice, derived model, split, overlap).
+        ValueError: naming the problem (path, feature, slice, derived model, split, overlap, a
+            NaN or inf in any part's rows).
     """
     if not config.dataset.root:
         raise ValueError("dataset.root is required: --dataset.root DIR (a LeRobot dataset)")
@@ -161,8 +162,27 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
         split = split_dataset(source.episodes, source.fps, test=s.test, val=s.val, seed=s.seed,
                               train_episodes=s.train_episodes, val_episodes=s.val_episodes,
                               test_episodes=s.test_episodes, gap_s=s.gap_s)
-    return PreparedData(source, inputs, outputs, derived, split,
-                        select_columns(columns, inputs), select_columns(columns, outputs))
+    x_all, y_all = select_columns(columns, inputs), select_columns(columns, outputs)
+    for what, values, selections in (("input", x_all, inputs), ("output", y_all, outputs)):
+        _check_finite(values, what, column_labels(selections), split, source)
+    return PreparedData(source, inputs, outputs, derived, split, x_all, y_all)
+
+
+def _check_finite(values: np.ndarray, what: str, labels: list[str], split: DatasetSplit,
+                  source: LeRobotSource) -> None:
+    """Requires the rows of every split part to be finite; names the first bad frame if not."""
+    for part in ("train", "val", "test"):
+        for segment in split.part(part):
+            bad = ~np.isfinite(values[segment.start:segment.stop])
+            if bad.any():
+                row, column = np.argwhere(bad)[0]
+                start = next(e.start for e in source.episodes if e.episode == segment.episode)
+                frame = segment.start + int(row) - start
+                raise ValueError(f"{what} column {labels[column]} is "
+                                 f"{values[segment.start + row, column]} at frame {frame} of "
+                                 f"episode {segment.episode} (the {part} part) in "
+                                 f"{source.root}; drop that episode from the split or repair "
+                                 f"the data")
 
 
 def config_from_metadata(metadata: dict, config: DataConfig) -> tuple[DataConfig,

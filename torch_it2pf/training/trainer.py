@@ -13,19 +13,29 @@
 * ``metrics.json`` - per part (train, val, test): per-axis RMSE, their mean, eq 24, FOU width;
 * ``plots/`` - predicted vs actual on the first test episode and, for models with GP membership
   functions, the FOUs.
+
+A run is written as a unit: everything goes into a temporary sibling directory that replaces
+``output_dir`` in one atomic rename at the end, so a failed or killed run leaves the previous run
+whole and never a new checkpoint beside old metrics. A lock file ``.NAME.lock`` beside
+``output_dir`` makes a second run into the same directory fail at once instead of both reporting
+success. Data (every split part) and the output location are checked before the fit.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
+import os
 import re
-from collections.abc import Callable
+import shutil
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 from torch import nn
 
+from torch_it2pf._checkpoint import process_alive, replace_directory, temporary_sibling
 from torch_it2pf.models import GPIT2PFL
 from torch_it2pf.registry import config_class, make_model, model_name
 from torch_it2pf.training.config import ModelConfig, TrainConfig, config_to_dict
@@ -33,8 +43,11 @@ from torch_it2pf.training.evaluation import part_metrics, predict_part
 from torch_it2pf.training.plots import plot_membership, plot_predictions
 from torch_it2pf.training.prepared import PreparedData, prepare_data
 
-__all__ = ["TrainResult", "evaluate_parts", "fit_model", "slug", "train", "write_json",
-           "write_plots"]
+__all__ = ["RUN_FILES", "TrainResult", "check_output_dir", "evaluate_parts", "fit_model", "slug",
+           "train", "write_json", "write_plots"]
+
+#: what :func:`train` writes; a directory holding anything else is never replaced
+RUN_FILES = ("checkpoint", "train_config.json", "metrics.json", "plots")
 
 
 @dataclass
@@ -103,8 +116,60 @@ def write_plots(models: dict[str, nn.Module], data: PreparedData, directory: Pat
     return files
 
 
+def check_output_dir(path: str | Path, overwrite: bool) -> Path:
+    """Requires ``path`` to be new, empty, or (with ``overwrite``) a run :func:`train` wrote.
+
+    Raises:
+        ValueError: ``path`` is a file; it is a non-empty directory and ``overwrite`` is false;
+            it holds files other than a run's (never replaced, even with ``overwrite``).
+    """
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output_dir {out} is a file; give a directory")
+    entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+    foreign = [name for name in entries if name not in RUN_FILES]
+    if foreign:
+        raise ValueError(f"output_dir {out} holds files that are not an it2pf-train run "
+                         f"({', '.join(foreign[:5])}); choose another --output_dir")
+    if entries and not overwrite:
+        raise ValueError(f"output_dir {out} already holds a run; pass --overwrite to replace it "
+                         f"or choose another --output_dir")
+    return out
+
+
+@contextlib.contextmanager
+def _run_lock(out: Path) -> Iterator[None]:
+    """Holds ``.NAME.lock`` beside ``out``; another live holder makes it raise ValueError."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    lock = out.parent / f".{out.name}.lock"
+    mine = out.parent / f".{out.name}.lock-{os.getpid()}"
+    mine.write_text(str(os.getpid()))
+    try:
+        for _ in range(2):
+            try:
+                os.link(mine, lock)  # atomic, and the lock never exists without its pid
+                break
+            except FileExistsError:
+                try:
+                    pid = int(lock.read_text())
+                except (OSError, ValueError):
+                    pid = 0
+                if pid and process_alive(pid):
+                    raise ValueError(f"another run (process {pid}) is writing {out}; wait for "
+                                     f"it or choose another --output_dir") from None
+                lock.unlink(missing_ok=True)  # left by a run that was killed
+        else:
+            raise ValueError(f"cannot take the lock {lock} of {out}")
+    finally:
+        mine.unlink()
+    try:
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+
+
 def train(config: TrainConfig, log: Callable[[str], None] = print,
-          data: PreparedData | None = None) -> TrainResult:
+          data: PreparedData | None = None, *, replace: bool = True) -> TrainResult:
     """Fits ``config.model`` on the dataset and writes checkpoint, config, metrics and plots.
 
     Args:
@@ -112,30 +177,44 @@ def train(config: TrainConfig, log: Callable[[str], None] = print,
         log: receives the progress lines.
         data: ``prepare_data(config)`` when the caller has it already (several models on one
             dataset); it must come from the same data fields of ``config``.
+        replace: replace an existing run in ``config.output_dir`` (as a whole, once the new one
+            is complete); ``it2pf-train`` passes ``config.overwrite``.
 
     Raises:
-        ValueError: on any data or config problem (see :func:`prepare_data`).
+        ValueError: on any data or config problem (see :func:`prepare_data`), an output_dir that
+            is a file, holds other files, holds a run and ``replace`` is false, or another run
+            writing into it; all before the fit.
     """
-    data = prepare_data(config) if data is None else data
-    log(data.source.describe())
-    log(data.split.describe(data.fps))
-    log(f"input {data.input_names} -> output {data.output_names}, "
-        f"{len(data.part('train'))} training samples")
-    model = fit_model(config.model, data, config.progress)
-    name = model_name(model)
     out = Path(config.output_dir)
-    checkpoint = model.save(out / "checkpoint")
-    resolved = dataclasses.replace(config, model=ModelConfig(name, config_to_dict(model.config)))
-    write_json(out / "train_config.json", config_to_dict(resolved))
-    metrics = {"model": name, "dataset": data.source.describe(),
-               "split": data.split.describe(data.fps), "output_names": data.output_names,
-               **evaluate_parts(model, data)}
-    write_json(out / "metrics.json", metrics)
-    if config.plots:
-        write_plots({name: model}, data, out / "plots")
+    with _run_lock(out):
+        check_output_dir(out, replace)  # again under the lock: a run may have just finished
+        data = prepare_data(config) if data is None else data
+        log(data.source.describe())
+        log(data.split.describe(data.fps))
+        log(f"input {data.input_names} -> output {data.output_names}, "
+            f"{len(data.part('train'))} training samples")
+        model = fit_model(config.model, data, config.progress)
+        name = model_name(model)
+        stage = temporary_sibling(out)
+        try:
+            model.save(stage / "checkpoint")
+            resolved = dataclasses.replace(config, overwrite=False,
+                                           model=ModelConfig(name, config_to_dict(model.config)))
+            write_json(stage / "train_config.json", config_to_dict(resolved))
+            metrics = {"model": name, "dataset": data.source.describe(),
+                       "split": data.split.describe(data.fps), "output_names": data.output_names,
+                       **evaluate_parts(model, data)}
+            write_json(stage / "metrics.json", metrics)
+            if config.plots:
+                write_plots({name: model}, data, stage / "plots")
+            replace_directory(stage, out)
+        finally:
+            if stage.exists():
+                shutil.rmtree(stage)
     for part in ("train", "val", "test"):
         if part in metrics:
             log(f"{part}: mean axis RMSE {metrics[part]['mean_axis_rmse']:.4g}, per axis "
                 + ", ".join(f"{n} {metrics[part][f'rmse_{n}']:.4g}" for n in data.output_names))
+    checkpoint = out / "checkpoint"
     log(f"wrote {checkpoint} and metrics to {out}")
     return TrainResult(model, data, metrics, out, checkpoint)
