@@ -19,6 +19,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -43,12 +44,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None, help="cap on steps per episode")
     p.add_argument("--frames", type=Path, help="write a frame strip PNG per episode here")
     p.add_argument("--json", type=Path, help="write the summary and per-episode metrics here")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (default 1: fastest for a batch-1 stream)")
     return p
+
+
+def _fail(err: BaseException) -> NoReturn:
+    """Prints ``err`` as one ``error: ...`` line (TorchScript errors end with the Python one) and
+    exits with status 2."""
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    print(f"error: {lines[-1] if lines else type(err).__name__}", file=sys.stderr)
+    raise SystemExit(2)
 
 
 def _check(args: argparse.Namespace) -> None:
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.threads < 1:
+        raise ValueError(f"--threads must be >= 1, got {args.threads}")
     if args.max_steps is not None and args.max_steps < 1:
         raise ValueError(f"--max-steps must be >= 1, got {args.max_steps}")
     if not args.reference and args.checkpoint is None and args.exported is None:
@@ -106,9 +119,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         _check(args)
+        import torch
+
+        torch.set_num_threads(args.threads)
         describe, build = _assistant_factory(args)
     except (ValueError, OSError, RuntimeError) as err:
-        parser.error(str(err))
+        _fail(err)
     import dataclasses
 
     from torch_it2pf.assist import EpisodeMetrics, FrameRecorder, run_episode, summarise
@@ -123,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
             episode = run_episode(env, make_operator(env, seed), build(env),
                                   max_steps=args.max_steps, on_step=recorder)
         except ValueError as err:
-            parser.error(str(err))
+            _fail(err)
         m = EpisodeMetrics.of(episode)
         metrics.append(m)
         print(f"seed {seed}: {'success' if m.success else 'failure'} after "

@@ -17,6 +17,8 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
+import torch
+
 from torch_it2pf.training.command_line import parse_args, run_cli
 from torch_it2pf.training.config import EvalConfig
 from torch_it2pf.training.evaluator import evaluate
@@ -29,7 +31,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else list(argv)
 
     def run() -> int:
-        evaluate(parse_args(EvalConfig, args, "it2pf-eval", __doc__.split("\n")[0]))
+        config = parse_args(EvalConfig, args, "it2pf-eval", __doc__.split("\n")[0])
+        torch.set_num_threads(config.threads)
+        evaluate(config)
         return 0
 
     return run_cli(run)

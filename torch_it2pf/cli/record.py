@@ -18,12 +18,15 @@ the episode.
 from __future__ import annotations
 
 import argparse
+import logging
 import shlex
 import sys
 import time
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
+import torch
 
 from torch_it2pf.data.recording import EpisodeStats, create_dataset, write_card
 from torch_it2pf.sim.env import CONTROL_DT, TASKS, TeleopEnv, make_env
@@ -47,12 +50,40 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--render-image", type=Path, default=None,
                    help="write a PNG of the scene (start, grasp, end) here")
     p.add_argument("--no-save", action="store_true", help="run without writing a dataset")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (default 1: fastest for this small-matrix work)")
     return p
+
+
+def _fail(err: BaseException) -> NoReturn:
+    """Prints ``err`` as one ``error: ...`` line (TorchScript errors end with the Python one) and
+    exits with status 2."""
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    print(f"error: {lines[-1] if lines else type(err).__name__}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+class _DropTorchcodecNotice(logging.Filter):
+    """Drops LeRobot's notice that torchcodec cannot load: recording writes no video, and the
+    notice is about 100 lines of FFmpeg loading tracebacks."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "torchcodec" not in record.getMessage()
+
+
+def _quiet_third_party() -> None:
+    """Silences what is not the user's business (other warnings stay)."""
+    import datasets
+
+    logging.getLogger("lerobot.utils.import_utils").addFilter(_DropTorchcodecNotice())
+    datasets.disable_progress_bars()  # "Map: 100%" per saved episode
 
 
 def _check(args: argparse.Namespace) -> None:
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.threads < 1:
+        raise ValueError(f"--threads must be >= 1, got {args.threads}")
     if args.max_frames is not None and args.max_frames < 1:
         raise ValueError(f"--max-frames must be >= 1, got {args.max_frames}")
     if args.evaluate and args.evaluate < args.episodes:
@@ -129,7 +160,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         _check(args)
     except ValueError as err:
-        parser.error(str(err))
+        _fail(err)
+    torch.set_num_threads(args.threads)
+    _quiet_third_party()
     repo_id = args.repo_id or f"torch-it2pf/{args.task}"
     env = make_env(args.task, args.seed)
     dataset = None if args.no_save else create_dataset(env, repo_id, args.root)

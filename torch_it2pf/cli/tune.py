@@ -17,6 +17,8 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
+import torch
+
 from torch_it2pf.training.command_line import parse_args, run_cli
 from torch_it2pf.training.config import TuneConfig
 from torch_it2pf.training.tuner import tune
@@ -29,7 +31,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else list(argv)
 
     def run() -> int:
-        tune(parse_args(TuneConfig, args, "it2pf-tune", __doc__.split("\n")[0]))
+        config = parse_args(TuneConfig, args, "it2pf-tune", __doc__.split("\n")[0])
+        torch.set_num_threads(config.threads)
+        tune(config)
         return 0
 
     return run_cli(run)
