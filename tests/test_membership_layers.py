@@ -85,15 +85,31 @@ def test_fcm_layer_is_the_fcm_grade_twice_and_scripts():
     centers = torch.randn(4, 2, generator=gen, dtype=F64)
     z = torch.randn(3, 7, 2, generator=gen, dtype=F64)
     layer = FCMMembership(centers, chi=1.5)
+    assert float(layer.chi) == pytest.approx(1.5, rel=1e-15)
     lower, upper = layer(z)
     assert lower is upper
-    torch.testing.assert_close(lower, fcm_membership(z, centers, 1.5), rtol=0, atol=0)
+    torch.testing.assert_close(lower, fcm_membership(z, centers, 1.5), rtol=1e-14, atol=0)
     torch.testing.assert_close(lower.sum(-1), torch.ones(3, 7, dtype=F64), rtol=0, atol=1e-15)
     assert not any(True for _ in layer.parameters())
-    learnable = FCMMembership(centers, chi=1.5, learn_centers=True)
-    assert [name for name, _ in learnable.named_parameters()] == ["centers"]
+    learnable = FCMMembership(centers, chi=1.5, learn_centers=True, learn_chi=True)
+    assert [name for name, _ in learnable.named_parameters()] == ["centers", "raw_chi"]
     scripted = torch.jit.script(layer)
     torch.testing.assert_close(scripted(z)[0], lower, rtol=0, atol=0)
+
+
+def test_fcm_layer_gradcheck_in_centres_and_chi():
+    gen = torch.Generator().manual_seed(5)
+    layer = FCMMembership(torch.randn(3, 2, generator=gen, dtype=F64), chi=1.8,
+                          learn_centers=True, learn_chi=True)
+    z = torch.randn(6, 2, generator=gen, dtype=F64).requires_grad_(True)
+    params = tuple(p.detach().clone().requires_grad_(True) for p in
+                   (layer.centers, layer.raw_chi))
+
+    def f(centers, raw_chi, z):
+        values = {"centers": centers, "raw_chi": raw_chi}
+        return torch.func.functional_call(layer, values, (z,))[0]
+
+    assert torch.autograd.gradcheck(f, (*params, z), eps=1e-6, atol=1e-9, rtol=1e-6)
 
 
 def test_gaussian_layer_scripts():
@@ -148,7 +164,7 @@ def test_bad_input_raises_clear_errors():
         GaussianIT2Membership(centers, spread=torch.ones(4, dtype=F64))
     with pytest.raises(ValueError, match="centers must be a tensor of shape"):
         GaussianIT2Membership(torch.zeros(3, dtype=F64))
-    with pytest.raises(ValueError, match="chi must be > 1"):
+    with pytest.raises(ValueError, match="chi must be finite and > 1"):
         FCMMembership(centers, chi=1.0)
     with pytest.raises(ValueError, match="finite"):
         FCMMembership(centers * np.nan)
