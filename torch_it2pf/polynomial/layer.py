@@ -181,7 +181,12 @@ class PolynomialOperatorLayer(nn.Module):
         if not torch.jit.is_scripting():
             _check_rules(regressors, consequents, self.consequents.shape, self.consequents.dtype)
         h = self.consequents if consequents is None else consequents
-        return torch.einsum("...d,lpd->...pl", regressors, h)
+        n_rules, n_outputs, n_features = h.shape
+        # one (*batch, D) x (D, p l) product: faster than the equivalent einsum at small batches
+        flat = regressors @ h.permute(2, 1, 0).reshape(n_features, n_outputs * n_rules)
+        shape = list(regressors.shape[:-1])
+        shape.extend([n_outputs, n_rules])
+        return flat.reshape(shape)
 
     def reduce(self, rule_outputs: Tensor, lower: Tensor, upper: Tensor) -> LayerOutput:
         """Type-reduces rule outputs per output (eq 21-23).
