@@ -148,7 +148,7 @@ def test_exports_reproduce_eager_predictions_in_a_torch_only_process(exported):
     for name, errors in deviations.items():
         assert len(errors) == (11 if name in FUZZY else 2)
         for key, error in errors.items():
-            assert error <= 1e-5, f"{name} {key}: {error}"
+            assert error <= 1e-13, f"{name} {key}: {error}"  # float64: measured <= 7e-16
 
 
 def test_metadata_attributes(models, exported, recorded):
@@ -341,7 +341,8 @@ def test_config_variants_export_with_parity(config):
     model.fit(data.x, data.y, data.dt, data.episode_index)
     module = torch.jit.script(build_predictor(model))
     x = probe_inputs(model, batch=2, steps=60, seed=1)
-    tolerance = 1e-5 if config.get("dtype") == "float32" else 1e-10
+    # what the export achieves: float32 1.0e-7 (about one eps), float64 2.8e-16
+    tolerance = 1e-6 if config.get("dtype") == "float32" else 1e-13
     reference = eager_forward(model, x)
     torch.testing.assert_close(module(x), reference, rtol=0, atol=tolerance)
     state, steps = module.init_state(2), []

@@ -31,7 +31,7 @@ def test_nan_model_is_not_exported(checkpoint, tmp_path):
     broken.load_state_dict(model.state_dict())
     with torch.no_grad():
         broken.rls.H[1, 0, 0] = float("nan")
-    with pytest.raises(ValueError, match=r"\['consequents'\] hold NaN or inf"):
+    with pytest.raises(ValueError, match=r"consequents'\] hold NaN or inf"):
         export_model(broken, tmp_path / "m.pt")
     assert _files(tmp_path) == []
 
