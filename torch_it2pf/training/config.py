@@ -11,12 +11,16 @@ checks every field, so a bad value fails before any data is read.
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass, field
+
+import yaml
 
 from torch_it2pf.data.selection import split_specs
 
 __all__ = ["DataConfig", "DatasetConfig", "EvalConfig", "ForwardKinematicsConfig",
-           "ModelConfig", "SplitConfig", "TrainConfig", "TuneConfig", "config_to_dict"]
+           "ModelConfig", "SelectConfig", "SplitConfig", "TrainConfig", "TuneConfig",
+           "config_to_dict"]
 
 
 @dataclass
@@ -82,6 +86,44 @@ class ModelConfig:
 
 
 @dataclass
+class SelectConfig:
+    """Candidates and folds of :func:`select_model`.
+
+    Attributes:
+        candidates: label -> model field overrides (``{}`` is the spec as given).
+        folds: at most this many leave-one-training-episode-out folds.
+        validation: with one training episode, the fraction of its frames validated on.
+        gap_s: gap in s before a time split's validation frames.
+        seed: which training episodes are held out when there are more than ``folds``.
+    """
+
+    candidates: dict[str, dict] = field(default_factory=dict)
+    folds: int = 4
+    validation: float = 0.25
+    gap_s: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.candidates, str):  # --select.candidates '{"4 rules": {"n_rules": 4}}'
+            try:
+                self.candidates = json.loads(self.candidates)
+            except json.JSONDecodeError as err:
+                raise ValueError(f"select.candidates is not JSON: {err}") from err
+        if not isinstance(self.candidates, dict):
+            raise ValueError("select.candidates must map labels to dicts of model fields")
+            raise ValueError(f"select.folds must be >= 1, got {self.folds}")
+        if not 0.0 < self.validation < 1.0:
+            raise ValueError(f"select.validation must be in (0, 1), got {self.validation}")
+        bad = [k for k, v in self.candidates.items() if not isinstance(v, dict)]
+        if bad:
+            raise ValueError(f"select.candidates {bad} must map to dicts of model fields")
+        # dotted command-line values arrive as text: "4" -> 4, "null" -> None, "linear" stays
+        self.candidates = {label: {k: yaml.safe_load(v) if isinstance(v, str) else v
+                                   for k, v in fields.items()}
+                           for label, fields in self.candidates.items()}
+
+
+@dataclass
 class DataConfig:
     """Dataset, selections, derived features and split: what a run learns from."""
 
@@ -108,6 +150,8 @@ class TrainConfig(DataConfig):
     progress: bool = True
     #: torch CPU threads of the console script (1: fastest for these small matrices, README)
     threads: int = 1
+    #: choose among model candidates by validation inside the training part (selection.py)
+    select: SelectConfig | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()

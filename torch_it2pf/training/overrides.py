@@ -128,6 +128,8 @@ def _coerce(value: object, hint: object, where: str) -> object:
         out = [_coerce(v, item, where) for v in value]
         return tuple(out) if origin is tuple else out
     if origin is dict:
+        if isinstance(value, str) and value.strip().startswith("{"):
+            value = yaml.safe_load(value)  # a mapping given inline, as JSON or YAML
         if not isinstance(value, dict):
             raise ValueError(f"--{where} must be a mapping, set as --{where}.KEY.FIELD VALUE")
         return {k: _coerce(v, args[1], f"{where}.{k}") for k, v in value.items()}

@@ -11,6 +11,8 @@
 * ``train_config.json`` - the resolved config, every model field included (re-run it with
   ``--config``);
 * ``metrics.json`` - per part (train, val, test): per-axis RMSE, their mean, eq 24, FOU width;
+  with ``select``, also the candidates' validation scores and the one chosen
+  (:mod:`torch_it2pf.training.selection`: folds inside the training part only);
 * ``plots/`` - predicted vs actual on the first test episode and, for models with GP membership
   functions, the FOUs.
 
@@ -42,6 +44,7 @@ from torch_it2pf.training.config import ModelConfig, TrainConfig, config_to_dict
 from torch_it2pf.training.evaluation import part_metrics, predict_part
 from torch_it2pf.training.plots import plot_membership, plot_predictions
 from torch_it2pf.training.prepared import PreparedData, prepare_data
+from torch_it2pf.training.selection import select_model
 
 __all__ = ["RUN_FILES", "TrainResult", "check_output_dir", "evaluate_parts", "fit_model", "slug",
            "train", "write_json", "write_plots"]
@@ -193,7 +196,13 @@ def train(config: TrainConfig, log: Callable[[str], None] = print,
         log(data.split.describe(data.fps))
         log(f"input {data.input_names} -> output {data.output_names}, "
             f"{len(data.part('train'))} training samples")
-        model = fit_model(config.model, data, config.progress)
+        spec, selection = config.model, None
+        if config.select is not None:
+            spec, selection = select_model(config.model, data, config.select, log)
+            log(f"select: chose {selection['chosen']!r}")
+        model = fit_model(spec, data, config.progress)
+        if selection is not None:
+            model.metadata["selection"] = selection
         name = model_name(model)
         stage = temporary_sibling(out)
         try:
@@ -203,6 +212,7 @@ def train(config: TrainConfig, log: Callable[[str], None] = print,
             write_json(stage / "train_config.json", config_to_dict(resolved))
             metrics = {"model": name, "dataset": data.source.describe(),
                        "split": data.split.describe(data.fps), "output_names": data.output_names,
+                       **({"selection": selection} if selection else {}),
                        **evaluate_parts(model, data)}
             write_json(stage / "metrics.json", metrics)
             if config.plots:

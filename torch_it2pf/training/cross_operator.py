@@ -1,0 +1,168 @@
+"""Cross-operator benchmark: train on one operator's episodes, test on another's.
+
+A recipe (``trainers/cross_operator.json``) lists splits of two kinds:
+
+* ``synthetic``: the coupled-limb benchmark (:mod:`torch_it2pf.synthetic`) recorded by one
+  operator profile for training and another for testing (``"train": {"profile", "episodes",
+  "samples", "seed"}``, same for ``"test"``); one episode of about 8 s is the one-demonstration
+  case;
+* ``lerobot``: a LeRobot dataset on disk whose episodes come from different operators
+  (``"root"``, ``"input"``, ``"output"`` feature selections, ``"train_episodes"``,
+  ``"test_episodes"``).
+
+Every registry model of ``"models"`` is fitted at its defaults on the training part only (no
+choice reads the test part) and scored by the mean of the per-axis RMSEs on the test part, next
+to the training-mean predictor. ``results.json`` holds, per split, every score and how far each
+model's predictions leave the training output range (``output_excess``, the largest excess in
+fractions of the range's span, negative when they stay inside), and a
+``summary``: ``geomean_ratio_vs_nn`` (GP-IT2PFL / network RMSE, geometric mean over splits),
+``worse_than_mean`` (splits where GP-IT2PFL loses to the training mean), ``max_output_excess``
+and ``geomean_ratio_it2_vs_type1``.
+"""
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from torch_it2pf.data.selection import resolve_selection, select_columns
+from torch_it2pf.data.source import LeRobotSource
+from torch_it2pf.metrics import mean_axis_rmse
+from torch_it2pf.registry import make_model
+from torch_it2pf.synthetic import make_coupled_limb_benchmark
+
+__all__ = ["load_split", "run_cross_operator", "summarise"]
+
+Part = tuple[np.ndarray, np.ndarray, np.ndarray]  # x (N, n), y (N, p), episode (N,)
+
+
+def _synthetic_part(spec: dict) -> tuple[Part, float]:
+    data = make_coupled_limb_benchmark(n_episodes=int(spec["episodes"]),
+                                       samples_per_episode=int(spec.get("samples", 1000)),
+                                       seed=int(spec["seed"]), profile=spec["profile"])
+    return (data.x.numpy(), data.y.numpy(), data.episode_index.numpy()), data.dt
+
+
+def _lerobot_parts(spec: dict) -> tuple[Part, Part, float]:
+    source = LeRobotSource(spec["root"])
+    inputs = resolve_selection(spec["input"], source.features)
+    outputs = resolve_selection(spec["output"], source.features)
+    columns = source.read(sorted({s.key for s in (*inputs, *outputs)}))
+    x, y = select_columns(columns, inputs), select_columns(columns, outputs)
+    episode = np.zeros(source.n_frames, dtype=np.int64)
+    for segment in source.episodes:
+        episode[segment.start:segment.stop] = segment.episode
+
+    def part(episodes: list[int]) -> Part:
+        rows = np.isin(episode, episodes)
+        if not rows.any():
+            raise ValueError(f"{spec['root']} has no episodes {episodes}")
+        return x[rows], y[rows], episode[rows]
+
+    return part(spec["train_episodes"]), part(spec["test_episodes"]), 1.0 / source.fps
+
+
+def load_split(spec: dict) -> tuple[Part, Part, float]:
+    """``(train, test, dt)`` of one split of the recipe (see the module docstring)."""
+    if spec["kind"] == "synthetic":
+        (train, dt), (test, _) = _synthetic_part(spec["train"]), _synthetic_part(spec["test"])
+        return train, test, dt
+    if spec["kind"] == "lerobot":
+        return _lerobot_parts(spec)
+    raise ValueError(f"unknown split kind {spec['kind']!r}; valid: synthetic, lerobot")
+
+
+def _score_split(spec: dict, models: dict[str, dict]) -> dict:
+    train, test, dt = load_split(spec)
+    (x, y, episode), (x_test, y_test, episode_test) = train, test
+    mean = np.repeat(y.mean(0, keepdims=True), len(y_test), 0)
+    scores = {"training mean": mean_axis_rmse(y_test, mean)}
+    seconds, excess = {}, {}
+    span = np.maximum(y.max(0) - y.min(0), np.finfo(np.float64).tiny)
+    for label, options in models.items():
+        options = dict(options)
+        name = options.pop("name")
+        start = time.perf_counter()
+        model = make_model(name, **options).fit(x, y, dt, episode)
+        pred = model.predict(x_test, dt, episode_test).numpy()
+        seconds[label] = time.perf_counter() - start
+        scores[label] = mean_axis_rmse(y_test, pred)
+        excess[label] = float(np.max(np.maximum(pred - y.max(0), y.min(0) - pred) / span))
+    return {"rmse": scores, "output_excess": excess, "seconds": seconds,
+            "n_train": int(len(x)), "n_test": int(len(x_test))}
+
+
+def _geomean(values: list[float]) -> float:
+    return float(math.exp(np.mean(np.log(values))))
+
+
+def summarise(splits: dict[str, dict], gp: str = "GP-IT2PFL", nn: str = "Neural network",
+              type1: str = "type-1 PFL") -> dict:
+    """The recipe's ``summary`` from its per-split results (see the module docstring)."""
+    rows = list(splits.values())
+    summary = {
+        "geomean_ratio_vs_nn": _geomean([r["rmse"][gp] / r["rmse"][nn] for r in rows]),
+        "worse_than_mean": sum(r["rmse"][gp] > r["rmse"]["training mean"] for r in rows),
+        "max_output_excess": max(r["output_excess"][gp] for r in rows),
+        "splits": len(rows),
+    }
+    if all(type1 in r["rmse"] for r in rows):
+        summary["geomean_ratio_it2_vs_type1"] = _geomean(
+            [r["rmse"][gp] / r["rmse"][type1] for r in rows])
+    return summary
+
+
+def _markdown(recipe: dict, splits: dict[str, dict], summary: dict) -> str:
+    labels = ["training mean", *recipe["models"]]
+    lines = [f"# {recipe['experiment']}", "", recipe.get("description", ""), "",
+             "Mean of the per-axis RMSEs on the test operator (output units); regenerate with "
+             "`python -m torch_it2pf.training.cross_operator trainers/cross_operator.json`.", "",
+             "| split | " + " | ".join(labels) + " | GP-IT2PFL output excess |",
+             "|---" * (len(labels) + 2) + "|"]
+    for name, row in splits.items():
+        best = min(row["rmse"][label] for label in labels)
+        cells = [f"**{row['rmse'][label]:.4f}**" if row["rmse"][label] == best
+                 else f"{row['rmse'][label]:.4f}" for label in labels]
+        lines.append(f"| {name} | " + " | ".join(cells)
+                     + f" | {row['output_excess']['GP-IT2PFL']:.2f} |")
+    lines += ["", "Summary: " + ", ".join(f"`{k}` = {v:.3f}" if isinstance(v, float)
+                                          else f"`{k}` = {v}" for k, v in summary.items()), ""]
+    return "\n".join(lines)
+
+
+def run_cross_operator(path: str | Path, output_dir: str | None = None, log=print) -> dict:
+    """Runs a cross-operator recipe; writes ``results.json`` and ``results.md``; returns both."""
+    recipe = json.loads(Path(path).read_text())
+    out = Path(output_dir or recipe["output_dir"])
+    out.mkdir(parents=True, exist_ok=True)
+    splits = {}
+    for name, spec in recipe["splits"].items():
+        splits[name] = _score_split(spec, recipe["models"])
+        log(f"{name}: " + ", ".join(f"{k} {v:.4f}" for k, v in splits[name]["rmse"].items()))
+    summary = summarise(splits)
+    results = {"experiment": recipe["experiment"], "splits": splits, "summary": summary,
+               "torch_threads": torch.get_num_threads()}
+    (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+    (out / "results.md").write_text(_markdown(recipe, splits, summary))
+    log(f"summary: {summary}\nwrote {out / 'results.json'} and {out / 'results.md'}")
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m torch_it2pf.training.cross_operator RECIPE [--output_dir DIR]``."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("recipe", help="recipe JSON, e.g. trainers/cross_operator.json")
+    parser.add_argument("--output_dir", default=None, help="default: the recipe's output_dir")
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    run_cross_operator(args.recipe, args.output_dir)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
