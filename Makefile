@@ -15,6 +15,7 @@ $(STAMP): pyproject.toml Makefile $(wildcard plugins/*/pyproject.toml)
 	$(PY) -m pip install --upgrade --quiet pip
 	$(PY) -m pip install --quiet -e '.[dev,bench]'
 	$(PY) -m pip install --quiet --no-deps 'gym-aloha>=0.1.1,<0.2'
+	$(PY) -m pip install --quiet -e plugins/lerobot_teleoperator_it2pf -e plugins/lerobot_robot_it2pf_sim
 	@touch $(STAMP)
 
 demo: $(STAMP)

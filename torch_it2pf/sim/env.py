@@ -162,6 +162,34 @@ class TeleopEnv:
         self.task.update(self.data)
         return self.observation()
 
+    def step_joints(self, joint_command: np.ndarray) -> dict[str, np.ndarray]:
+        """Command every joint directly (no IK) and advance one control period.
+
+        Args:
+            joint_command: position targets of ``state_names``, shape ``(n_state,)``; clipped to
+                the actuators' control ranges.
+
+        Returns:
+            The observation after the period.
+
+        Raises:
+            ValueError: on a wrong shape or a non-finite command.
+        """
+        q = np.asarray(joint_command, dtype=np.float64)
+        ids = np.concatenate([self.leader.act_ids, self.follower.act_ids])
+        if q.shape != ids.shape or not np.all(np.isfinite(q)):
+            raise ValueError(f"joint_command must be finite with shape {ids.shape} "
+                             f"{self.state_names}, got {q.shape}")
+        self.task.control(self.data)
+        low, high = self.model.actuator_ctrlrange[ids].T
+        limited = self.model.actuator_ctrllimited[ids].astype(bool)
+        self.data.ctrl[ids] = np.where(limited, np.clip(q, low, high), q)
+        self.last_targets = None
+        for _ in range(self.n_substeps):
+            mujoco.mj_step(self.model, self.data)
+        self.task.update(self.data)
+        return self.observation()
+
     def observation(self) -> dict[str, np.ndarray]:
         """The current observation (see the module docstring)."""
         return {

@@ -10,15 +10,18 @@ bounded joint command, and the result is clipped to the joint limits.
 arms a commanded plate position with a fixed plate orientation (the plates face each other), the
 redundant seventh joint resolved towards a rest posture; for the 6-joint laparoscopic tools a
 commanded tip position with the jaws' neutral orientation turned by the commanded roll.
+:class:`PositionIK` solves the 3-D position task alone on any float64 pytorch-kinematics serial
+chain (a user's robot description, e.g. a 5- or 6-joint arm whose orientation is left free).
 """
 
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from torch_it2pf.sim.kinematics import LimbKinematics
 
-__all__ = ["PoseIK", "damped_pinv", "orientation_error"]
+__all__ = ["PoseIK", "PositionIK", "damped_pinv", "orientation_error"]
 
 
 def damped_pinv(jac: np.ndarray, damping: float) -> np.ndarray:
@@ -111,3 +114,45 @@ class PoseIK:
                 return q_new
             q = q_new
         return q
+
+
+class PositionIK:
+    """Position-only IK of a serial chain (one DLS iteration per call, as :class:`PoseIK`).
+
+    Args:
+        chain: float64 ``pytorch_kinematics.SerialChain`` (e.g. from
+            :func:`torch_it2pf.sim.descriptions.load_serial_chain`).
+        q_rest: rest posture for the null space, shape ``(dof,)``.
+        damping, posture_gain, max_pos_err, margin: as :class:`PoseIK`.
+    """
+
+    def __init__(self, chain, q_rest: np.ndarray, damping: float = 0.03,
+                 posture_gain: float = 0.05, max_pos_err: float = 0.05,
+                 margin: float = 0.0) -> None:
+        self.chain = chain
+        self.q_rest = np.asarray(q_rest, dtype=np.float64)
+        self.dof = len(chain.get_joint_parameter_names())
+        if self.q_rest.shape != (self.dof,):
+            raise ValueError(f"q_rest must have shape ({self.dof},), got {self.q_rest.shape}")
+        low, high = (np.asarray(b, dtype=np.float64) for b in chain.get_joint_limits())
+        self.low, self.high = low + margin, high - margin
+        self.damping, self.posture_gain, self.max_pos_err = damping, posture_gain, max_pos_err
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """End position ``(3,)`` at joints ``q (dof,)``."""
+        with torch.no_grad():
+            mat = self.chain.forward_kinematics(torch.as_tensor(q, dtype=torch.float64)[None])
+        return mat.get_matrix()[0, :3, 3].numpy()
+
+    def step(self, q: np.ndarray, pos_target: np.ndarray) -> np.ndarray:
+        """Joint command ``(dof,)`` within the limits, one iteration from ``q`` towards
+        ``pos_target (3,)`` (root frame of the chain)."""
+        q = np.asarray(q, dtype=np.float64)
+        with torch.no_grad():
+            jac, mat = self.chain.jacobian(torch.as_tensor(q)[None], ret_eef_pose=True)
+        jac, pos = jac[0, :3].numpy(), mat[0, :3, 3].numpy()
+        pinv = damped_pinv(jac, self.damping)
+        null = np.eye(self.dof) - pinv @ jac
+        dq = pinv @ _clip_norm(np.asarray(pos_target) - pos, self.max_pos_err) + null @ (
+            self.posture_gain * (self.q_rest - q))
+        return np.clip(q + dq, self.low, self.high)

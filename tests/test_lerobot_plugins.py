@@ -1,0 +1,137 @@
+"""The LeRobot plugins (``plugins/``) as LeRobot runs them.
+
+A replayed leader arm (``it2pf_replay_leader``: episode 1 of the shipped ball dataset) drives the
+real ``lerobot-record`` script, in a subprocess with no display, through the ``it2pf_assisted``
+teleoperator (an exported GP-IT2PFL that maps the leader's joints to the follower's end-effector
+position, a derived FK feature of the scene's MJCF, then position IK) on the ``it2pf_sim`` robot.
+The recorded dataset is reloaded with ``LeRobotDataset`` and its actions are checked step by
+step against the assistant run here on the same leader frames with the eager checkpoint.
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torch_it2pf import load_model
+from torch_it2pf.assist import SafetyConfig, StreamingPredictor
+from torch_it2pf.assist.bimanual import BimanualAssist
+from torch_it2pf.assist.data import load_columns
+from torch_it2pf.export import export_model
+from torch_it2pf.training import (
+    DatasetConfig,
+    ForwardKinematicsConfig,
+    ModelConfig,
+    SplitConfig,
+    TrainConfig,
+    train,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+BALL = ROOT / "datasets" / "hand_foot_ball"
+SCENE = str(ROOT / "torch_it2pf" / "sim" / "assets" / "hand_foot_ball.xml")
+JOINTS = [f"joint{i}" for i in range(1, 8)]
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    """GP-IT2PFL from the leader's joints to the follower's plate position (FK of its joints),
+    fitted on episode 0; the checkpoint directory and its TorchScript export."""
+    out = tmp_path_factory.mktemp("plugins")
+    result = train(TrainConfig(
+        dataset=DatasetConfig(str(BALL)), input=["observation.state[0:7]"],
+        output=["follower_ee"],
+        derived={"follower_ee": ForwardKinematicsConfig(SCENE, "observation.state[7:14]",
+                                                        "left_ee")},
+        split=SplitConfig(train_episodes=[0], test_episodes=[1]),
+        model=ModelConfig("gp_it2pfl", {"n_rules": 3, "gp_observations": 48,
+                                        "gp_iterations": 10}),
+        output_dir=str(out / "run"), plots=False, progress=False), log=lambda _: None)
+    export_model(load_model(result.checkpoint), out / "model.pt")
+    return result.checkpoint, out / "model.pt"
+
+
+def _start_joints() -> list[float]:
+    from lerobot_robot_it2pf_sim import It2pfSim, It2pfSimConfig
+
+    robot = It2pfSim(It2pfSimConfig(task="ball", seed=0))
+    robot.connect()
+    obs = robot.get_observation()
+    robot.disconnect()
+    return [obs[f"follower_{j}"] for j in JOINTS]
+
+
+def test_lerobot_discovers_the_plugins():
+    from lerobot.robots.config import RobotConfig
+    from lerobot.teleoperators.config import TeleoperatorConfig
+    from lerobot.utils.import_utils import register_third_party_plugins
+
+    register_third_party_plugins()
+    assert {"it2pf_assisted", "it2pf_replay_leader"} <= set(
+        TeleoperatorConfig.get_known_choices())
+    assert "it2pf_sim" in RobotConfig.get_known_choices()
+
+
+def test_lerobot_record_with_assisted_teleoperator_on_sim_robot(checkpoint, tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ckpt, exported = checkpoint
+    start = _start_joints()
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY",
+                                                             "MUJOCO_GL")}
+    env.update(HF_LEROBOT_HOME=str(tmp_path / "home"), OMP_NUM_THREADS="1")
+    record = Path(sys.executable).with_name("lerobot-record")
+    cmd = [str(record), "--robot.type=it2pf_sim", "--robot.task=ball", "--robot.seed=0",
+           "--robot.camera_names=[overview]", "--robot.camera_width=64",
+           "--robot.camera_height=48",
+           "--teleop.type=it2pf_assisted", f"--teleop.checkpoint={exported}",
+           "--teleop.leader.type=it2pf_replay_leader", f"--teleop.leader.dataset={BALL}",
+           "--teleop.leader.joints=observation.state[0:7]", "--teleop.leader.episode=1",
+           "--teleop.leader.strip_prefix=leader_", "--teleop.leader_prefix=leader_",
+           "--teleop.assisted_prefix=follower_", f"--teleop.start_joints={start}",
+           "--dataset.repo_id=local/assisted", f"--dataset.root={tmp_path / 'rec'}",
+           "--dataset.fps=100", "--dataset.episode_time_s=2", "--dataset.num_episodes=1",
+           "--dataset.push_to_hub=false", "--dataset.video=false",
+           "--dataset.single_task=squeeze the ball", "--play_sounds=false"]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+
+    ds = LeRobotDataset("local/assisted", root=tmp_path / "rec")
+    names = ds.features["action"]["names"]
+    assert names == [f"{r}_{j}" for r in ("leader", "follower") for j in JOINTS]
+    assert ds.features["observation.images.overview"]["shape"] == (48, 64, 3)
+    actions = np.stack([ds.hf_dataset[i]["action"].numpy() for i in range(ds.num_frames)])
+    n = len(actions)
+    assert ds.num_episodes == 1 and n >= 20, n  # 200 at full rate
+
+    leader = load_columns(BALL, "observation.state[0:7]", [1])[0][:n]
+    assist = BimanualAssist(StreamingPredictor(load_model(ckpt)), JOINTS, JOINTS, "leader_",
+                            "follower_", start, SafetyConfig())
+    assist.reset()
+    expected, predicted = [], []
+    for row in leader:
+        action = assist(dict(zip(JOINTS, row, strict=True)))
+        expected.append([action[k] for k in names])
+        predicted.append(assist.last.y)
+    expected = np.asarray(expected)
+    # the leader's joints as read, the assisted arm's from the model, step by step
+    np.testing.assert_allclose(actions[:, :7], leader, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(actions[:, 7:], expected[:, 7:], rtol=0, atol=1e-5)
+    assert np.abs(actions[:, 7:] - np.asarray(start)).max() > 1e-3  # the follower was driven
+    # the stream's predictions are the model's causal predictions of these leader frames
+    causal = load_model(ckpt).predict(leader, 0.01, causal=True).numpy()
+    np.testing.assert_allclose(np.asarray(predicted), causal, rtol=0, atol=1e-9)
+
+
+def test_assisted_teleoperator_names_what_the_robot_cannot_give(checkpoint):
+    ckpt, _ = checkpoint
+    predictor = StreamingPredictor(load_model(ckpt))
+    with pytest.raises(ValueError, match="derived feature 'follower_ee'.*cannot be computed"):
+        BimanualAssist(predictor, ["a", "b"], ["a", "b"], "left_", "right_", [0.0, 0.0],
+                       SafetyConfig())
+    with pytest.raises(ValueError, match="start_joints must be 7 finite values"):
+        BimanualAssist(predictor, JOINTS, JOINTS, "leader_", "follower_", [0.0] * 6,
+                       SafetyConfig())
