@@ -104,6 +104,9 @@ output_dir: {tmp_path / 'ignored'}
     assert tune_cli.main(["--checkpoint", str(out / "checkpoint"), "--steps", "2", "--folds", "1",
                           "--max_fit_samples", "200", "--output_dir", str(tmp_path / "tuned"),
                           "--plots", "false", "--progress", "false"]) == 0
+    note = capsys.readouterr().out.strip().splitlines()[-1]
+    assert re.match(r"note: the tuned checkpoint uses type_reducer='soft' \(temperature "
+                    r"0\.0\d+\) instead of 'exact'", note), note
     report = json.loads((tmp_path / "tuned" / "report.json").read_text())
     history = report["history"]
     assert len(history) == 3 and history[0] == report["initial_loss"]

@@ -38,6 +38,10 @@ def run_synthetic_benchmark(n_episodes: int = 8, samples_per_episode: int = 1000
     data = make_coupled_limb_benchmark(n_episodes=n_episodes,
                                        samples_per_episode=samples_per_episode, seed=seed)
     train, test = data.split()
+    held_out = test.episodes
+    print(f"Synthetic coupled-limb benchmark: {n_episodes} episodes x {samples_per_episode} "
+          f"samples; fitted on episodes {train.episodes}, the last {len(held_out)} "
+          f"({held_out}) held out", flush=True)
     rows: dict[str, dict] = {}
     for name in models:
         model = make_model(name, **_OVERRIDES.get(name, {}))
@@ -65,10 +69,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=8)
     parser.add_argument("--samples", type=int, default=1000, help="samples per episode")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch CPU threads (default 1: the small sequential ops of these "
+                             "fits run fastest on one thread, see README 'Speed')")
     args = parser.parse_args(argv)
-    torch.set_num_threads(1)  # small sequential ops: one thread is fastest and predictable
-    print(f"Synthetic coupled-limb benchmark: {args.episodes} episodes x {args.samples} samples, "
-          "last 20% of episodes held out")
+    if args.threads < 1:
+        parser.error(f"--threads must be >= 1, got {args.threads}")
+    torch.set_num_threads(args.threads)
     rows = run_synthetic_benchmark(args.episodes, args.samples, args.seed)
     axes = ("x", "y", "z")
     table = results_table(rows, axes=axes)

@@ -9,7 +9,8 @@ Validation episodes are carved from the checkpoint's training episodes; the obje
 validation MSE of the model with its consequents re-fitted by the differentiable RLS
 (:mod:`torch_it2pf.training.tuning`). Options are the fields of
 :class:`~torch_it2pf.training.config.TuneConfig`; the dataset, selections and split default to the
-checkpoint's. Errors print one ``error: ...`` line and exit with status 2.
+checkpoint's. A model with another type reducer is switched to the soft one (tuning differentiates
+through it), and the command says so. Errors print one ``error: ...`` line and exit with status 2.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from collections.abc import Sequence
 
 import torch
 
+from torch_it2pf._checkpoint import read_header
 from torch_it2pf.training.command_line import parse_args, run_cli
 from torch_it2pf.training.config import TuneConfig
 from torch_it2pf.training.tuner import tune
@@ -33,7 +35,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     def run() -> int:
         config = parse_args(TuneConfig, args, "it2pf-tune", __doc__.split("\n")[0])
         torch.set_num_threads(config.threads)
-        tune(config)
+        before = read_header(config.checkpoint).config.get("type_reducer")
+        after = tune(config).model.config
+        if after.type_reducer != before:
+            print(f"note: the tuned checkpoint uses type_reducer={after.type_reducer!r} "
+                  f"(temperature {after.temperature:.3g}) instead of {before!r}: gradient "
+                  f"tuning needs the differentiable reducer")
         return 0
 
     return run_cli(run)
