@@ -6,7 +6,9 @@ touching a test split. A recipe (``trainers/defaults_cv.json``) names the tasks 
 input/output selections and the candidate models (registry names with config overrides). For
 every task and candidate, each episode in turn is held out, the model is fitted on the others
 and scored on it; the score of a candidate on a task is the mean over held-out episodes of the
-mean axis RMSE (Table I's metric). :func:`run_cross_validation` writes ``results.md`` (tasks by
+mean axis RMSE (Table I's metric). A task's ``exclude_episodes`` (the episodes a results table
+tests on) take no part at all: they are neither fitted on nor held out, so a choice made here
+never sees them. :func:`run_cross_validation` writes ``results.md`` (tasks by
 candidates, the best per task in bold, and the spread over folds) and ``results.json`` (every
 fold's metrics) into the recipe's ``output_dir``. Run::
 
@@ -35,17 +37,19 @@ __all__ = ["cross_validate", "main", "run_cross_validation"]
 _KEYS = {"experiment", "description", "output_dir", "input", "output", "tasks", "models"}
 
 
-def cross_validate(data: PreparedData, spec: ModelConfig) -> list[dict]:
+def cross_validate(data: PreparedData, spec: ModelConfig,
+                   exclude: tuple[int, ...] = ()) -> list[dict]:
     """Leave-one-episode-out scores of one candidate on one dataset.
 
     Args:
         data: a prepared dataset with at least two episodes (its own split is ignored).
         spec: registry model name and config overrides.
+        exclude: episodes left out of every fold (neither fitted on nor scored).
 
     Returns:
         one dict per held-out episode: ``{"episode": e, **part_metrics on episode e}``.
     """
-    episodes = [s.episode for s in data.source.episodes]
+    episodes = [s.episode for s in data.source.episodes if s.episode not in exclude]
     if len(episodes) < 2:
         raise ValueError(f"{data.source.root}: leave-one-episode-out needs >= 2 episodes, "
                          f"the dataset has {len(episodes)}")
@@ -105,15 +109,17 @@ def run_cross_validation(path: str | Path, output_dir: str | None = None, log=pr
         data = prepare_data(DataConfig(dataset=DatasetConfig(task["root"], task.get("repo_id")),
                                        input=task.get("input", recipe.get("input")),
                                        output=task.get("output", recipe.get("output"))))
+        exclude = tuple(int(e) for e in task.get("exclude_episodes", ()))
         candidates = {}
         for name, spec in recipe["models"].items():
             spec = dict(spec)
             log(f"[{label}] {name}")
-            folds = cross_validate(data, ModelConfig(spec.pop("name"), spec))
+            folds = cross_validate(data, ModelConfig(spec.pop("name"), spec), exclude)
             scores = np.array([f["mean_axis_rmse"] for f in folds])
             candidates[name] = {"mean_axis_rmse": float(scores.mean()),
                                 "fold_std": float(scores.std()), "folds": folds}
-        tasks[label] = {"dataset": data.source.describe(), "candidates": candidates}
+        tasks[label] = {"dataset": data.source.describe(), "candidates": candidates,
+                        "excluded_episodes": list(exclude)}
     if not tasks:
         raise ValueError(f"recipe {path}: none of its datasets exists")
     write_json(out / "results.json", {"recipe": str(path), "tasks": tasks})
