@@ -135,3 +135,70 @@ def test_assisted_teleoperator_names_what_the_robot_cannot_give(checkpoint):
     with pytest.raises(ValueError, match="start_joints must be 7 finite values"):
         BimanualAssist(predictor, JOINTS, JOINTS, "leader_", "follower_", [0.0] * 6,
                        SafetyConfig())
+
+
+SO101 = ("shoulder_pan.pos", "shoulder_lift.pos", "elbow_flex.pos", "wrist_flex.pos",
+         "wrist_roll.pos", "gripper.pos")
+
+
+@pytest.fixture(scope="module")
+def so101_checkpoint(tmp_path_factory):
+    """A joint-space model on a bi_so_follower-shaped dataset (degrees): the right arm's six
+    joints follow the left arm's, 0.2 s later, mirrored in pan and roll."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = tmp_path_factory.mktemp("so101") / "demos"
+    names = [f"{side}_{k}" for side in ("left", "right") for k in SO101]
+    ds = LeRobotDataset.create(repo_id="test/so101", fps=30, features={
+        "observation.state": {"dtype": "float32", "shape": (12,), "names": names},
+        "action": {"dtype": "float32", "shape": (12,), "names": names}},
+        root=root, robot_type="bi_so_follower", use_videos=False)
+    t = np.arange(300) / 30
+    rng = np.random.default_rng(5)
+    amplitude, phase = rng.uniform(10, 30, 6), rng.uniform(0, 2 * np.pi, 6)
+    mirror = np.array([-1, 1, 1, 1, -1, 1])
+    for scale in (1.0, 0.8):
+        left = scale * amplitude * np.sin(2 * np.pi * t[:, None] / 3 + phase)
+        right = mirror * scale * amplitude * np.sin(2 * np.pi * (t[:, None] - 0.2) / 3 + phase)
+        for row in np.hstack([left, right]).astype(np.float32):
+            ds.add_frame({"observation.state": row, "action": row, "task": "mirror"})
+        ds.save_episode()
+    ds.finalize()
+    result = train(TrainConfig(dataset=DatasetConfig(str(root)), input=["action[0:6]"],
+                               output=["action[6:12]"],
+                               split=SplitConfig(train_episodes=[0], test_episodes=[1]),
+                               model=ModelConfig("linear_tsk", {"n_rules": 3}),
+                               output_dir=str(root.parent / "run"), plots=False,
+                               progress=False), log=lambda _: None)
+    return result.checkpoint, load_columns(root, "action[0:6]", [1])[0]
+
+
+def test_joint_space_model_commands_the_assisted_arm_directly(so101_checkpoint):
+    ckpt, leader = so101_checkpoint
+    model = load_model(ckpt)
+    assist = BimanualAssist(StreamingPredictor(model), SO101, SO101, "left_", "right_",
+                            [0.0] * 6, None, dt=1 / 30)
+    assist.reset()
+    actions = [assist(dict(zip(SO101, row, strict=True))) for row in leader]
+    right = np.array([[a[f"right_{k}"] for k in SO101] for a in actions])
+    np.testing.assert_allclose(right, model.predict(leader, 1 / 30, causal=True).numpy(),
+                               rtol=0, atol=1e-9)
+    assert [actions[-1][f"left_{k}"] for k in SO101] == leader[-1].tolist()
+    # with the safety layer, a lost leader joint holds the arm: it decelerates, never speeds up
+    safe = BimanualAssist(StreamingPredictor(model), SO101, SO101, "left_", "right_",
+                          right[0], SafetyConfig(max_angular_speed=180, max_angular_accel=3000),
+                          dt=1 / 30)
+    safe.reset()
+    for row in leader[:9]:
+        safe(dict(zip(SO101, row, strict=True)))
+    earlier = safe.command
+    safe(dict(zip(SO101, leader[9], strict=True)))
+    before = safe.command
+    reading = dict(zip(SO101[1:], leader[10, 1:], strict=True))  # shoulder_pan missing
+    after = safe(reading)
+    assert safe.safety.active[0] == "nonfinite_hold"
+    assert after["left_shoulder_pan.pos"] == leader[9, 0]  # the last reading is repeated
+    assert (np.abs(safe.command - before) <= np.abs(before - earlier) + 1e-12).all()
+    with pytest.raises(ValueError, match="fitted at dt = 0.0333.*loop runs at 0.01"):
+        BimanualAssist(StreamingPredictor(model), SO101, SO101, "left_", "right_", [0.0] * 6,
+                       None, dt=0.01)

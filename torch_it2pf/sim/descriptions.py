@@ -101,8 +101,9 @@ def load_serial_chain(path: str | Path, end_frame: str) -> pk.SerialChain:
     """
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"robot description {path} does not exist; give the path of an MJCF "
-                         "(.xml) or URDF (.urdf) file")
+        where = "" if path.is_absolute() else f" (relative to the working directory {Path.cwd()})"
+        raise ValueError(f"robot description {path} does not exist{where}; give the path of an "
+                         "MJCF (.xml) or URDF (.urdf) file")
     suffix = path.suffix.lower()
     if suffix in MJCF_SUFFIXES:
         xml = mjcf_for_chain(path, end_frame)
