@@ -169,3 +169,18 @@ def test_tuned_checkpoint_round_trip(ball_tuned):
                                atol=1e-12)
     assert loaded.metadata["test_episodes"] == [2]
     assert loaded.metadata["tuned"]["validation_episodes"] == [[0], [1], [3], [4]]
+
+
+def test_tuning_keeps_the_untuned_model_when_validation_does_not_improve_enough(ball_tuned,
+                                                                               tmp_path):
+    base, tuned = ball_tuned
+    assert json.loads((tuned.output_dir / "report.json").read_text())["kept_tuned"]
+    kept = tune(TuneConfig(checkpoint=str(base.checkpoint), folds=2, steps=2,
+                           max_fit_samples=200, min_improvement=0.9, output_dir=str(tmp_path),
+                           plots=False, progress=False), log=lambda _m: None)
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["kept_tuned"] is False and "kept the untuned model" in report["notes"][-1]
+    assert report["after"]["val"] == report["before"]["val"]
+    x = base.data.part("test").x
+    torch.testing.assert_close(load_model(kept.checkpoint).predict(x, DT),
+                               base.model.predict(x, DT), rtol=0, atol=0)

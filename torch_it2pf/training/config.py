@@ -205,6 +205,9 @@ class TuneConfig(DataConfig):
         temperature: initial soft type-reducer temperature (output z-score units) when the model
             uses another reducer.
         parameters: hyperparameters to tune (default all, see ``tuning.TUNABLE``).
+        min_improvement: keep the tuned values only if they lower the folds' validation RMSE
+            (H refitted on the full fold sequences) by at least this fraction; otherwise the
+            untuned model is written, and the report says so.
         threads: torch CPU threads of the console script.
     """
 
@@ -220,6 +223,7 @@ class TuneConfig(DataConfig):
     max_fit_samples: int = 1000
     temperature: float = 0.05
     parameters: list[str] | None = None
+    min_improvement: float = 0.01
     output_dir: str = "outputs/tune"
     plots: bool = True
     progress: bool = True
@@ -237,6 +241,8 @@ class TuneConfig(DataConfig):
         for name in ("folds", "steps", "max_fit_samples"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not 0.0 <= self.min_improvement < 1.0:
+            raise ValueError(f"min_improvement must be in [0, 1), got {self.min_improvement}")
         for name in ("lr", "temperature"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")

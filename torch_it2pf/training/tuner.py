@@ -165,17 +165,25 @@ def tune(config: TuneConfig, log: Callable[[str], None] = print,
     result = optimize(model, fold_data, config.parameters, config.steps, config.lr,
                       config.progress, config.fold_mean)
     after = {"val": cross_validated(model, kin, folds)}
-    refit_consequents(model, *kin.part(data.split.train))
-    _sync_config(model)
+    gain = 1.0 - after["val"]["mean_axis_rmse"] / before["val"]["mean_axis_rmse"]
+    kept = gain >= config.min_improvement
+    if not kept:  # validation says the tuned values do not generalise: keep the original ones
+        notes.append(f"tuning changed the validation RMSE by {-100 * gain:+.1f} % (needs "
+                     f"-{100 * config.min_improvement:.1f} %): kept the untuned model")
+        model, after["val"] = copy.deepcopy(original), before["val"]
+    else:
+        refit_consequents(model, *kin.part(data.split.train))
+        _sync_config(model)
     model.metadata = {**original.metadata, "tuned": {
         "validation_episodes": [f.episodes("val") for f in folds], "steps": config.steps,
-        "lr": config.lr, "fit_strides": strides, "fold_mean": config.fold_mean}}
+        "lr": config.lr, "fit_strides": strides, "fold_mean": config.fold_mean,
+        "kept": kept}}
     if data.split.test:
         after["test"] = kin.metrics(model, data.split.test)
     out = Path(config.output_dir)
     checkpoint = model.save(out / "checkpoint")
     report = {"checkpoint": str(config.checkpoint), "folds": [f.describe(data.fps) for f in folds],
-              "fit_strides": strides, "notes": notes, **result,
+              "fit_strides": strides, "notes": notes, "kept_tuned": kept, **result,
               "hyperparameters_before": initial, "hyperparameters_after": hyperparameters(model),
               "before": before, "after": after, "output_names": data.output_names}
     write_json(out / "report.json", report)
