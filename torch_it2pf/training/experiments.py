@@ -2,7 +2,9 @@
 
 A recipe (``trainers/*.json``) names the tasks (datasets, each with an optional ``split`` that
 overrides the recipe's), the input/output selections, the split,
-the models (registry names with config overrides) and the tuned variants (``it2pf-tune`` options
+the models (registry names with config overrides, and an optional ``select`` block: candidates
+chosen by validation inside the training episodes, :mod:`torch_it2pf.training.selection`) and
+the tuned variants (``it2pf-tune`` options
 plus ``from``, the model whose checkpoint is tuned); optionally the handover measurement of the
 peg-transfer experiment. :func:`run_recipe` trains every model on every task, tunes, evaluates on
 the test episodes and writes into the recipe's ``output_dir``: ``results.md`` (the summary table,
@@ -25,6 +27,7 @@ from torch_it2pf.training.command_line import run_cli
 from torch_it2pf.training.config import (
     DatasetConfig,
     ModelConfig,
+    SelectConfig,
     SplitConfig,
     TrainConfig,
     TuneConfig,
@@ -69,14 +72,18 @@ def _task(label: str, task: dict, recipe: dict, out: Path, runs_dir: Path, log) 
     runs, models, data = {}, {}, None
     for name, spec in recipe["models"].items():
         spec = dict(spec)
+        select = spec.pop("select", None)
         config = TrainConfig(dataset=DatasetConfig(task["root"], task.get("repo_id")),
                              input=recipe["input"], output=recipe["output"], split=split,
                              model=ModelConfig(spec.pop("name"), spec), plots=False,
-                             output_dir=str(runs_dir / slug(label) / slug(name)))
+                             output_dir=str(runs_dir / slug(label) / slug(name)),
+                             select=None if select is None else SelectConfig(**select))
         log(f"[{label}] training {name}")
         runs[name] = train(config, log=lambda _m: None, data=data)
         models[name], data = runs[name].model, runs[name].data
     results = {name: run.metrics["test"] for name, run in runs.items()}
+    selections = {name: run.metrics["selection"]["chosen"] for name, run in runs.items()
+                  if "selection" in run.metrics}
     for name, spec in recipe.get("tuned", {}).items():
         spec = dict(spec)
         source = spec.pop("from")
@@ -88,7 +95,7 @@ def _task(label: str, task: dict, recipe: dict, out: Path, runs_dir: Path, log) 
         models[name] = tuned.model
     figures = write_plots(models, data, out / "figures" / slug(label))
     entry = {"dataset": data.source.describe(), "split": data.split.describe(data.fps),
-             "output_names": data.output_names, "results": results,
+             "output_names": data.output_names, "results": results, "selections": selections,
              "figures": [str(f.relative_to(out)) for f in figures]}
     if "handover" in recipe:
         ho = recipe["handover"]
