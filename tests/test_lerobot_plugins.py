@@ -202,3 +202,39 @@ def test_joint_space_model_commands_the_assisted_arm_directly(so101_checkpoint):
     with pytest.raises(ValueError, match="fitted at dt = 0.0333.*loop runs at 0.01"):
         BimanualAssist(StreamingPredictor(model), SO101, SO101, "left_", "right_", [0.0] * 6,
                        None, dt=0.01)
+
+
+def test_failed_leader_reads_hold_then_raise(checkpoint):
+    from lerobot_teleoperator_it2pf import (
+        It2pfAssisted,
+        It2pfAssistedConfig,
+        It2pfReplayLeaderConfig,
+    )
+
+    ckpt, _ = checkpoint
+    leader = It2pfReplayLeaderConfig(dataset=str(BALL), joints="observation.state[0:7]",
+                                     episode=1, strip_prefix="leader_")
+    teleop = It2pfAssisted(It2pfAssistedConfig(
+        leader=leader, checkpoint=str(ckpt), start_joints=_start_joints(),
+        leader_prefix="leader_", assisted_prefix="follower_", max_missed_reads=3))
+    teleop.connect()
+    for _ in range(5):
+        last = teleop.get_action()
+    read = teleop.leader.get_action
+
+    def broken():
+        raise ConnectionError("no status packet")
+    teleop.leader.get_action = broken
+    held, active = [], []
+    for _ in range(2):
+        held.append(teleop.get_action())
+        active.append(teleop.assist.safety.active)
+    assert [a[0] for a in active] == ["nonfinite_hold"] * 2
+    assert [h[f"leader_{j}"] for h in held for j in JOINTS] == 2 * [last[f"leader_{j}"]
+                                                                    for j in JOINTS]
+    with pytest.raises(ConnectionError, match="no status packet"):
+        teleop.get_action()
+    teleop.leader.get_action = read
+    assert teleop.get_action().keys() == last.keys()  # reads again after a recovery
+    teleop.disconnect()
+    assert not teleop.is_connected

@@ -53,6 +53,9 @@ class It2pfAssistedConfig(TeleoperatorConfig):
         safety: put the safety layer between the model and the arm.
         safety_config: JSON file of ``torch_it2pf.assist.SafetyConfig`` fields (the defaults are
             in metres and radians; scale them to the robot's units).
+        max_missed_reads: a leader read that fails with ``ConnectionError`` is a missing sample
+            (the assisted arm holds, the leader's last reading is repeated); this many in a row
+            re-raise the error.
     """
 
     leader: LeaderArmConfig
@@ -63,3 +66,4 @@ class It2pfAssistedConfig(TeleoperatorConfig):
     assisted_keys: list[str] | None = None
     safety: bool = True
     safety_config: str | None = None
+    max_missed_reads: int = 5

@@ -10,6 +10,7 @@ position. ``lerobot-teleoperate`` and ``lerobot-record`` use it unchanged.
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 from lerobot.teleoperators.teleoperator import Teleoperator
@@ -19,6 +20,8 @@ from lerobot.utils.errors import DeviceNotConnectedError
 from lerobot_teleoperator_it2pf.config_it2pf_assisted import It2pfAssistedConfig
 
 __all__ = ["It2pfAssisted", "load_predictor"]
+
+logger = logging.getLogger(__name__)
 
 
 def load_predictor(path: str | Path):
@@ -52,6 +55,7 @@ class It2pfAssisted(Teleoperator):
         self.config = config
         self.leader = make_teleoperator_from_config(config.leader)
         self.assist = None
+        self.missed = 0
 
     @property
     def _assisted_keys(self) -> list[str]:
@@ -104,10 +108,20 @@ class It2pfAssisted(Teleoperator):
         self.leader.configure()
 
     def get_action(self) -> dict[str, float]:
-        """The bimanual action: the leader's reading and the model's assisted arm."""
+        """The bimanual action: the leader's reading and the model's assisted arm (a failed read
+        is a missing sample, see ``max_missed_reads``)."""
         if not self.is_connected:
             raise DeviceNotConnectedError(f"{self} is not connected")
-        return self.assist(self.leader.get_action())
+        try:
+            reading = self.leader.get_action()
+            self.missed = 0
+        except ConnectionError as err:
+            self.missed += 1
+            if self.missed >= self.config.max_missed_reads:
+                raise
+            logger.warning("leader read failed (%s); holding the assisted arm", err)
+            reading = {}
+        return self.assist(reading)
 
     def send_feedback(self, feedback: dict[str, float]) -> None:
         """Forward the leader's part of ``feedback`` (keys under ``leader_prefix``) to it."""
