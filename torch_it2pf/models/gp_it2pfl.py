@@ -50,7 +50,7 @@ from torch_it2pf.models._features import Kinematics, kinematics
 from torch_it2pf.models.bounds import support_bounds
 from torch_it2pf.models.config import GPIT2PFLConfig
 from torch_it2pf.models.inference import FuzzyInference, inference_tensors
-from torch_it2pf.optim import RLSDFF, RLSState, global_regressor, split_global
+from torch_it2pf.optim import RLSDFF, RLSDFFOptimizer, RLSState, global_regressor, split_global
 from torch_it2pf.polynomial import linear_regressor, polynomial_regressor_core
 from torch_it2pf.type_reduction import TypeReducer
 
@@ -274,23 +274,29 @@ class GPIT2PFL(nn.Module):
                          bar: tqdm | None = None, differentiable: bool = False) -> RLSState:
         """Runs RLS-DFF over the whole sequence (eq 12-14), in chunks for the progress bar.
 
-        Local mode: rule j's RLS sees every sample weighted by its FCM grade. Global mode: one
-        RLS on ``[lambda_1 Z, ..., lambda_l Z]`` with unit weights, fitting the blended output.
-        ``differentiable`` keeps the autograd graph through the unrolled recursion (tuning); it
-        grows with N, so plain fits run without it.
+        The public :class:`~torch_it2pf.optim.RLSDFFOptimizer` fits the consequents from the
+        prior ``H = 0``, ``P = delta I``, with the hyperparameters of ``self.rls`` (stored raw,
+        so they can be tuned). Local mode: rule j's RLS sees every sample weighted by its FCM
+        grade. Global mode: one RLS on ``[lambda_1 Z, ..., lambda_l Z]`` with unit weights,
+        fitting the blended output. ``differentiable`` keeps the autograd graph through the
+        unrolled recursion (tuning); it grows with N, so plain fits run without it.
         """
         if self.config.rls_mode == "global":
             regressors = global_regressor(regressors, weights)
             weights = torch.ones_like(weights[:, :1])
+        rls = self.rls
         with torch.set_grad_enabled(differentiable):
-            state = self.rls.init_state()
+            consequents = torch.zeros(rls.n_rules, rls.n_outputs, rls.n_features,
+                                      dtype=regressors.dtype, device=regressors.device)
+            optimizer = RLSDFFOptimizer([consequents], beta0=rls.beta0, beta_star=rls.beta_star,
+                                        delta=rls.delta, max_trace_ratio=rls.max_trace_ratio,
+                                        differentiable=differentiable)
             for start in range(0, regressors.shape[0], _RLS_CHUNK):
                 stop = start + _RLS_CHUNK
-                state = self.rls.fit(regressors[start:stop], targets[start:stop],
-                                     weights[start:stop], state=state)
+                optimizer.step(regressors[start:stop], targets[start:stop], weights[start:stop])
                 if bar is not None:
                     bar.set_postfix_str(f"RLS {min(stop, len(regressors))}/{len(regressors)}")
-        return state
+            return optimizer.rls_state()
 
     # ------------------------------------------------------------------ inference
     def inference(self) -> FuzzyInference:

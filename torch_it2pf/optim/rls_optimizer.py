@@ -230,7 +230,9 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
             beta0, beta_star, delta, ratio = self._hyperparameters()
             h, p = self.rls_state()
             if differentiable and param not in self._graph:
-                h = h.detach()
+                # a copy: a detached view shares the parameter's version counter, and the
+                # in-place update below would invalidate the graph that starts from it
+                h = h.detach().clone()
             if self._global():
                 zs, ws = global_regressor(zs, ws), torch.ones_like(ws[:, :1])
             n_features = self._fit_shape()[2]
