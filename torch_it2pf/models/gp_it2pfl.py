@@ -143,7 +143,10 @@ class GPIT2PFL(nn.Module):
         rls_rules, rls_width = (1, l * width) if cfg.rls_mode == "global" else (l, width)
         self.rls = RLSDFF(rls_rules, rls_width, p, beta0=cfg.beta0, beta_star=cfg.beta_star,
                           delta=cfg.rls_delta, dtype=dtype)
-        self.type_reducer = TypeReducer(cfg.type_reducer, cfg.temperature).to(dtype)
+        self.type_reducer = TypeReducer(cfg.type_reducer, cfg.temperature)
+        if self.type_reducer.raw_temperature is not None:  # re-made, not moved: .to() cannot
+            raw = self.type_reducer.raw_temperature.detach().to(dtype)  # swap fake tensors
+            self.type_reducer.raw_temperature = nn.Parameter(raw)
 
     @property
     def n_rules(self) -> int:
