@@ -32,6 +32,20 @@ def test_assist_frames_without_display_or_mujoco_gl(tmp_path):
     assert image.std() > 0.05  # a rendered scene, not a blank canvas
 
 
+@pytest.mark.parametrize(("extra", "expected"), [
+    ({}, "egl"),                       # headless: chosen before mujoco is imported
+    ({"DISPLAY": ":0"}, "None"),       # a display: MuJoCo's own default
+    ({"MUJOCO_GL": "osmesa"}, "osmesa"),  # the user's choice is kept
+])
+def test_backend_choice(extra, expected):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY",
+                                                             "MUJOCO_GL")}
+    code = "import os, torch_it2pf.sim; print(os.environ.get('MUJOCO_GL'))"
+    out = subprocess.run([sys.executable, "-c", code], env={**env, **extra},
+                         capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip() == expected, out.stderr
+
+
 @pytest.fixture(scope="module")
 def model():
     env = make_env("ball", 0)

@@ -9,6 +9,7 @@ the user is always kept.
 
 from __future__ import annotations
 
+import ctypes.util
 import os
 import sys
 
@@ -16,25 +17,30 @@ __all__ = ["choose_gl_backend", "require_renderer_backend"]
 
 
 def choose_gl_backend() -> str | None:
-    """Set ``MUJOCO_GL=egl`` on Linux when neither ``DISPLAY`` nor ``WAYLAND_DISPLAY`` is set,
-    ``MUJOCO_GL`` is unset and mujoco is not imported yet; returns the backend in force (None:
-    MuJoCo's default)."""
+    """Set ``MUJOCO_GL`` on Linux when neither ``DISPLAY`` nor ``WAYLAND_DISPLAY`` is set,
+    ``MUJOCO_GL`` is unset and mujoco is not imported yet: ``egl`` if libEGL is installed, else
+    ``osmesa`` if libOSMesa is (mujoco fails to import with a backend whose library is missing).
+    Returns the backend in force (None: MuJoCo's default)."""
     chosen = os.environ.get("MUJOCO_GL") or None
     headless = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     if chosen is None and headless and sys.platform.startswith("linux") \
             and "mujoco" not in sys.modules:
-        os.environ["MUJOCO_GL"] = chosen = "egl"
+        for backend, library in (("egl", "EGL"), ("osmesa", "OSMesa")):
+            if ctypes.util.find_library(library):
+                os.environ["MUJOCO_GL"] = chosen = backend
+                break
     return chosen
 
 
 def require_renderer_backend() -> None:
     """Raise a ``RuntimeError`` that says what to do when rendering would need a display that
-    is not there (mujoco was imported, with its GLFW default, before :mod:`torch_it2pf.sim`)."""
+    is not there (mujoco was imported, with its GLFW default, before :mod:`torch_it2pf.sim`, or
+    neither libEGL nor libOSMesa is installed)."""
     headless = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     if headless and sys.platform.startswith("linux") and not os.environ.get("MUJOCO_GL"):
-        raise RuntimeError("no display, and mujoco was imported before torch_it2pf.sim could "
-                           "choose its headless backend; set MUJOCO_GL=egl (or osmesa) in the "
-                           "environment, or import torch_it2pf.sim before mujoco")
+        raise RuntimeError("no display and no headless MuJoCo backend: install libEGL (e.g. "
+                           "Debian's libegl1) or libOSMesa, and set MUJOCO_GL=egl (or osmesa) "
+                           "if mujoco is imported before torch_it2pf.sim")
 
 
 choose_gl_backend()
