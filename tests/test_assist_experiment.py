@@ -110,3 +110,21 @@ def test_plot_traces_writes_a_png(tmp_path):
         object_z0=0.0, follower_names=("x", "y", "z"), predicted_index=(0, 1, 2))
     path = plot_traces({"model": episode}, ["y", "z"], tmp_path / "t.png", title="T")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_model_fitted_by_the_assistance_experiment_exports_with_its_workspace(tmp_path):
+    """The experiment writes the trainer's metadata keys, which the exporter reads."""
+    import numpy as np
+
+    from torch_it2pf.assist.fitting import fit_task_model, load_task_episodes
+    from torch_it2pf.export import export_model
+
+    cfg = ExperimentConfig.from_json(_write(tmp_path))
+    cols, data = task_columns(cfg, "ball"), cfg.tasks["ball"]
+    episodes = load_task_episodes(cfg, "ball")
+    model = fit_task_model("linear_tsk", {}, data, cols, episodes)
+    module = export_model(model, tmp_path / "model.pt")
+    y = np.concatenate(episodes["y_train"])
+    assert module.bounds_source == "metadata"
+    np.testing.assert_allclose(module.workspace_lower.numpy(), y.min(0), rtol=0, atol=0)
+    np.testing.assert_allclose(module.workspace_upper.numpy(), y.max(0), rtol=0, atol=0)

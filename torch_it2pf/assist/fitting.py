@@ -60,7 +60,7 @@ def fit_task_model(name: str, overrides: dict, data: TaskData, cols: dict,
     params = {"progress": False, **overrides}
     model = make_model(name, **params).fit(np.concatenate(x), np.concatenate(y), CONTROL_DT,
                                            index)
-    y_all = np.concatenate(y)
+    x_all, y_all = np.concatenate(x), np.concatenate(y)
     model.metadata = {
         "model_name": name, "fps": round(1 / CONTROL_DT), "dt": CONTROL_DT,
         "input_features": [cols["input"][0]], "input_names": cols["input"][1],
@@ -69,7 +69,8 @@ def fit_task_model(name: str, overrides: dict, data: TaskData, cols: dict,
         "output_features": [cols["output"][0]], "output_names": cols["output"][1],
         "dataset": {"root": str(Path(data.dataset).resolve()), "repo_id": data.repo_id},
         "train_episodes": list(data.train_episodes), "test_episodes": list(data.test_episodes),
-        "workspace": {"low": y_all.min(0).tolist(), "high": y_all.max(0).tolist()},
+        "workspace_bounds": {"lower": y_all.min(0).tolist(), "upper": y_all.max(0).tolist()},
+        "input_bounds": {"lower": x_all.min(0).tolist(), "upper": x_all.max(0).tolist()},
     }
     return model
 
