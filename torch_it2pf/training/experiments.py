@@ -113,8 +113,11 @@ def _markdown(recipe: dict, tasks: dict) -> str:
         cells = [f"{entry['results'][m]['mean_axis_rmse']:.4g}" for m in models]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     for label, entry in tasks.items():
-        lines += ["", f"## {label}", "", f"{entry['dataset']}; {entry['split']}.", "",
-                  comparison_table(entry["results"], entry["output_names"])]
+        lines += ["", f"## {label}", "", f"{entry['dataset']}; {entry['split']}.", ""]
+        if entry.get("selections"):
+            lines += ["Chosen inside the training episodes: " + "; ".join(
+                f"{m}: {c}" for m, c in entry["selections"].items()) + ".", ""]
+        lines += [comparison_table(entry["results"], entry["output_names"])]
         if "handover" in entry:
             ho = entry["handover"]
             lines += ["", f"Jaw opening time (first rise through {ho['threshold_rad']:.3g} rad "
