@@ -218,12 +218,16 @@ def test_failed_leader_reads_hold_then_raise(checkpoint):
         leader=leader, checkpoint=str(ckpt), start_joints=_start_joints(),
         leader_prefix="leader_", assisted_prefix="follower_", max_missed_reads=3))
     teleop.connect()
-    for _ in range(5):
-        last = teleop.get_action()
     read = teleop.leader.get_action
 
     def broken():
         raise ConnectionError("no status packet")
+    teleop.leader.get_action = broken
+    with pytest.raises(ConnectionError):  # no reading yet that could be repeated
+        teleop.get_action()
+    teleop.leader.get_action = read
+    for _ in range(5):
+        last = teleop.get_action()
     teleop.leader.get_action = broken
     held, active = [], []
     for _ in range(2):

@@ -54,8 +54,8 @@ class It2pfAssistedConfig(TeleoperatorConfig):
         safety_config: JSON file of ``torch_it2pf.assist.SafetyConfig`` fields (the defaults are
             in metres and radians; scale them to the robot's units).
         max_missed_reads: a leader read that fails with ``ConnectionError`` is a missing sample
-            (the assisted arm holds, the leader's last reading is repeated); this many in a row
-            re-raise the error.
+            (the assisted arm holds, the leader's last reading is repeated); this many in a row,
+            or one before any reading, re-raise the error.
     """
 
     leader: LeaderArmConfig

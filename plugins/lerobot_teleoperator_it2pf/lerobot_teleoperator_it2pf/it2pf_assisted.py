@@ -55,7 +55,7 @@ class It2pfAssisted(Teleoperator):
         self.config = config
         self.leader = make_teleoperator_from_config(config.leader)
         self.assist = None
-        self.missed = 0
+        self.missed = self.reads = 0
 
     @property
     def _assisted_keys(self) -> list[str]:
@@ -97,7 +97,7 @@ class It2pfAssisted(Teleoperator):
                                 self.config.assisted_prefix, self.config.start_joints, safety)
         assist.warm_up()
         self.leader.connect(calibrate)
-        self.assist = assist
+        self.assist, self.missed, self.reads = assist, 0, 0
 
     def calibrate(self) -> None:
         """Calibrate the leader."""
@@ -115,10 +115,11 @@ class It2pfAssisted(Teleoperator):
         try:
             reading = self.leader.get_action()
             self.missed = 0
+            self.reads += 1
         except ConnectionError as err:
             self.missed += 1
-            if self.missed >= self.config.max_missed_reads:
-                raise
+            if self.missed >= self.config.max_missed_reads or self.reads == 0:
+                raise  # too many in a row, or no reading yet that could be repeated
             logger.warning("leader read failed (%s); holding the assisted arm", err)
             reading = {}
         return self.assist(reading)
