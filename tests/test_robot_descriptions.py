@@ -1,5 +1,6 @@
 """Robot descriptions as pip packages ship them: gym-aloha's bimanual ViperX MJCF (``<include>``
-files, STL meshes, a free-floating box) and a URDF with ``package://`` and relative mesh paths.
+files, STL meshes, a free-floating box), gymnasium's Pusher arm, and a URDF with ``package://``
+and relative mesh paths.
 
 Forward kinematics is checked against MuJoCo's own body and site positions of the same file, and
 against a closed form for the URDF.
@@ -9,9 +10,11 @@ import json
 from pathlib import Path
 
 import gym_aloha
+import gymnasium
 import mujoco
 import numpy as np
 import pytest
+import torch
 
 from torch_it2pf.cli.train import main as train_main
 from torch_it2pf.data.derived import ForwardKinematicsFeature
@@ -54,6 +57,25 @@ def test_aloha_left_gripper_fk_matches_mujoco():
                                rtol=0, atol=1e-6)
 
 
+@pytest.mark.parametrize(("path", "end"), [
+    (ALOHA, "vx300s_right/gripper_link"),
+    # gymnasium's Pusher: a 7-joint arm beside bodies with two slide joints each
+    (Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / "pusher.xml", "tips_arm"),
+])
+def test_fk_matches_mujoco_on_shipped_mjcf(path, end):
+    chain = load_serial_chain(path, end)
+    model = mujoco.MjModel.from_xml_path(str(path))
+    data = mujoco.MjData(model)
+    names = chain.get_joint_parameter_names()
+    low, high = (np.asarray(b) for b in chain.get_joint_limits())
+    q = np.random.default_rng(2).uniform(low, high, size=(25, len(names)))
+    fk = chain.forward_kinematics(torch.tensor(q)).get_matrix()[:, :3, 3].numpy()
+    for i, row in enumerate(q):
+        data.qpos[[model.joint(n).qposadr[0] for n in names]] = row
+        mujoco.mj_kinematics(model, data)
+        np.testing.assert_allclose(fk[i], data.body(end).xpos, rtol=0, atol=1e-6)
+
+
 def test_unknown_end_frame_lists_candidates_and_free_joint_is_refused():
     with pytest.raises(ValueError, match="no link, body or site 'gripper'.*vx300s_left/"
                                          "gripper_link.*left_cam_focus"):
@@ -84,8 +106,6 @@ def test_urdf_with_package_and_relative_mesh_paths(tmp_path):
 </robot>""")
     chain = load_serial_chain(urdf, "tool")
     q = np.linspace(-1.5, 1.5, 7)
-    import torch
-
     pos = chain.forward_kinematics(torch.tensor(q[:, None])).get_matrix()[:, :3, 3].numpy()
     np.testing.assert_allclose(pos, np.stack([0.4 * np.sin(q), 0 * q, 0.2 + 0.4 * np.cos(q)], 1),
                                rtol=0, atol=1e-6)
