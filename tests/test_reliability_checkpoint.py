@@ -21,9 +21,10 @@ from torch_it2pf._checkpoint import (
 )
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
 
+# same names and shapes, so only the pairing of config and tensors tells them apart (on 5e49a68
+# 14 of 40 kills left a mixed checkpoint that loaded, 16 an unloadable one)
 OLD = ({"tag": "old"}, {"w": torch.full((200_000,), 1.0, dtype=torch.float64)})
-NEW = ({"tag": "new"}, {"w": torch.full((100_000, 3), 2.0, dtype=torch.float64),
-                        "b": torch.arange(3.0)})
+NEW = ({"tag": "new"}, {"w": torch.full((200_000,), 2.0, dtype=torch.float64)})
 
 
 def _is_exactly(path, state):
