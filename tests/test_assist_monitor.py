@@ -170,8 +170,8 @@ def test_predictor_rejects_bad_input(fuzzy):
     predictor.reset()
     with pytest.raises(ValueError, match="shape"):
         predictor.step(np.zeros(4))
-    with pytest.raises(ValueError, match="finite"):
-        predictor.step(np.array([0.0, np.nan, 0.0]))
+    # a non-finite sample is not an error: it yields NaN for the safety layer to hold
+    assert np.isnan(predictor.step(np.array([0.0, np.nan, 0.0])).y).all()
     with pytest.raises(ValueError, match="shape"):
         predictor.scores(np.zeros((5, 2)))
     with pytest.raises(ValueError, match="GPIT2PFL"):
