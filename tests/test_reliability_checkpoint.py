@@ -4,6 +4,8 @@ import json
 import os
 import random
 import signal
+import subprocess
+import sys
 import time
 
 import pytest
@@ -81,6 +83,28 @@ def test_save_without_atomic_exchange_still_replaces(tmp_path, monkeypatch):
     save_checkpoint(target, "toy", *OLD)
     save_checkpoint(target, "toy", *NEW)
     assert _is_exactly(target, NEW)
+    assert [p.name for p in tmp_path.iterdir()] == ["ckpt"]
+
+
+def test_a_checkpoint_moved_aside_by_a_killed_fallback_save_is_put_back(tmp_path, monkeypatch):
+    """Without an atomic exchange, a save killed between its two renames leaves the old
+    checkpoint at ``.NAME.tmp-PID-XXXXXXXX-old``; the next save restores it first."""
+    target = tmp_path / "ckpt"
+    save_checkpoint(target, "toy", *OLD)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)
+    temp = tmp_path / f".ckpt.tmp-{int(dead.stdout)}-0badcafe"
+    target.rename(temp.with_name(temp.name + "-old"))
+    temp.mkdir()
+    (temp / TENSORS_FILE).write_bytes(b"half a file")
+
+    def disk_full(tensors, filename):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(ckpt, "save_file", disk_full)
+    with pytest.raises(OSError, match="No space"):
+        save_checkpoint(target, "toy", *NEW)
+    assert _is_exactly(target, OLD)
     assert [p.name for p in tmp_path.iterdir()] == ["ckpt"]
 
 

@@ -211,12 +211,20 @@ def _renameat2(source: Path, target: Path, flags: int) -> bool:
 
 
 def _remove_stale_temporaries(directory: Path) -> None:
-    """Deletes temporaries of ``directory`` left by saves whose process no longer runs."""
+    """Deletes temporaries of ``directory`` left by saves whose process no longer runs.
+
+    A previous checkpoint moved aside (``-old``, the fallback without an atomic exchange) by a
+    save killed before the new one moved in is put back instead.
+    """
     with contextlib.suppress(OSError):
-        for entry in directory.parent.iterdir():
+        for entry in sorted(directory.parent.iterdir(), key=lambda e: not e.name.endswith("-old")):
             match = _TEMP.match(entry.name.removesuffix("-old"))
             if match and match["name"] == directory.name and not process_alive(int(match["pid"])):
-                _remove(entry)
+                if entry.name.endswith("-old") and not (directory.exists()
+                                                        or directory.is_symlink()):
+                    os.rename(entry, directory)
+                else:
+                    _remove(entry)
 
 
 def process_alive(pid: int) -> bool:
