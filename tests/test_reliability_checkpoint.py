@@ -198,6 +198,14 @@ def test_deeply_nested_or_non_standard_json_raises_checkpoint_error(tmp_path):
         read_header(target)
 
 
+def test_oversized_config_is_refused_before_reading(tmp_path):
+    target = save_checkpoint(tmp_path / "c", "toy", *OLD)
+    with open(target / CONFIG_FILE, "ab") as file:
+        file.truncate(ckpt._MAX_CONFIG_BYTES + 1)  # sparse: no disk or memory used
+    with pytest.raises(CheckpointError, match="more than any config torch-it2pf writes"):
+        read_header(target)
+
+
 def test_non_finite_tensors_are_refused_unless_named(tmp_path):
     w = torch.ones(4, dtype=torch.float64)
     w[2] = float("nan")

@@ -57,6 +57,7 @@ CONFIG_FILE = "config.json"
 TENSORS_FILE = "model.safetensors"
 _TEMP = re.compile(r"^\.(?P<name>.+)\.tmp-(?P<pid>\d+)-[0-9a-f]{8}$")
 _RENAME_NOREPLACE, _RENAME_EXCHANGE = 1, 2
+_MAX_CONFIG_BYTES = 16 << 20  # ours are a few kB; bounds what reading a hostile one allocates
 
 
 class CheckpointError(ValueError):
@@ -292,6 +293,9 @@ def read_header(path: str | Path, expected_kind: str | None = None) -> Checkpoin
     for required in (config_path, tensors_path):
         if not required.is_file():
             raise CheckpointError(f"checkpoint {directory} is missing {required.name}")
+    if config_path.stat().st_size > _MAX_CONFIG_BYTES:
+        raise CheckpointError(f"{config_path} is {config_path.stat().st_size} bytes, more than "
+                              f"any config torch-it2pf writes ({_MAX_CONFIG_BYTES} at most)")
     try:
         header = json.loads(config_path.read_text(), parse_constant=_refuse_constant)
     except (json.JSONDecodeError, UnicodeDecodeError, ValueError) as err:
