@@ -43,6 +43,10 @@ class DerivativeFilter(nn.Module):
     process_noise: Tensor
     initial_cov: Tensor
     measurement_var: Tensor
+    transition_t: Tensor
+    cov_map: Tensor
+    noise_entries: Tensor
+    symmetric_index: Tensor
 
     def __init__(
         self,
@@ -63,6 +67,16 @@ class DerivativeFilter(nn.Module):
             "initial_cov", initial_covariance(measurement_noise, initial_std, dtype)
         )
         self.register_buffer("measurement_var", torch.tensor(measurement_noise**2, dtype=dtype))
+        # prediction F P F^T + Q as one product on vec(P): (F kron F) restricted to the six
+        # entries i <= j, then gathered back to 3 x 3 (symmetric by construction)
+        upper = [(i, j) for i in range(3) for j in range(i, 3)]
+        columns = torch.kron(transition, transition)[[3 * i + j for i, j in upper]]
+        self.register_buffer("transition_t", transition.transpose(0, 1).contiguous())
+        self.register_buffer("cov_map", columns.transpose(0, 1).contiguous())  # (9, 6)
+        self.register_buffer("noise_entries", noise[[i for i, _ in upper], [j for _, j in upper]])
+        position = {pair: k for k, pair in enumerate(upper)}
+        self.register_buffer("symmetric_index", torch.tensor(
+            [position[(min(i, j), max(i, j))] for i in range(3) for j in range(3)]))
 
     def _update(self, x: Tensor, mean: Tensor, cov: Tensor) -> tuple[Tensor, Tensor]:
         innovation_var = cov[..., 0, 0] + self.measurement_var
@@ -109,12 +123,14 @@ class DerivativeFilter(nn.Module):
         """
         if not torch.jit.is_scripting():
             self._check_step(x, mean, cov)
-        f_t = self.transition.transpose(0, 1)
-        mean = mean @ f_t
-        # F P F^T as (P F^T)^T F^T (P is symmetric): both products fold into one matrix product,
-        # where F @ P would broadcast F over the batch (several times slower at B = 1)
-        cov = (cov @ f_t).transpose(-1, -2) @ f_t + self.process_noise
-        mean, cov = self._update(x, mean, cov)
+        mean = mean @ self.transition_t
+        entries = cov.flatten(-2) @ self.cov_map + self.noise_entries  # (*batch, n, 6)
+        cov = entries.index_select(-1, self.symmetric_index).unflatten(-1, (3, 3))
+        innovation_var = cov[..., 0, 0] + self.measurement_var
+        gain = cov[..., 0, :] / innovation_var.unsqueeze(-1)
+        mean = mean + gain * (x - mean[..., 0]).unsqueeze(-1)
+        # g g^T s is symmetric entry for entry, so the updated covariance stays symmetric
+        cov = cov - gain.unsqueeze(-1) * gain.unsqueeze(-2) * innovation_var[..., None, None]
         return mean[..., 0], mean[..., 1], mean[..., 2], mean, cov
 
     def forward(

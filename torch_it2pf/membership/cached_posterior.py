@@ -6,11 +6,19 @@
     var = sigma_j^2 - ||L_j^-1 k_j||^2,                  [LMF, UMF] = clamp(mean -/+ alpha std),
 
 rescaling the observation inputs by the length scale on every call. Here they are rescaled once
-and their squared norms stored, so the kernel is one batched product and a few elementwise
-operations; the correction is a batched matrix-vector product and ``L^-1 k`` a triangular solve
-with the cached Cholesky factor. (Storing ``L^-1`` instead, to fold the correction and the solve
-into one product, was slower at every batch size: the dense inverse reads twice the memory of
-the triangular solve.) The same numbers as the membership module up to rounding.
+and their squared norms stored, so the kernel is one batched product (for a few query rows, such
+as the streaming step, one ``cdist``) and the exponential of ``log sigma^2 - d^2 / 2``; the
+correction is a batched matrix-vector product and ``L^-1 k`` a triangular solve with the cached
+Cholesky factor. (Storing ``L^-1`` instead, to fold the correction and the solve into one
+product, was slower at every batch size: the dense inverse reads twice the memory of the
+triangular solve.) The same numbers as the membership module up to rounding.
+
+The solve reads ``l m^2 / 2`` numbers per call (2 MiB for 8 rules, m = 256: more than a core's
+L2 cache), about 90 us of a 1 kHz streaming step. :func:`low_rank_variance` is the
+opt-in alternative for a deployed copy: ``L^-1 k`` lives, numerically, in a subspace of a few
+dozen dimensions when the kernel is smooth, so a rank-``r`` projection (``l m r`` numbers)
+replaces the solve with a variance error bounded at the probe points
+(``benchmarks/streaming.py`` reports rank, error and latency).
 
 :func:`posterior_factors` computes the buffers from a fitted membership; under autograd it is
 differentiable in every hyperparameter, so gradient tuning substitutes them into the same module
@@ -20,9 +28,13 @@ differentiable in every hyperparameter, so gradient tuning substitutes them into
 import torch
 from torch import Tensor, nn
 
-__all__ = ["CachedGPPosterior", "FACTOR_NAMES", "posterior_factors"]
+__all__ = ["CachedGPPosterior", "FACTOR_NAMES", "low_rank_variance", "posterior_factors"]
 
 #: Buffers of :class:`CachedGPPosterior`, in the order :func:`posterior_factors` returns them.
+#: Up to this many query rows the kernel takes the differences directly (``torch.cdist``);
+#: above, the expanded square ``|x|^2 + |q|^2 - 2 x.q`` as one matrix product.
+_DIRECT_ROWS = 16
+
 FACTOR_NAMES = ("inv_lengthscale", "inputs", "sqnorm", "weights", "chol", "outputscale", "alpha")
 
 
@@ -64,6 +76,7 @@ class CachedGPPosterior(nn.Module):
     """
 
     tiny: float
+    direct_rows: int
 
     def __init__(self, membership, used: bool = True) -> None:
         super().__init__()
@@ -71,6 +84,9 @@ class CachedGPPosterior(nn.Module):
             for name, value in posterior_factors(membership, used).items():
                 self.register_buffer(name, value.detach().clone())
         self.tiny = float(torch.finfo(self.chol.dtype).tiny)
+        self.direct_rows = _DIRECT_ROWS
+        # (l, m, r) projection replacing the solve after low_rank_variance(); r = 0: exact
+        self.register_buffer("basis", self.chol.new_zeros(self.chol.shape[0], 0, 0))
 
     def forward(self, z: Tensor, prior: Tensor) -> tuple[Tensor, Tensor]:
         """LMF and UMF at ``z``.
@@ -83,11 +99,60 @@ class CachedGPPosterior(nn.Module):
             ``(lower, upper)``, each ``(N, l)``, with ``0 <= lower <= upper <= 1``.
         """
         query = z.unsqueeze(0) * self.inv_lengthscale  # (l, N, n)
-        sq = self.sqnorm + query.square().sum(-1).unsqueeze(-2) - 2.0 * (
-            self.inputs @ query.transpose(-1, -2))  # (l, m, N)
-        k_star = self.outputscale.unsqueeze(-1) * torch.exp(-0.5 * sq.clamp_min(0.0))
+        if z.size(0) <= self.direct_rows:  # few queries: differences directly, fewer operations
+            sq = torch.cdist(self.inputs, query,
+                             compute_mode="donot_use_mm_for_euclid_dist").square()  # (l, m, N)
+        else:
+            sq = (self.sqnorm + query.square().sum(-1).unsqueeze(-2) - 2.0 * (
+                self.inputs @ query.transpose(-1, -2))).clamp_min(0.0)  # (l, m, N)
+        k_star = torch.exp(torch.add(self.outputscale.log().unsqueeze(-1), sq, alpha=-0.5))
         mean = prior + (self.weights @ k_star).squeeze(-2).transpose(0, 1)
-        v = torch.linalg.solve_triangular(self.chol, k_star, upper=False)
-        variance = self.outputscale - v.square().sum(-2)  # (l, N)
+        if self.basis.size(-1) > 0:
+            variance = self.outputscale - (k_star.transpose(-1, -2) @ self.basis).square().sum(-1)
+        else:
+            v = torch.linalg.solve_triangular(self.chol, k_star, upper=False)
+            variance = self.outputscale - v.square().sum(-2)  # (l, N)
         half = self.alpha * variance.clamp_min(self.tiny).sqrt().transpose(0, 1)
         return (mean - half).clamp(0.0, 1.0), (mean + half).clamp(0.0, 1.0)
+
+
+def low_rank_variance(posterior: CachedGPPosterior, probes: Tensor,
+                      tolerance: float = 1e-12) -> int:
+    """Opt-in, for deployment: ``posterior``'s triangular solve replaced by a rank-r projection.
+
+    ``v = L^-1 k`` of the probe queries spans, numerically, a subspace of few dimensions
+    (smooth kernels); with its top ``r`` left singular vectors ``U_r``,
+    ``||L^-1 k||^2 ~ ||k^T B||^2`` with ``B = L^-T U_r (l, m, r)``: a product with ``r``
+    columns instead of a solve with ``m``. ``r`` is the smallest rank whose discarded
+    singular values are all ``<= sqrt(tolerance)``, so at every probe the variance is off by at
+    most ``tolerance``. Tuning's substitution does not know this buffer: use it on a copy
+    for export.
+
+    Args:
+        posterior: the module to change in place.
+        probes: ``(M, n)`` query points in z-score units (e.g. the training inputs).
+        tolerance: the largest variance error accepted at the probes.
+
+    Returns:
+        The rank ``r`` kept (``m`` means no saving: the exact solve is kept).
+    """
+    if probes.dim() != 2 or probes.shape[1] != posterior.inputs.shape[-1]:
+        raise ValueError(f"probes must be (M, {posterior.inputs.shape[-1]}), got "
+                         f"{tuple(probes.shape)}")
+    if not tolerance > 0:
+        raise ValueError(f"tolerance must be > 0, got {tolerance}")
+    with torch.no_grad():
+        query = probes.to(posterior.chol).unsqueeze(0) * posterior.inv_lengthscale
+        sq = torch.cdist(posterior.inputs, query).square()
+        k_star = posterior.outputscale.unsqueeze(-1) * torch.exp(-0.5 * sq)  # (l, m, M)
+        v = torch.linalg.solve_triangular(posterior.chol, k_star, upper=False)
+        u, sigma, _ = torch.linalg.svd(v, full_matrices=False)
+        keep = int((sigma > tolerance ** 0.5).sum(-1).max())
+        m = posterior.chol.shape[-1]
+        if keep >= m // 2:  # no faster than the solve
+            posterior.basis = posterior.chol.new_zeros(posterior.chol.shape[0], 0, 0)
+            return m
+        basis = torch.linalg.solve_triangular(posterior.chol.transpose(-1, -2), u[..., :keep],
+                                              upper=True)
+    posterior.basis = basis.contiguous()
+    return keep

@@ -48,11 +48,15 @@ def reduce_vertices(y: Tensor, w_lower: Tensor, w_upper: Tensor, vertices: Tenso
     fires = (w_upper > 0).any(-1, keepdim=True)
     w_lower = torch.where(fires, w_lower, 1.0)
     w_upper = torch.where(fires, w_upper, 1.0)
-    weights = w_lower.unsqueeze(-2) + vertices * (w_upper - w_lower).unsqueeze(-2)  # (.., V, R)
-    numerator = (weights @ y.unsqueeze(-1)).squeeze(-1)  # (*batch, V)
-    denominator = weights.sum(-1)
+    # vertex v weighs w_lower + V_v * dw: its sums are the lower sums plus V_v-selected steps
+    dw = w_upper - w_lower
+    selects = vertices.transpose(0, 1)  # (R, 2^R)
+    numerator = (y * w_lower).sum(-1, keepdim=True) + (y * dw) @ selects  # (*batch, 2^R)
+    denominator = w_lower.sum(-1, keepdim=True) + dw @ selects
     admissible = denominator > 0
     average = numerator / torch.where(admissible, denominator, 1.0)
-    y_l = torch.where(admissible, average, float("inf")).amin(-1)
-    y_r = torch.where(admissible, average, float("-inf")).amax(-1)
+    # the last vertex (every rule at its upper weight) is admissible whenever a rule fires:
+    # it stands in for the vertices with a zero denominator, which are not
+    average = torch.where(admissible, average, average[..., -1:])
+    y_l, y_r = torch.aminmax(average, dim=-1)
     return y_l, y_r

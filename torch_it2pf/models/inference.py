@@ -26,18 +26,22 @@ from torch import Tensor, nn
 
 from torch_it2pf.clustering import fcm_grades
 from torch_it2pf.filtering import DerivativeFilter
-from torch_it2pf.membership.cached_posterior import CachedGPPosterior, posterior_factors
+from torch_it2pf.membership.cached_posterior import (
+    CachedGPPosterior,
+    low_rank_variance,
+    posterior_factors,
+)
 from torch_it2pf.models._vertex_reduction import (
     MAX_VERTEX_RULES,
     VERTEX_BUDGET,
     reduce_vertices,
     vertex_matrix,
 )
-from torch_it2pf.models.bounds import soft_clamp
 from torch_it2pf.polynomial import polynomial_regressor_core
 from torch_it2pf.type_reduction import type_reduce
 
-__all__ = ["FuzzyInference", "InferenceOutput", "StreamTuple", "inference_tensors"]
+__all__ = ["FuzzyInference", "InferenceOutput", "StreamTuple", "inference_tensors",
+           "low_rank_inference"]
 
 #: Streaming state ``(mean, cov, started)``.
 StreamTuple = tuple[Tensor, Tensor, Tensor]
@@ -50,6 +54,35 @@ InferenceOutput = tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]
 # samples/s, blocks of 4096 about 1e4.
 _BLOCK_ELEMENTS = 2**18
 _MAX_BLOCK_ROWS = 4096
+
+
+def _saturate(x: Tensor, lower: Tensor, upper: Tensor, margin: Tensor) -> Tensor:
+    """:func:`~torch_it2pf.models.bounds.soft_clamp` in five operations, the same numbers.
+
+    Inside ``[lower, upper]`` the excess ``x - clamp(x)`` is 0 and ``tanh(0) = 0``; outside, the
+    excess is ``x - upper`` (or ``-(lower - x)``), so both branches of ``soft_clamp`` are computed
+    with the same roundings (``tanh`` is odd).
+    """
+    inside = torch.clamp(x, lower, upper)
+    return inside + margin * torch.tanh((x - inside) / margin)
+
+
+def _regressor_map(linear: bool, degree: int, bias: bool, terms: list[str], n: int,
+                   dtype: torch.dtype, device: torch.device) -> Tensor | None:
+    """``(3 n + 1, D)`` matrix ``A`` with ``Z_i = [pos, vel, acc, 1] A`` where the regressor is
+    affine in the kinematics (the linear TSK regressor, the polynomial one for ``d <= 2``,
+    whose block entries are ``alpha_p + z_g`` or 1), else None."""
+    if not linear and degree > 2:
+        return None
+    basis = torch.cat([torch.zeros(1, 3 * n, dtype=dtype, device=device),
+                       torch.eye(3 * n, dtype=dtype, device=device)]).reshape(-1, 3, n)
+    if linear:
+        pos = basis[:, 0]
+        reg = torch.cat([pos, torch.ones_like(pos[:, :1])], -1) if bias else pos
+    else:
+        reg = polynomial_regressor_core(basis[:, 0], basis[:, 1], basis[:, 2], degree, bias,
+                                        terms)
+    return torch.cat([reg[1:] - reg[:1], reg[:1]])
 
 
 def inference_tensors(model, consequents: Tensor | None = None, refactorize: bool = False
@@ -104,6 +137,7 @@ class FuzzyInference(nn.Module):
     block_rows: int
     vertex_reduction: bool
     vertex_rows: int
+    affine: bool
 
     def __init__(self, model) -> None:
         super().__init__()
@@ -128,6 +162,11 @@ class FuzzyInference(nn.Module):
         vertices = vertex_matrix(min(self.n_rules, MAX_VERTEX_RULES), self.centers.dtype)
         self.vertex_rows = VERTEX_BUDGET // vertices.size(0)  # largest block reduced by vertices
         self.register_buffer("vertices", vertices.to(self.centers.device))
+        regressor_map = _regressor_map(self.linear, self.degree, self.bias, self.terms,
+                                       self.n_inputs, self.centers.dtype, self.centers.device)
+        self.affine = regressor_map is not None
+        self.register_buffer("regressor_map", self.centers.new_zeros(0, 0)
+                             if regressor_map is None else regressor_map)
         self.derivative_filter = DerivativeFilter(
             float(model.dt), process_noise=cfg.process_noise,
             measurement_noise=cfg.measurement_noise, dtype=self.centers.dtype
@@ -136,16 +175,22 @@ class FuzzyInference(nn.Module):
     # ------------------------------------------------------------------ rows
     def rules(self, pos: Tensor, vel: Tensor, acc: Tensor) -> Tensor:
         """Rule outputs ``(N, p, l)`` in normalised output units (eq 11)."""
+        return self._rules(torch.stack([pos, vel, acc], 1))
+
+    def _rules(self, kin: Tensor) -> Tensor:
+        """Rule outputs ``(N, p, l)`` from kinematics ``kin (N, 3, n)`` (rows pos, vel, acc)."""
         if self.saturate_inputs:
-            lo, hi, margin = self.support_lower, self.support_upper, self.support_margin
-            pos = soft_clamp(pos, lo[0], hi[0], margin[0])
-            vel = soft_clamp(vel, lo[1], hi[1], margin[1])
-            acc = soft_clamp(acc, lo[2], hi[2], margin[2])
-        if self.linear:
-            reg = torch.cat([pos, torch.ones_like(pos[:, :1])], -1) if self.bias else pos
+            kin = _saturate(kin, self.support_lower, self.support_upper, self.support_margin)
+        rows = kin.size(0)
+        if self.affine:
+            # Z_i is affine in (pos, vel, acc) here: fold its map into H, one product per call
+            folded = self.regressor_map @ self.consequents  # (3 n + 1, p l)
+            out = torch.addmm(folded[-1], kin.reshape(rows, -1), folded[:-1])
         else:
-            reg = polynomial_regressor_core(pos, vel, acc, self.degree, self.bias, self.terms)
-        return (reg @ self.consequents).reshape(pos.size(0), self.n_outputs, self.n_rules)
+            reg = polynomial_regressor_core(kin[:, 0], kin[:, 1], kin[:, 2], self.degree,
+                                            self.bias, self.terms)
+            out = reg @ self.consequents
+        return out.reshape(rows, self.n_outputs, self.n_rules)
 
     def firing(self, pos: Tensor) -> tuple[Tensor, Tensor]:
         """LMF and UMF ``(N, l)`` at filtered z-scores ``pos (N, n)`` (eq 6, 18-19)."""
@@ -154,10 +199,11 @@ class FuzzyInference(nn.Module):
             return prior, prior
         return self.gp(pos, prior)
 
-    def _block(self, pos: Tensor, vel: Tensor, acc: Tensor) -> InferenceOutput:
-        rules = self.rules(pos, vel, acc)
-        lower, upper = self.firing(pos)
-        if self.vertex_reduction and pos.size(0) <= self.vertex_rows:
+    def _block(self, kin: Tensor) -> InferenceOutput:
+        """:meth:`forward` on one block of kinematics ``kin (N, 3, n)``."""
+        rules = self._rules(kin)
+        lower, upper = self.firing(kin[:, 0])
+        if self.vertex_reduction and kin.size(0) <= self.vertex_rows:
             y_l, y_r = reduce_vertices(rules, lower.unsqueeze(-2), upper.unsqueeze(-2),
                                        self.vertices)
         else:
@@ -166,12 +212,14 @@ class FuzzyInference(nn.Module):
                 temperature = self.temperature
             y_l, y_r = type_reduce(self.method, rules, lower.unsqueeze(-2), upper.unsqueeze(-2),
                                    temperature)
+        interval = torch.stack([y_l, y_r], 1)  # (N, 2, p)
         if self.guard_outputs:
-            y_l = soft_clamp(y_l, self.output_lower, self.output_upper, self.output_margin)
-            y_r = soft_clamp(y_r, self.output_lower, self.output_upper, self.output_margin)
-        shift, scale = self.output_shift, self.output_scale
-        crisp = 0.5 * (y_l + y_r)
-        return (crisp * scale + shift, y_l * scale + shift, y_r * scale + shift, lower, upper,
+            interval = _saturate(interval, self.output_lower, self.output_upper,
+                                 self.output_margin)
+        scale, shift = self.output_scale, self.output_shift
+        crisp = 0.5 * interval.sum(1)
+        interval = interval * scale + shift
+        return (crisp * scale + shift, interval[:, 0], interval[:, 1], lower, upper,
                 rules * scale.unsqueeze(-1) + shift.unsqueeze(-1))
 
     def forward(self, pos: Tensor, vel: Tensor, acc: Tensor) -> InferenceOutput:
@@ -181,12 +229,15 @@ class FuzzyInference(nn.Module):
             ``(y, y_l, y_r)`` each ``(N, p)`` in output units (eq 21-23), ``(lower, upper)``
             each ``(N, l)`` (eq 19) and the rule outputs ``(N, p, l)`` in output units.
         """
-        if pos.size(0) <= self.block_rows:
-            return self._block(pos, vel, acc)
+        return self._rows(torch.stack([pos, vel, acc], 1))
+
+    def _rows(self, kin: Tensor) -> InferenceOutput:
+        """:meth:`forward` on kinematics ``kin (N, 3, n)``, in blocks of ``block_rows``."""
+        if kin.size(0) <= self.block_rows:
+            return self._block(kin)
         parts: list[InferenceOutput] = []
-        for start in range(0, pos.size(0), self.block_rows):
-            stop = start + self.block_rows
-            parts.append(self._block(pos[start:stop], vel[start:stop], acc[start:stop]))
+        for start in range(0, kin.size(0), self.block_rows):
+            parts.append(self._block(kin[start:start + self.block_rows]))
         out: list[Tensor] = []
         for k in range(6):
             out.append(torch.cat([part[k] for part in parts]))
@@ -227,5 +278,22 @@ class FuzzyInference(nn.Module):
     def step(self, x_t: Tensor, state: StreamTuple) -> tuple[InferenceOutput, StreamTuple]:
         """One streaming step: :meth:`forward` on the advanced filter state of ``x_t (B, n)``."""
         state = self.advance(x_t, state)
-        mean = state[0]
-        return self.forward(mean[:, :, 0], mean[:, :, 1], mean[:, :, 2]), state
+        return self._rows(state[0].transpose(1, 2)), state
+
+
+def low_rank_inference(core: FuzzyInference, probes: Tensor, tolerance: float = 1e-12) -> int:
+    """Opt-in, on a deployed copy: ``core``'s GP variance by a rank-``r`` projection instead of
+    the triangular solve (:func:`~torch_it2pf.membership.cached_posterior.low_rank_variance`).
+
+    Args:
+        core: the inference module (e.g. an exported predictor's ``core``); changed in place.
+        probes: ``(M, n)`` filtered z-scores spanning the operating region (the training
+            positions, ``model.features(x, dt)[0]``).
+        tolerance: the largest variance error accepted at the probes.
+
+    Returns:
+        The rank ``r`` kept (``m``: no saving, the exact solve stays).
+    """
+    if not core.use_gp:
+        raise ValueError("low_rank_inference needs a GP membership (this model is type-1)")
+    return low_rank_variance(core.gp, probes, tolerance)
