@@ -29,7 +29,7 @@ def run(tmp_path_factory):
     return out
 
 
-def test_tune_parameters_and_lr_are_honoured(run, tmp_path):
+def test_tune_parameters_and_lr_are_honoured(run, tmp_path, capsys):
     out = tmp_path / "tuned"
     assert tune_cli.main(["--checkpoint", str(run / "checkpoint"), "--parameters", "alpha,chi",
                           "--lr", "0.2", "--steps", "2", "--folds", "1", "--max_fit_samples",
@@ -41,6 +41,9 @@ def test_tune_parameters_and_lr_are_honoured(run, tmp_path):
     header = json.loads((out / "checkpoint" / "config.json").read_text())
     assert header["extra"]["metadata"]["tuned"]["lr"] == 0.2
     assert report["kept_tuned"] and changed == ["alpha", "chi"], changed
+    assert header["config"]["type_reducer"] == "soft"  # tuning differentiates through it
+    assert "note: the tuned checkpoint uses type_reducer='soft' (temperature 0.05) instead of " \
+        "'exact'" in capsys.readouterr().out
 
 
 def test_train_derived_features_from_the_command_line(tmp_path):

@@ -104,9 +104,14 @@ output_dir: {tmp_path / 'ignored'}
     assert tune_cli.main(["--checkpoint", str(out / "checkpoint"), "--steps", "2", "--folds", "1",
                           "--max_fit_samples", "200", "--output_dir", str(tmp_path / "tuned"),
                           "--plots", "false", "--progress", "false"]) == 0
-    note = capsys.readouterr().out.strip().splitlines()[-1]
-    assert re.match(r"note: the tuned checkpoint uses type_reducer='soft' \(temperature "
-                    r"0\.0\d+\) instead of 'exact'", note), note
+    notes = [line for line in capsys.readouterr().out.splitlines() if line.startswith("note:")]
+    tuned = json.loads((tmp_path / "tuned" / "checkpoint" / "config.json").read_text())
+    if tuned["config"]["type_reducer"] == "soft":  # the tuned values were kept: it says so
+        assert len(notes) == 1 and re.match(r"note: the tuned checkpoint uses type_reducer="
+                                            r"'soft' \(temperature 0\.0\d+\) instead of "
+                                            r"'exact'", notes[0]), notes
+    else:  # the untuned model was kept (validation did not improve): nothing switched
+        assert tuned["config"]["type_reducer"] == "exact" and not notes, notes
     report = json.loads((tmp_path / "tuned" / "report.json").read_text())
     history = report["history"]
     assert len(history) == 3 and history[0] == report["initial_loss"]

@@ -218,6 +218,32 @@ def test_non_finite_tensors_are_refused_unless_named(tmp_path):
     assert load_checkpoint(target)[2]["w"][2] == float("inf")  # a reader not knowing the model
 
 
+SMALL_GP = {"n_rules": 3, "gp_observations": 16, "gp_iterations": 2}
+
+
+@pytest.mark.parametrize(("name", "config"), [
+    ("gp_it2pfl", {}), ("gp_it2pfl", {"type_reducer": "soft", "temperature": 0.05}),
+    ("gp_it2pfl", {"dtype": "float32"}), ("gp_it2pfl", {"rls_mode": "global"}),
+    ("gp_it2pfl", {"derivatives": "offline", "type_reducer": "ekm"}),
+    ("type1_pfl", {}), ("it2pfl_no_cross", {}), ("linear_tsk", {}),
+    ("neural_network", {"max_epochs": 3, "progress": False}),
+    ("gp_regression", {"max_train_points": 50, "training_iterations": 2, "progress": False}),
+])
+def test_every_model_kind_and_variant_round_trips(tmp_path, name, config):
+    """The header check builds each model without data; that build must work for all of them."""
+    torch.manual_seed(0)
+    data = make_coupled_limb_benchmark(n_episodes=2, samples_per_episode=200, seed=2)
+    fuzzy = name not in ("neural_network", "gp_regression")
+    model = make_model(name, **({**SMALL_GP, **config} if fuzzy else config))
+    model.fit(data.x, data.y, data.dt, data.episode_index)
+    loaded = load_model(model.save(tmp_path / name))
+    assert type(loaded) is type(model)
+    for key, value in model.state_dict().items():
+        assert torch.equal(loaded.state_dict()[key], value), key
+    torch.testing.assert_close(loaded.predict(data.x[:50], data.dt),
+                               model.predict(data.x[:50], data.dt), rtol=0, atol=0)
+
+
 @pytest.fixture(scope="module")
 def fitted(tmp_path_factory):
     torch.manual_seed(0)

@@ -410,16 +410,20 @@ def _shapes_without_data(build: Callable[[dict, dict], nn.Module], header: Check
     from torch._subclasses.fake_tensor import FakeTensorMode
 
     # meta fails where a constructor reads a value (.item()); fake tensors fail where a module
-    # is moved off the meta device (skip_init): one of the two builds every model we write.
+    # is moved between devices or dtypes (skip_init, .to()): one of the two builds every model
+    # we write (tests/test_reliability_checkpoint.py round-trips every kind and variant).
+    errors = []
     for context in (_OnMeta, lambda: FakeTensorMode(allow_non_fake_inputs=True)):
         try:
             with context():
                 return {k: tuple(v.shape) for k, v in
                         build(header.config, header.extra).state_dict().items()}
         except Exception as err:  # any failure means the config is not one we wrote
-            error = err
+            errors.append(err)
+    detail = repr(errors[0]) if repr(errors[0]) == repr(errors[1]) else \
+        f"{errors[1]!r} (on meta tensors: {errors[0]!r})"
     raise CheckpointError(f"checkpoint {header.directory} has an invalid config: "
-                          f"{error!r}") from error
+                          f"{detail}") from errors[1]
 
 
 def check_finite(tensors: dict[str, Tensor], where: object,
