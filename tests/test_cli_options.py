@@ -95,3 +95,15 @@ def test_assist_safety_config_and_frames(network, tmp_path):
     assert sum(strict["interventions"].values()) > sum(default["interventions"].values())
     strip = frames / "assist_ball_seed0.png"
     assert strip.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("content", ['[1, 2]', '{"max_sped": 1.0}', '{"max_speed": 1.0'])
+def test_assist_bad_safety_config_is_one_error_line(network, tmp_path, capsys, content):
+    config = tmp_path / "safety.json"
+    config.write_text(content)
+    with pytest.raises(SystemExit) as exit_:
+        assist_cli.main(["--task", "ball", "--checkpoint", str(network), "--episodes", "1",
+                         "--safety-config", str(config)])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: "), err

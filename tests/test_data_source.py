@@ -117,6 +117,23 @@ def test_quoted_keys_with_commas_and_brackets_round_trip():
     assert resolve_selection("observation.state[-14:14]", features)[0].indices == tuple(range(14))
 
 
+@pytest.mark.parametrize(("info", "message"), [
+    ("[1, 2]", "holds a list, not an object"),
+    ("[" * 100_000 + "]" * 100_000, "is not JSON"),
+    ('{"codebase_version": "v3.0", "fps": 0}', r"fps must be a positive number, got 0"),
+    ('{"codebase_version": "v3.0", "fps": "50"}', r"fps must be a positive number, got '50'"),
+    ('{"codebase_version": "v3.0", "fps": true}', r"fps must be a positive number, got True"),
+])
+def test_hostile_info_json_is_a_value_error(tiny_dataset, tmp_path, info, message):
+    import shutil
+
+    root = tmp_path / "tiny"
+    shutil.copytree(tiny_dataset, root)
+    (root / "meta" / "info.json").write_text(info)
+    with pytest.raises(ValueError, match=message):
+        LeRobotSource(root)
+
+
 def test_fps_must_match_the_timestamps(tiny_dataset, tmp_path):
     import shutil
 

@@ -16,6 +16,7 @@ own second limb instead, for comparison.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -88,6 +89,10 @@ def _assistant_factory(args: argparse.Namespace):
     calibration = None
     if not args.no_safety:
         fields = json.loads(args.safety_config.read_text()) if args.safety_config else {}
+        valid = [f.name for f in dataclasses.fields(SafetyConfig)]
+        if not isinstance(fields, dict) or set(fields) - set(valid):
+            raise ValueError(f"--safety-config {args.safety_config} must be a JSON object of "
+                             f"SafetyConfig fields ({', '.join(valid)}), got {fields!r}")
         config = SafetyConfig(**fields)
         calibration = calibrate(predictor, training_inputs(predictor.metadata))
     name = predictor.metadata.get("model_name", type(model).__name__)
@@ -125,8 +130,6 @@ def main(argv: list[str] | None = None) -> int:
         describe, build = _assistant_factory(args)
     except (ValueError, OSError, RuntimeError) as err:
         _fail(err)
-    import dataclasses
-
     from torch_it2pf.assist import EpisodeMetrics, FrameRecorder, run_episode, summarise
     from torch_it2pf.sim import make_env, make_operator
 

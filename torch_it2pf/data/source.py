@@ -11,6 +11,7 @@ which is far faster than indexing frames one by one.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -36,9 +37,16 @@ def _check_root(root: Path) -> dict:
                          "--dataset.root with the directory that holds meta/ and data/")
     try:
         info = json.loads(info_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
         raise ValueError(f"{root} is not a LeRobot dataset: {info_path} is not JSON ({err})") \
             from err
+    if not isinstance(info, dict):
+        raise ValueError(f"{root} is not a LeRobot dataset: {info_path} holds a "
+                         f"{type(info).__name__}, not an object")
+    fps = info.get("fps")
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not math.isfinite(fps) \
+            or fps <= 0:
+        raise ValueError(f"{info_path}: fps must be a positive number, got {fps!r}")
     version = str(info.get("codebase_version", "unknown"))
     if not version.startswith("v3"):
         raise ValueError(f"{root} is a LeRobot dataset of format {version}; this reader needs "
