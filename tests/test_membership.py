@@ -134,3 +134,99 @@ def test_posterior_functions_script():
     for got, want in zip(scripted(*args), rbf_posterior(*args), strict=True):
         torch.testing.assert_close(got, want, rtol=0, atol=0)
     torch.jit.script(interval_bounds)
+
+
+def _gpytorch_reference(gp: GPMembership, learn_noise: bool):
+    """The GPyTorch model and MLL the fit's objective transcribes, at gp's hyperparameters."""
+    l = gp.n_rules
+    likelihood = gpytorch.likelihoods.GaussianLikelihood(batch_shape=torch.Size([l]))
+    train_x = gp.train_x.unsqueeze(0).expand(l, -1, -1)
+    with torch.no_grad():
+        train_y = gp.train_y
+    model = MembershipExactGP(train_x, train_y, gp.centers, float(gp.chi.detach()),
+                              likelihood).double()
+    with torch.no_grad():
+        model.covar_module.outputscale = gp.outputscale.detach().clone()
+        model.covar_module.base_kernel.lengthscale = gp.lengthscale.detach().reshape(l, 1, 1)
+        likelihood.noise = gp.noise_std.detach().pow(2).reshape(l, 1)
+    likelihood.raw_noise.requires_grad_(learn_noise)
+    model.train()
+    likelihood.train()
+    return model, likelihood, train_x, train_y
+
+
+def test_closed_form_mll_and_gradient_equal_gpytorch_autograd():
+    from torch_it2pf.membership.gp_membership import _negative_mll
+    centers, clean, measured = _blobs(4)
+    gp = GPMembership(centers, chi=2.0, outputscale=0.05, lengthscale=0.7, noise_std=0.2)
+    gp.fit(clean, measured, n_observations=90, learn_hyperparameters=False)
+    model, likelihood, train_x, train_y = _gpytorch_reference(gp, learn_noise=True)
+    mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
+    with gpytorch.settings.fast_computations(False, False, False):
+        loss = -mll(model(train_x), train_y)
+    loss.sum().backward()
+    residual = (gp.train_y - gp.prior(gp.train_x).T).detach()
+    sqdist = torch.cdist(gp.train_x, gp.train_x).square()
+    raws = [model.covar_module.raw_outputscale.detach(),
+            model.covar_module.base_kernel.raw_lengthscale.detach().reshape(-1),
+            likelihood.noise_covar.raw_noise.detach().reshape(-1)]
+    ours, grads = _negative_mll(sqdist, residual, *raws)
+    torch.testing.assert_close(ours, loss.detach(), rtol=1e-9, atol=0)
+    references = [model.covar_module.raw_outputscale.grad,
+                  model.covar_module.base_kernel.raw_lengthscale.grad.reshape(-1),
+                  likelihood.noise_covar.raw_noise.grad.reshape(-1)]
+    for grad, reference in zip(grads, references, strict=True):
+        torch.testing.assert_close(grad, reference, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("learn_noise", [False, True])
+def test_adam_fit_follows_the_gpytorch_trajectory(learn_noise):
+    """The fit's default (Adam, closed-form gradient) does GPyTorch + autograd's iterations."""
+    centers, clean, measured = _blobs(5)
+    gp = GPMembership(centers, chi=2.0)
+    gp.fit(clean, measured, n_observations=80, learn_hyperparameters=False)
+    model, likelihood, train_x, train_y = _gpytorch_reference(gp, learn_noise)
+    optimizer = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=0.05)
+    mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
+    for _ in range(30):
+        optimizer.zero_grad()
+        with gpytorch.settings.fast_computations(False, False, False):
+            (-mll(model(train_x), train_y).sum()).backward()
+        optimizer.step()
+    gp.fit(clean, measured, n_observations=80, n_iter=30, learn_noise=learn_noise)
+    with torch.no_grad():
+        torch.testing.assert_close(gp.outputscale, model.covar_module.outputscale,
+                                   rtol=1e-9, atol=0)
+        torch.testing.assert_close(gp.lengthscale,
+                                   model.covar_module.base_kernel.lengthscale.reshape(-1),
+                                   rtol=1e-9, atol=0)
+        torch.testing.assert_close(gp.noise_std.square(), likelihood.noise.reshape(-1),
+                                   rtol=1e-9, atol=0)
+
+
+def test_lbfgs_reaches_at_least_the_adam_likelihood():
+    centers, clean, measured = _blobs(6)
+    adam = GPMembership(centers, chi=2.0).fit(clean, measured, n_observations=80, n_iter=100)
+    lbfgs = GPMembership(centers, chi=2.0).fit(clean, measured, n_observations=80, n_iter=100,
+                                               optimizer="lbfgs")
+    assert bool((lbfgs.marginal_log_likelihood() >= adam.marginal_log_likelihood() - 1e-6).all())
+    with pytest.raises(ValueError, match="unknown GP optimizer 'sgd'; valid: adam, lbfgs"):
+        GPMembership(centers, chi=2.0).fit(clean, measured, optimizer="sgd")
+
+
+def test_low_rank_variance_is_within_its_tolerance_at_the_probes():
+    from torch_it2pf.membership.cached_posterior import CachedGPPosterior, low_rank_variance
+    centers, clean, measured = _blobs(7)
+    gp = GPMembership(centers, chi=2.0, lengthscale=1.5).fit(
+        clean, measured, n_observations=120, learn_hyperparameters=False)
+    exact = CachedGPPosterior(gp)
+    compressed = CachedGPPosterior(gp)
+    rank = low_rank_variance(compressed, clean, tolerance=1e-12)
+    assert 0 < rank < 60 and compressed.basis.shape == (3, 120, rank)
+    with torch.no_grad():
+        prior = gp.prior(clean)
+        # the bounds move by alpha * (variance error) / (2 std) at most
+        for a, b in zip(compressed(clean, prior), exact(clean, prior), strict=True):
+            torch.testing.assert_close(a, b, rtol=0, atol=1e-8)
+    with pytest.raises(ValueError, match="probes must be"):
+        low_rank_variance(compressed, clean[:, :1])

@@ -12,20 +12,22 @@ the *filtered* inputs where the prior mean and all queries are evaluated: the GP
 measurement noise and filter lag perturb the grades, and its posterior standard deviation grows
 away from the observed data, so the footprint of uncertainty widens out of distribution.
 
-Hyperparameters (sigma_kappa^2, eta_kappa per rule; optionally sigma_eps) are fitted by GPyTorch's
-``ExactMarginalLogLikelihood``; inference then runs on cached Cholesky factors in plain torch
+Hyperparameters (sigma_kappa^2, eta_kappa per rule; optionally sigma_eps) maximise the exact
+marginal likelihood of GPyTorch's ``ExactMarginalLogLikelihood`` on the batched model of
+:mod:`torch_it2pf.membership._gpytorch_model`, evaluated in plain torch (one batched Cholesky per
+step) by Adam (the default) or L-BFGS; inference then runs on cached Cholesky factors
 (:mod:`torch_it2pf.membership.posterior`), scriptable and independent of GPyTorch.
 """
 
 from __future__ import annotations
 
-import gpytorch
+import math
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from torch_it2pf.clustering import fcm_membership
-from torch_it2pf.membership._gpytorch_model import MembershipExactGP
 from torch_it2pf.membership.base import MembershipLayer
 from torch_it2pf.membership.posterior import (
     cholesky_with_jitter,
@@ -34,11 +36,63 @@ from torch_it2pf.membership.posterior import (
     rbf_posterior,
 )
 
-__all__ = ["GPMembership"]
+__all__ = ["GP_OPTIMIZERS", "GPMembership"]
+
+#: Optimisers of the marginal likelihood: ``adam`` (the fixed number of steps the paper's
+#: configs were tuned with) and ``lbfgs`` (quasi-Newton with a strong-Wolfe line search, which
+#: converges in a few dozen evaluations).
+GP_OPTIMIZERS = ("adam", "lbfgs")
+
+#: Lower bound of the noise variance (GPyTorch's ``GaussianLikelihood`` default constraint).
+NOISE_FLOOR = 1e-4
 
 
 def _inverse_softplus(value: Tensor) -> Tensor:
     return value + torch.log(-torch.expm1(-value))
+
+
+def _negative_mll(sqdist: Tensor, residual: Tensor, raw_outputscale: Tensor,
+                  raw_lengthscale: Tensor, raw_noise: Tensor, with_grad: bool = True
+                  ) -> tuple[Tensor, list[Tensor]]:
+    """Negative exact marginal log-likelihood per observation of ``l`` GPs, and its gradient.
+
+    GPyTorch's ``ExactMarginalLogLikelihood`` of :class:`MembershipExactGP` (divided by m), with
+    the gradient in closed form, ``d/d theta = tr((K^-1 - a a^T) dK/d theta) / (2 m)`` with
+    ``a = K^-1 r``: one Cholesky factor and its inverse per evaluation, about a third of the time
+    autograd through the factorisation takes.
+
+    Args:
+        sqdist: ``(m, m)`` squared distances between the observation inputs (shared by rules).
+        residual: ``(l, m)`` observed grades minus the prior mean (eq 15, 17).
+        raw_outputscale, raw_lengthscale, raw_noise: ``(l,)`` raw hyperparameters
+            (``softplus``; the noise variance is ``softplus(raw) + 1e-4``).
+        with_grad: also return the gradients (else an empty list).
+
+    Returns:
+        ``(loss (l,), [d loss / d raw_outputscale, ... / d raw_lengthscale, ... / d raw_noise])``.
+    """
+    m = sqdist.shape[-1]
+    outputscale = F.softplus(raw_outputscale).reshape(-1, 1, 1)
+    lengthscale = F.softplus(raw_lengthscale).reshape(-1, 1, 1)
+    noise = F.softplus(raw_noise) + NOISE_FLOOR
+    scaled = sqdist / lengthscale.square()  # (l, m, m)
+    unit = torch.exp(-0.5 * scaled)
+    gram = outputscale * unit + torch.diag_embed(noise.unsqueeze(-1).expand(-1, m))
+    chol = torch.linalg.cholesky(gram)
+    alpha = torch.cholesky_solve(residual.unsqueeze(-1), chol)  # (l, m, 1)
+    quad = (residual * alpha.squeeze(-1)).sum(-1)
+    logdet = 2.0 * torch.diagonal(chol, dim1=-2, dim2=-1).log().sum(-1)
+    loss = 0.5 * (quad + logdet + m * math.log(2.0 * math.pi)) / m
+    if not with_grad:
+        return loss, []
+    weight = torch.cholesky_inverse(chol) - alpha @ alpha.transpose(-1, -2)  # (l, m, m)
+    weighted = weight * unit
+    half = 0.5 / m
+    grad_outputscale = half * weighted.sum((-1, -2)) * torch.sigmoid(raw_outputscale)
+    grad_lengthscale = (half * outputscale.reshape(-1) * (weighted * scaled).sum((-1, -2))
+                        / lengthscale.reshape(-1) * torch.sigmoid(raw_lengthscale))
+    grad_noise = half * torch.diagonal(weight, dim1=-2, dim2=-1).sum(-1) * torch.sigmoid(raw_noise)
+    return loss, [grad_outputscale, grad_lengthscale, grad_noise]
 
 
 class GPMembership(MembershipLayer):
@@ -119,7 +173,7 @@ class GPMembership(MembershipLayer):
 
     def fit(self, z_filtered: Tensor, z_measured: Tensor, *, n_observations: int = 256,
             seed: int = 0, learn_hyperparameters: bool = True, learn_noise: bool = False,
-            n_iter: int = 100, lr: float = 0.05) -> GPMembership:
+            n_iter: int = 100, lr: float = 0.05, optimizer: str = "adam") -> GPMembership:
         """Draws the m observations (eq 17) and fits the hyperparameters by marginal likelihood.
 
         Args:
@@ -130,8 +184,12 @@ class GPMembership(MembershipLayer):
             learn_hyperparameters: maximise the marginal log-likelihood over the kernel variance and
                 length scale (else keep the current values, e.g. the paper's fixed ones).
             learn_noise: also learn sigma_eps (else it stays fixed, as in the paper).
-            n_iter: Adam iterations on the marginal log-likelihood.
+            n_iter: Adam iterations on the marginal log-likelihood (for ``lbfgs``: at most this
+                many iterations).
             lr: Adam learning rate.
+            optimizer: one of :data:`GP_OPTIMIZERS`; ``adam`` (default) reproduces the fitted
+                models of earlier releases, ``lbfgs`` reaches the likelihood's optimum in a
+                fraction of the time (``benchmarks/fit.py``).
         """
         if z_filtered.shape != z_measured.shape or z_filtered.dim() != 2:
             raise ValueError("z_filtered and z_measured must both be (N, n) with equal shapes, got "
@@ -148,7 +206,7 @@ class GPMembership(MembershipLayer):
             self.train_x = z_filtered[index].detach().clone()
             self.observed_x = z_measured[index].detach().clone()
         if learn_hyperparameters:
-            self._fit_marginal_likelihood(learn_noise, n_iter, lr)
+            self._fit_marginal_likelihood(learn_noise, n_iter, lr, optimizer)
         self.refresh()
         return self
 
@@ -160,38 +218,59 @@ class GPMembership(MembershipLayer):
         """
         return self.prior(self.observed_x).transpose(0, 1)
 
-    def _fit_marginal_likelihood(self, learn_noise: bool, n_iter: int, lr: float) -> None:
-        l = self.n_rules
-        batch = torch.Size([l])
-        likelihood = gpytorch.likelihoods.GaussianLikelihood(batch_shape=batch)
-        train_x = self.train_x.unsqueeze(0).expand(l, -1, -1)
+    def _fit_marginal_likelihood(self, learn_noise: bool, n_iter: int, lr: float,
+                                 optimizer: str = "adam") -> None:
+        """Maximises the batched exact marginal likelihood over the raw hyperparameters.
+
+        The objective is GPyTorch's ``ExactMarginalLogLikelihood`` of :class:`MembershipExactGP`
+        (per rule, divided by m; the same raw parameters: softplus, noise floored at 1e-4)
+        with its gradient in closed form (:func:`_negative_mll`): the same iterations as through
+        GPyTorch and autograd, several times faster; ``tests/test_membership.py`` checks the
+        two against each other.
+        """
+        if optimizer not in GP_OPTIMIZERS:
+            raise ValueError(f"unknown GP optimizer {optimizer!r}; valid: "
+                             f"{', '.join(GP_OPTIMIZERS)}")
         with torch.no_grad():
-            chi = float(self.chi)
+            residual = self.train_y - self.prior(self.train_x).transpose(0, 1)  # (l, m)
+            sqdist = torch.cdist(self.train_x, self.train_x).square()
+            raws = [_inverse_softplus(self.outputscale.detach()).clone(),
+                    _inverse_softplus(self.lengthscale.detach()).clone(),
+                    _inverse_softplus(self.noise_std.detach().pow(2) - NOISE_FLOOR).clone()]
+        learned = raws if learn_noise else raws[:2]
+
+        def closure() -> Tensor:
+            loss, grads = _negative_mll(sqdist, residual, *raws)
+            for raw, grad in zip(learned, grads, strict=False):
+                raw.grad = grad
+            return loss.sum()
+
         with torch.no_grad():
-            train_y = self.train_y
-        model = MembershipExactGP(train_x, train_y, self.centers, chi, likelihood)
-        model = model.to(self.centers.dtype)
-        with torch.no_grad():
-            model.covar_module.outputscale = self.outputscale.detach().clone()
-            model.covar_module.base_kernel.lengthscale = self.lengthscale.detach().reshape(l, 1, 1)
-            likelihood.noise = self.noise_std.detach().pow(2).reshape(l, 1)
-        likelihood.raw_noise.requires_grad_(learn_noise)
-        params = [p for p in model.parameters() if p.requires_grad]
-        optimizer = torch.optim.Adam(params, lr=lr)
-        mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
-        model.train()
-        likelihood.train()
-        for _ in range(n_iter):
-            optimizer.zero_grad()
-            loss = -mll(model(train_x), train_y).sum()
-            loss.backward()
-            optimizer.step()
-        with torch.no_grad():
-            self.raw_outputscale.copy_(_inverse_softplus(model.covar_module.outputscale))
-            lengthscale = model.covar_module.base_kernel.lengthscale.reshape(l)
-            self.raw_lengthscale.copy_(_inverse_softplus(lengthscale))
-            noise_std = likelihood.noise.reshape(l).sqrt()
+            if optimizer == "adam":
+                adam = torch.optim.Adam(learned, lr=lr)
+                for _ in range(n_iter):
+                    closure()
+                    adam.step()
+            else:
+                lbfgs = torch.optim.LBFGS(learned, lr=1.0, max_iter=n_iter, history_size=20,
+                                          tolerance_grad=1e-9, tolerance_change=1e-12,
+                                          line_search_fn="strong_wolfe")
+                lbfgs.step(closure)
+            raw_os, raw_ell, raw_noise = raws
+            self.raw_outputscale.copy_(_inverse_softplus(F.softplus(raw_os)))
+            self.raw_lengthscale.copy_(_inverse_softplus(F.softplus(raw_ell)))
+            noise_std = (F.softplus(raw_noise) + NOISE_FLOOR).sqrt()
             self.raw_noise_std.copy_(_inverse_softplus(noise_std))
+
+    def marginal_log_likelihood(self) -> Tensor:
+        """``(l,)`` exact marginal log-likelihood per observation of every rule's GP at the
+        current hyperparameters (the quantity the fit maximises)."""
+        with torch.no_grad():
+            residual = self.train_y - self.prior(self.train_x).transpose(0, 1)
+            raw_noise = _inverse_softplus(self.noise_std.pow(2) - NOISE_FLOOR)
+            sqdist = torch.cdist(self.train_x, self.train_x).square()
+            return -_negative_mll(sqdist, residual, self.raw_outputscale, self.raw_lengthscale,
+                                  raw_noise, with_grad=False)[0]
 
     def factorize(self) -> tuple[Tensor, Tensor]:
         """Cholesky factor of ``K + sigma_eps^2 I`` and the posterior weights, differentiably.
