@@ -278,6 +278,26 @@ def test_edited_dimensions_raise_before_allocating(fitted, tmp_path, name, secti
         load_model(target)
 
 
+@pytest.mark.parametrize(("key", "value", "message"), [
+    ("alpha", -1.0, r"invalid config: ValueError\('alpha must be > 0, got -1.0'\)"),
+    ("type_reducer", "bogus", r"invalid config: ValueError\(\"type_reducer must be one of"),
+    ("temperature", -1, r"invalid config: ValueError\(\"temperature is only used by "
+                        r"method='soft'"),
+    ("n_rules", "8", r"invalid config: TypeError"),
+])
+def test_edited_config_values_report_the_configs_own_error(fitted, tmp_path, key, value,
+                                                           message):
+    """Not a limit of the data-free build (``.item()`` on meta tensors) but what is wrong."""
+    target = tmp_path / "c"
+    target.mkdir()
+    for file in (CONFIG_FILE, TENSORS_FILE):
+        (target / file).write_bytes((fitted["gp_it2pfl"] / file).read_bytes())
+    _edit(target, lambda h: h["config"].update({key: value}))
+    with pytest.raises(CheckpointError, match=message) as info:
+        load_model(target)
+    assert "meta tensors" not in str(info.value) and "swap" not in str(info.value)
+
+
 def test_nan_consequents_are_refused_at_load(fitted, tmp_path):
     _, config, tensors, extra = load_checkpoint(fitted["gp_it2pfl"])
     tensors["rls.H"][0, 0, 0] = float("nan")

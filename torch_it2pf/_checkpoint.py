@@ -57,6 +57,7 @@ CONFIG_FILE = "config.json"
 TENSORS_FILE = "model.safetensors"
 _TEMP = re.compile(r"^\.(?P<name>.+)\.tmp-(?P<pid>\d+)-[0-9a-f]{8}$")
 _RENAME_NOREPLACE, _RENAME_EXCHANGE = 1, 2
+_BUILD_MODE_LIMITS = ("cannot be called on meta tensors", "Couldn't swap")
 _MAX_CONFIG_BYTES = 16 << 20  # ours are a few kB; bounds what reading a hostile one allocates
 
 
@@ -420,10 +421,11 @@ def _shapes_without_data(build: Callable[[dict, dict], nn.Module], header: Check
                         build(header.config, header.extra).state_dict().items()}
         except Exception as err:  # any failure means the config is not one we wrote
             errors.append(err)
-    detail = repr(errors[0]) if repr(errors[0]) == repr(errors[1]) else \
-        f"{errors[1]!r} (on meta tensors: {errors[0]!r})"
+    # report the config's own error, not a limit of the meta device or of fake tensors
+    real = [e for e in errors if not any(text in str(e) for text in _BUILD_MODE_LIMITS)]
+    cause = real[0] if real else errors[-1]
     raise CheckpointError(f"checkpoint {header.directory} has an invalid config: "
-                          f"{detail}") from errors[1]
+                          f"{cause!r}") from cause
 
 
 def check_finite(tensors: dict[str, Tensor], where: object,
