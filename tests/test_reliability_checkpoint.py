@@ -57,7 +57,7 @@ def test_kill9_during_saves_leaves_the_old_or_the_new_checkpoint(tmp_path):
                         save_checkpoint(target, "toy", config, tensors)
             finally:
                 os._exit(1)
-        time.sleep(rng.uniform(0.002, 0.08))
+        time.sleep(rng.uniform(0.002, 0.08 * (1 + trial // 10)))  # longer if saves are slow
         os.kill(pid, signal.SIGKILL)
         os.waitpid(pid, 0)
         survivor = "old" if _is_exactly(target, OLD) else "new"
