@@ -111,6 +111,7 @@ class SelectConfig:
                 raise ValueError(f"select.candidates is not JSON: {err}") from err
         if not isinstance(self.candidates, dict):
             raise ValueError("select.candidates must map labels to dicts of model fields")
+        if self.folds < 1:
             raise ValueError(f"select.folds must be >= 1, got {self.folds}")
         if not 0.0 < self.validation < 1.0:
             raise ValueError(f"select.validation must be in (0, 1), got {self.validation}")
