@@ -155,10 +155,10 @@ def test_signal_map_from_metadata_for_the_tools():
 
 @pytest.mark.parametrize("change, match", [
     ({"input_names": None}, "lacks"),
-    ({"input_features": ["action", "observation.leader_ee"]}, "must be one of"),
-    ({"input_names": ["leader_x", "leader_y", "leader_q"]}, "not a component"),
+    ({"input_features": ["action", "observation.leader_ee"]}, "must be one key"),
+    ({"input_names": ["leader_x", "leader_y", "leader_q"]}, "no element named"),
     ({"output_names": ["follower_x", "follower_y"]}, "2 names"),
-    ({"output_names": ["follower_x", "follower_x", "follower_y"]}, "repeat"),
+    ({"output_names": ["follower_x", "follower_x", "follower_y"]}, "twice"),
 ])
 def test_signal_map_errors_name_the_problem(change, match):
     meta = {"input_features": ["action"], "input_names": LEADER, "output_features": ["action"],

@@ -6,7 +6,10 @@ reads the leader signal the model was trained on (:class:`~torch_it2pf.assist.si
 advances the model's stream by one sample (:class:`~torch_it2pf.assist.predictor.
 StreamingPredictor`), writes the prediction into the follower's target (components the model does
 not predict keep the follower's start pose) and passes it through the
-:class:`~torch_it2pf.assist.safety.SafetyLayer`, if any.
+:class:`~torch_it2pf.assist.safety.SafetyLayer`, if any. Object and goal poses (live inputs,
+context features, a frame origin) come from a :class:`~torch_it2pf.sim.tracker.PoseTracker`;
+context features are latched at the episode's first complete reading. Until then, and whenever a
+needed reading is missing, the prediction is NaN and the safety layer holds.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from torch_it2pf.assist.predictor import StepResult, StreamingPredictor
 from torch_it2pf.assist.safety import SafetyConfig, SafetyLayer
 from torch_it2pf.assist.signals import SignalMap
 from torch_it2pf.sim.env import CONTROL_DT, TeleopEnv
+from torch_it2pf.sim.tracker import PoseTracker
 
 __all__ = ["Assistant", "training_workspace", "workspace_bounds"]
 
@@ -45,15 +49,29 @@ def training_workspace(metadata: dict, n_outputs: int) -> tuple[np.ndarray, np.n
 
 
 def workspace_bounds(env: TeleopEnv, signals: SignalMap, metadata: dict, n_outputs: int,
-                     margin: float) -> tuple[np.ndarray, np.ndarray]:
+                     margin: float,
+                     origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The follower's safe box: the environment's workspace, narrowed on the predicted
-    components to the training targets' range widened by ``margin`` times that range."""
+    components to the training targets' range widened by ``margin`` times that range.
+
+    A model with a frame has its training range in the frame: the framed outputs are narrowed
+    by that range shifted by ``origin (k,)`` (the episode's constant origin), or not at all when
+    ``origin`` is None (not known yet, or a live origin)."""
     low, high = (np.asarray(b, dtype=np.float64).copy() for b in env.workspace["follower"])
     recorded = training_workspace(metadata, n_outputs)
     if recorded is not None:
-        t_low, t_high = recorded
+        t_low, t_high = (b.copy() for b in recorded)
         pad = margin * (t_high - t_low)
-        idx = list(signals.output_index)
+        keep = np.ones(n_outputs, dtype=bool)
+        if signals.frame_outputs:
+            cols = list(signals.frame_outputs)
+            if origin is None:
+                keep[cols] = False
+            else:
+                t_low[cols] += origin
+                t_high[cols] += origin
+        idx = [i for i, k in zip(signals.output_index, keep, strict=True) if k]
+        t_low, t_high, pad = t_low[keep], t_high[keep], pad[keep]
         low[idx] = np.maximum(low[idx], t_low - pad)
         high[idx] = np.minimum(high[idx], t_high + pad)
         if np.any(low > high):
@@ -68,23 +86,34 @@ class Assistant:
         predictor: the model's stream.
         signals: where its inputs and outputs live in the environment's targets.
         safety: the safety layer, or None to command the raw prediction.
+        tracker: where object and goal poses come from (default: exact, at once).
+        frame_bounds: ``(env, metadata, margin)`` to narrow the safety box by the training range
+            shifted by a constant frame origin once it is known (:meth:`build` sets it).
 
     Attributes:
         last: the last step's :class:`~torch_it2pf.assist.predictor.StepResult`.
         raw_target: the last follower target before the safety layer, ``(d,)``.
+        context: the episode's latched context values (None until read).
     """
 
     def __init__(self, predictor: StreamingPredictor, signals: SignalMap,
-                 safety: SafetyLayer | None = None) -> None:
+                 safety: SafetyLayer | None = None, tracker: PoseTracker | None = None,
+                 frame_bounds: tuple | None = None) -> None:
         self.predictor, self.signals, self.safety = predictor, signals, safety
+        self.tracker = PoseTracker() if tracker is None else tracker
         self.last: StepResult | None = None
         self.raw_target: np.ndarray | None = None
+        self.context: dict[str, np.ndarray] | None = None
         self._default: np.ndarray | None = None
+        self._frame_bounds = frame_bounds
+        self._constant_origin = bool(signals.origin) and all(
+            s.startswith("context:") for s, _ in signals.origin)
 
     @classmethod
     def build(cls, predictor: StreamingPredictor, env: TeleopEnv,
               config: SafetyConfig | None = None,
-              calibration: Calibration | None = None) -> Assistant:
+              calibration: Calibration | None = None,
+              tracker: PoseTracker | None = None) -> Assistant:
         """Resolve the signals from the model's metadata and set up the safety layer.
 
         Args:
@@ -92,6 +121,7 @@ class Assistant:
             env: the environment it will drive.
             config: safety thresholds; None turns the safety layer off.
             calibration: training-data scores; None leaves the hold tests off.
+            tracker: the pose tracker (default: exact poses at once).
 
         Raises:
             ValueError: on metadata that does not fit the environment, or a model fitted at
@@ -103,31 +133,49 @@ class Assistant:
         signals = SignalMap.from_metadata(predictor.metadata, env.target_names,
                                           predictor.n_inputs, predictor.n_outputs)
         if config is None:
-            return cls(predictor, signals)
+            return cls(predictor, signals, tracker=tracker)
         low, high = workspace_bounds(env, signals, predictor.metadata, predictor.n_outputs,
                                      config.workspace_margin)
         limits = (math.inf, math.inf) if calibration is None else calibration.thresholds(
             config.ood_factor, config.uncertainty_factor)
-        return cls(predictor, signals, SafetyLayer(config, low, high, CONTROL_DT, *limits))
+        return cls(predictor, signals, SafetyLayer(config, low, high, CONTROL_DT, *limits),
+                   tracker, (env, predictor.metadata, config.workspace_margin))
 
     def reset(self, obs: dict[str, np.ndarray]) -> None:
         """Start an episode from its first observation."""
         self._default = np.asarray(obs["follower_pose"], dtype=np.float64).copy()
         self.predictor.reset()
+        self.tracker.reset()
         if self.safety is not None:
             self.safety.reset(self._default)
-        self.last, self.raw_target = None, None
+        self.last, self.raw_target, self.context = None, None, None
+
+    def _latch_context(self, leader_target, obs, readings) -> None:
+        self.context = self.signals.read_context(obs, readings, leader_target)
+        if self.context is None or self.safety is None or self._frame_bounds is None \
+                or not self._constant_origin:
+            return
+        origin = self.signals.origin_value(leader_target, obs, readings, self.context)
+        env, metadata, margin = self._frame_bounds
+        self.safety.lower, self.safety.upper = workspace_bounds(
+            env, self.signals, metadata, self.predictor.n_outputs, margin, origin)
 
     def __call__(self, leader_target: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
         """The follower's target ``(d,)`` for this step, from the leader's ``(d_l,)``.
 
-        A leader sample with NaN or inf gives a NaN prediction (:meth:`StreamingPredictor.step`):
-        the safety layer holds (``nonfinite_hold``); without one the last command is repeated.
+        A leader sample with NaN or inf, or a missing tracker reading the model needs, gives a
+        NaN prediction (:meth:`StreamingPredictor.step`): the safety layer holds
+        (``nonfinite_hold``); without one the last command is repeated.
         """
         if self._default is None:
             raise RuntimeError("call reset(obs) before the first step")
-        self.last = self.predictor.step(self.signals.model_input(leader_target, obs))
-        target = self.signals.compose(self.last.y, self._default)
+        readings = self.tracker(obs) if self.signals.needs_tracker else None
+        if self.context is None:
+            self._latch_context(leader_target, obs, readings)
+        origin = self.signals.origin_value(leader_target, obs, readings, self.context)
+        x = self.signals.model_input(leader_target, obs, readings, self.context, origin)
+        self.last = self.predictor.step(x)
+        target = self.signals.compose(self.last.y, self._default, origin)
         if self.safety is not None:
             self.raw_target = target
             return self.safety(target, self.last.distance, self.last.width)

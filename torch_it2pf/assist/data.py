@@ -62,6 +62,8 @@ def training_inputs(metadata: dict) -> list[np.ndarray]:
     """The training episodes' model inputs of a checkpoint, from the dataset in its metadata.
 
     Needs ``dataset.root``, ``train_episodes`` and the input selection (:func:`input_spec`).
+    A checkpoint with ``context`` or a ``frame`` gets its inputs as the trainer made them
+    (:func:`torch_it2pf.training.prepared.prepare_data`): context held, framed columns shifted.
 
     Raises:
         ValueError: naming what is missing.
@@ -71,5 +73,15 @@ def training_inputs(metadata: dict) -> list[np.ndarray]:
         raise ValueError("model metadata lacks dataset.root or train_episodes: cannot find the "
                          "training inputs to calibrate the safety layer (train with "
                          "it2pf-train, or run without safety)")
+    if metadata.get("context") or metadata.get("frame"):
+        from torch_it2pf.training.config import DataConfig, SplitConfig
+        from torch_it2pf.training.prepared import config_from_metadata, prepare_data
+
+        episodes = [int(e) for e in metadata["train_episodes"]]
+        config, _ = config_from_metadata(metadata, DataConfig(split=SplitConfig(
+            test=0.0, train_episodes=episodes, test_episodes=[])))
+        data = prepare_data(config)
+        part = data.part("train")
+        return [part.x[p] for p in part.pieces()]
     return load_columns(dataset["root"], input_spec(metadata),
                         [int(e) for e in metadata["train_episodes"]], dataset.get("repo_id"))

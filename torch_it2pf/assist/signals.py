@@ -1,65 +1,114 @@
-"""Which simulator signals a model reads and writes, from the feature names in its metadata.
+"""Which simulator signals a model reads and writes, from the features its metadata names.
 
 A checkpoint written by ``it2pf-train`` (or :mod:`torch_it2pf.assist.experiment`) records the
-LeRobot features it was fitted on (:mod:`torch_it2pf.data.recording`): ``input_features`` /
-``output_features`` (keys) and ``input_names`` / ``output_names`` (element names). In the loop:
+LeRobot features it was fitted on (:mod:`torch_it2pf.data.recording`): ``input_spec`` /
+``output_spec`` (or ``input_features`` with ``input_names``), its ``context`` features and its
+``frame`` (:mod:`torch_it2pf.data.context`). In the loop every input element comes from:
 
-* input ``action`` elements ``leader_<c>`` read the leader's commanded target (what the
-  operator's interface reads); ``observation.leader_ee`` elements ``<c>`` its measured pose;
-* output ``action`` elements ``follower_<c>`` (the commanded target) or ``observation.follower_ee``
-  elements ``<c>`` (the reached pose, a poorer command: see ``trainers/assist/README.md``) are
-  written into component ``c`` of the follower's target.
+* ``action`` elements ``leader_<c>``: the leader's commanded target (what the operator's
+  interface reads); ``observation.leader_ee`` elements ``<c>``: its measured pose;
+* ``observation.object_pose`` / ``observation.goal_pose``: the tracker's live reading
+  (:mod:`torch_it2pf.sim.tracker`); a live object pose is the causal-confusion trap (README);
+* ``context.NAME``: the context's source read once, at the moment the checkpoint names
+  (``start``: the first reading of the episode), then held.
 
-Follower components the model does not predict (the tools' roll) keep the follower's pose at the
-start of the episode.
+Outputs ``action`` elements ``follower_<c>`` (the commanded target) or ``observation.follower_ee``
+elements ``<c>`` (the reached pose) are written into component ``c`` of the follower's target,
+after the frame's origin is added back. Follower components the model does not predict (the
+tools' roll) keep the follower's pose at the start of the episode.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["INPUT_SOURCES", "OUTPUT_KEYS", "SignalMap"]
+from torch_it2pf.data.context import CONTEXT_PREFIX
+from torch_it2pf.data.selection import resolve_selection
+
+__all__ = ["INPUT_SOURCES", "LIVE_TRACKED", "OUTPUT_KEYS", "SignalMap", "loop_features"]
 
 INPUT_SOURCES = {"action": "leader_target", "observation.leader_ee": "leader_pose"}
+LIVE_TRACKED = {"observation.object_pose": "object_pose", "observation.goal_pose": "goal_pose"}
 OUTPUT_KEYS = ("action", "observation.follower_ee")
+_POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
+
+Block = tuple[str, tuple[int, ...]]  # (source, indices into that source's vector)
 
 
-def _components(metadata: dict, role: str, key_field: str, names_field: str, valid: tuple,
-                width: int, target_names: tuple[str, ...]) -> tuple[str, tuple[int, ...]]:
-    keys, names = metadata.get(key_field), metadata.get(names_field)
+def loop_features(target_names: dict[str, tuple[str, ...]], context: dict | None = None) -> dict:
+    """The feature table the loop can serve: recorded features by their element names, plus the
+    checkpoint's ``context`` records as ``context.NAME``."""
+    lead, follow = list(target_names["leader"]), list(target_names["follower"])
+    table = {"action": [f"leader_{n}" for n in lead] + [f"follower_{n}" for n in follow],
+             "observation.leader_ee": lead, "observation.follower_ee": follow,
+             **{key: _POSE_NAMES for key in LIVE_TRACKED}}
+    for name, record in (context or {}).items():
+        table[CONTEXT_PREFIX + name] = list(record["names"])
+    return {k: {"dtype": "float64", "shape": (len(v),), "names": v} for k, v in table.items()}
+
+
+def _specs(metadata: dict, role: str) -> list[str]:
+    spec = metadata.get(f"{role}_spec")
+    if spec:
+        return [spec] if isinstance(spec, str) else list(spec)
+    keys, names = metadata.get(f"{role}_features"), metadata.get(f"{role}_names")
     if not keys or not names:
-        raise ValueError(f"model metadata lacks {key_field!r} / {names_field!r}: train it with "
-                         "it2pf-train, or set model.metadata to the LeRobot feature keys and "
-                         "element names it was fitted on")
+        raise ValueError(f"model metadata lacks {role}_spec or {role}_features / {role}_names: "
+                         "train it with it2pf-train, or set model.metadata to the LeRobot "
+                         "feature keys and element names it was fitted on")
     keys = [keys] if isinstance(keys, str) else list(keys)
-    if len(keys) != 1 or keys[0] not in valid:
-        raise ValueError(f"{key_field} must be one of {list(valid)} for assistance, got {keys}")
-    key, names = keys[0], [str(n).removeprefix(f"{keys[0]}.") for n in names]
-    if len(names) != width:
-        raise ValueError(f"{names_field} has {len(names)} names but the model has {width} "
-                         f"{role}s")
-    prefix = f"{'leader' if role == 'input' else 'follower'}_" if key == "action" else ""
-    index = []
-    for name in names:
-        if not name.startswith(prefix) or name.removeprefix(prefix) not in target_names:
-            raise ValueError(f"{role} element {name!r} of {key} is not a component of the "
-                             f"{prefix.rstrip('_') or key} target {list(target_names)}")
-        index.append(target_names.index(name.removeprefix(prefix)))
-    return key, tuple(index)
+    if len(keys) != 1:
+        raise ValueError(f"{role}_features {keys} must be one key when no {role}_spec is "
+                         "recorded")
+    return [f"{keys[0]}[{','.join(str(n).removeprefix(keys[0] + '.') for n in names)}]"]
+
+
+def _block(key: str, names: tuple[str, ...], target_names: dict, context: dict,
+           role: str) -> Block:
+    """Where the elements ``names`` of feature ``key`` come from in the loop."""
+    if key == "action" or key == "observation.leader_ee" or key == "observation.follower_ee":
+        limb = "leader" if role == "input" else "follower"
+        prefix = f"{limb}_" if key == "action" else ""
+        if role == "input" and key == "observation.follower_ee" or \
+                role == "output" and key == "observation.leader_ee":
+            raise ValueError(f"{key} cannot be a model {role} in the closed loop")
+        index = []
+        for name in names:
+            if not name.startswith(prefix) or name.removeprefix(prefix) not in target_names[limb]:
+                raise ValueError(f"{role} element {name!r} of {key} is not a component of the "
+                                 f"{limb} target {list(target_names[limb])}")
+            index.append(target_names[limb].index(name.removeprefix(prefix)))
+        source = {"action": "leader_target", "observation.leader_ee": "leader_pose",
+                  "observation.follower_ee": "follower"}[key]
+        return (source if role == "input" else "follower"), tuple(index)
+    if role == "output":
+        raise ValueError(f"output feature {key!r} cannot drive the follower; valid: "
+                         f"{list(OUTPUT_KEYS)}")
+    if key in LIVE_TRACKED:
+        return f"tracked:{LIVE_TRACKED[key]}", tuple(_POSE_NAMES.index(n) for n in names)
+    if key.startswith(CONTEXT_PREFIX) and key.removeprefix(CONTEXT_PREFIX) in context:
+        name = key.removeprefix(CONTEXT_PREFIX)
+        return f"context:{name}", tuple(list(context[name]["names"]).index(n) for n in names)
+    raise ValueError(f"input feature {key!r} is not available in the closed loop; valid: "
+                     f"{[*INPUT_SOURCES, *LIVE_TRACKED]} and the checkpoint's context.NAME")
 
 
 @dataclass(frozen=True)
 class SignalMap:
-    """Model input and output components in the environment's target vectors.
+    """Model input and output components in the loop's signals (see the module docstring).
 
     Attributes:
-        input_source: ``"leader_target"`` (commanded) or ``"leader_pose"`` (measured).
-        input_index: ``(n,)`` indices into the leader's target components.
+        input_source: ``"leader_target"`` or ``"leader_pose"``: the first input block's source.
+        input_index: ``(n_0,)`` indices of that block into the leader's target components.
         output_index: ``(p,)`` indices into the follower's target components.
         follower_dim: length of the follower's target.
         output_key: the LeRobot feature the outputs come from.
+        blocks: every input block ``(source, indices)`` in input order (default: the first).
+        context: ``(name, source, indices)`` of each context feature, read once per episode.
+        origin: the frame origin's blocks (``()``: no frame).
+        frame_inputs, frame_outputs: input / output columns shifted by the origin.
     """
 
     input_source: str
@@ -67,6 +116,15 @@ class SignalMap:
     output_index: tuple[int, ...]
     follower_dim: int
     output_key: str = "action"
+    blocks: tuple[Block, ...] = field(default=())
+    context: tuple[tuple[str, str, tuple[int, ...]], ...] = field(default=())
+    origin: tuple[Block, ...] = field(default=())
+    frame_inputs: tuple[int, ...] = field(default=())
+    frame_outputs: tuple[int, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        if not self.blocks:
+            object.__setattr__(self, "blocks", ((self.input_source, tuple(self.input_index)),))
 
     @classmethod
     def from_metadata(cls, metadata: dict, target_names: dict[str, tuple[str, ...]],
@@ -74,29 +132,108 @@ class SignalMap:
         """Resolve a model's metadata against an environment's ``target_names``.
 
         Raises:
-            ValueError: naming the missing or unknown feature or element.
+            ValueError: naming the missing or unknown feature or element, or a width mismatch.
         """
-        in_key, in_idx = _components(metadata, "input", "input_features", "input_names",
-                                     tuple(INPUT_SOURCES), n_inputs, target_names["leader"])
-        out_key, out_idx = _components(metadata, "output", "output_features", "output_names",
-                                       OUTPUT_KEYS, n_outputs, target_names["follower"])
-        if len(set(out_idx)) != len(out_idx):
-            raise ValueError(f"output names repeat a follower component: {out_idx}")
-        return cls(INPUT_SOURCES[in_key], in_idx, out_idx, len(target_names["follower"]),
-                   out_key)
+        context = metadata.get("context") or {}
+        table = loop_features(target_names, context)
+        blocks, outputs = [], []
+        for role, into, width in (("input", blocks, n_inputs), ("output", outputs, n_outputs)):
+            selections = resolve_selection(_specs(metadata, role), table)
+            for s in selections:
+                into.append(_block(s.key, s.names, target_names, context, role))
+            got = sum(len(i) for _, i in into)
+            if got != width:
+                raise ValueError(f"the {role} selection has {got} names but the model has "
+                                 f"{width} {role}s")
+        out_keys = {s.key for s in resolve_selection(_specs(metadata, "output"), table)}
+        if len(out_keys) != 1:
+            raise ValueError(f"outputs must come from one feature, got {sorted(out_keys)}")
+        out_index = tuple(i for _, idx in outputs for i in idx)
+        if len(set(out_index)) != len(out_index):
+            raise ValueError(f"output names repeat a follower component: {out_index}")
+        ctx = []
+        for name, record in context.items():
+            sel = resolve_selection(record["source"], table)[0]
+            source, index = _block(sel.key, sel.names, target_names, {}, "input")
+            ctx.append((name, source, index))
+        frame = metadata.get("frame") or {}
+        origin = tuple(_block(o["feature"], tuple(o["names"]), target_names, context, "input")
+                       for o in frame.get("origin", []))
+        first = next((b for b in blocks if b[0] in INPUT_SOURCES.values()), blocks[0])
+        return cls(first[0], first[1], out_index, len(target_names["follower"]), out_keys.pop(),
+                   tuple(blocks), tuple(ctx), origin, tuple(frame.get("input_columns", ())),
+                   tuple(frame.get("output_columns", ())))
 
-    def model_input(self, leader_target: np.ndarray | None,
-                    obs: dict[str, np.ndarray]) -> np.ndarray | None:
-        """The model's input ``(n,)`` at this step; None when the leader sample is missing."""
-        source = leader_target if self.input_source == "leader_target" else obs.get("leader_pose")
-        return None if source is None else np.asarray(source, dtype=np.float64)[
-            list(self.input_index)]
+    @property
+    def needs_tracker(self) -> bool:
+        """Whether an input, context or origin is read from the tracker."""
+        sources = [s for s, _ in self.blocks + self.origin] + [s for _, s, _ in self.context]
+        return any(s.startswith("tracked:") for s in sources)
 
-    def compose(self, y: np.ndarray, default: np.ndarray) -> np.ndarray:
-        """The follower's full target: ``default (d,)`` with the predicted ``y (p,)`` written in."""
+    @property
+    def live_object(self) -> bool:
+        """Whether the model reads the object's live pose (the causal-confusion trap)."""
+        return any(s == "tracked:object_pose" for s, _ in self.blocks + self.origin)
+
+    def read_context(self, obs: dict[str, np.ndarray], readings: dict | None,
+                     leader_target: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
+        """Every context feature's value now, or None if one is not readable this step."""
+        out = {}
+        for name, source, index in self.context:
+            value = self._read(source, index, leader_target, obs, readings, {})
+            if value is None:
+                return None
+            out[name] = value
+        return out
+
+    @staticmethod
+    def _read(source: str, index: tuple[int, ...], leader_target, obs, readings,
+              context) -> np.ndarray | None:
+        if source == "leader_target":
+            vec = leader_target
+        elif source == "leader_pose":
+            vec = obs.get("leader_pose")
+        elif source.startswith("tracked:"):
+            vec = None if readings is None else readings.get(source.removeprefix("tracked:"))
+        else:
+            vec = (context or {}).get(source.removeprefix("context:"))
+        return None if vec is None else np.asarray(vec, dtype=np.float64)[list(index)]
+
+    def _gather(self, blocks, leader_target, obs, readings, context) -> np.ndarray | None:
+        parts = [self._read(s, i, leader_target, obs, readings, context) for s, i in blocks]
+        return None if any(p is None for p in parts) else np.concatenate(parts)
+
+    def origin_value(self, leader_target: np.ndarray | None, obs: dict[str, np.ndarray],
+                     readings: dict | None = None,
+                     context: dict | None = None) -> np.ndarray | None:
+        """The frame origin ``(k,)`` now (``(0,)`` without a frame); None when unreadable."""
+        if not self.origin:
+            return np.zeros(0)
+        return self._gather(self.origin, leader_target, obs, readings, context)
+
+    def model_input(self, leader_target: np.ndarray | None, obs: dict[str, np.ndarray],
+                    readings: dict | None = None, context: dict | None = None,
+                    origin: np.ndarray | None = None) -> np.ndarray | None:
+        """The model's input ``(n,)`` at this step (in the frame); None when a sample is
+        missing (the leader's, a tracker reading, the context or the origin)."""
+        x = self._gather(self.blocks, leader_target, obs, readings, context)
+        if x is None or not self.frame_inputs:
+            return x
+        if origin is None:
+            return None
+        x[list(self.frame_inputs)] -= origin
+        return x
+
+    def compose(self, y: np.ndarray, default: np.ndarray,
+                origin: np.ndarray | None = None) -> np.ndarray:
+        """The follower's full target: ``default (d,)`` with the predicted ``y (p,)`` written in,
+        the frame's ``origin (k,)`` added back to the framed outputs (NaN when it is None)."""
         target = np.array(default, dtype=np.float64)
         if target.shape != (self.follower_dim,):
             raise ValueError(f"default must have shape ({self.follower_dim},), got {target.shape}")
+        y = np.array(y, dtype=np.float64)
+        if self.frame_outputs:
+            y[list(self.frame_outputs)] += np.nan if origin is None else origin
         target[list(self.output_index)] = y
         return target
 

@@ -10,7 +10,10 @@ did not record the training data (the shipped datasets were recorded with seed 0
 (eager from ``--checkpoint``, or the TorchScript file of ``--exported``) streams at 100 Hz on the
 leader signal its metadata names; the safety layer (on unless ``--no-safety``) is calibrated on
 the training inputs of the dataset recorded in that metadata. ``--reference`` runs the operator's
-own second limb instead, for comparison.
+own second limb instead, for comparison. Object and goal poses the checkpoint reads (context
+features, a frame origin, live poses) come from a tracker with ``--tracker-noise`` (mm),
+``--tracker-latency`` (ms) and ``--tracker-dropout`` (probability per step); a missing reading
+holds the follower, it never aborts the episode.
 """
 
 from __future__ import annotations
@@ -45,6 +48,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None, help="cap on steps per episode")
     p.add_argument("--frames", type=Path, help="write a frame strip PNG per episode here")
     p.add_argument("--json", type=Path, help="write the summary and per-episode metrics here")
+    p.add_argument("--tracker-noise", type=float, default=0.0,
+                   help="tracker position noise std per axis (mm, default 0)")
+    p.add_argument("--tracker-latency", type=float, default=0.0,
+                   help="tracker latency (ms, default 0)")
+    p.add_argument("--tracker-dropout", type=float, default=0.0,
+                   help="probability that a tracker reading is missing (default 0)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (default 1: fastest for a batch-1 stream)")
     return p
@@ -75,7 +84,7 @@ def _check(args: argparse.Namespace) -> None:
 def _assistant_factory(args: argparse.Namespace):
     """``(describe, build(env) -> Assistant | None)`` from the arguments."""
     if args.reference:
-        return "reference (scripted second limb)", lambda env: None
+        return "reference (scripted second limb)", lambda env, seed: None
     import torch
 
     from torch_it2pf.assist import Assistant, SafetyConfig, StreamingPredictor, calibrate
@@ -96,9 +105,23 @@ def _assistant_factory(args: argparse.Namespace):
         config = SafetyConfig(**fields)
         calibration = calibrate(predictor, training_inputs(predictor.metadata))
     name = predictor.metadata.get("model_name", type(model).__name__)
+    from torch_it2pf.sim import PoseTracker, TrackerConfig
+
+    tracking = TrackerConfig(args.tracker_noise * 1e-3, args.tracker_latency * 1e-3,
+                             args.tracker_dropout)
     describe = (f"{name}, {'TorchScript' if predictor.exported else 'eager'}, safety "
                 f"{'off' if config is None else 'on'}")
-    return describe, lambda env: Assistant.build(predictor, env, config, calibration)
+    metadata = predictor.metadata
+    if metadata.get("frame") or metadata.get("context"):
+        describe += f", context {sorted(metadata.get('context', {}))}"
+        describe += ", frame" if metadata.get("frame") else ""
+    if any(str(s).startswith("observation.object_pose") for s in metadata.get("input_spec", [])):
+        print("warning: the model reads the object's live pose; in the loop the leader moves the "
+              "object before the follower arrives, and a model that follows it may never grasp "
+              "(README: causal confusion). Prefer a context feature or a task frame.",
+              file=sys.stderr)
+    return describe, lambda env, seed: Assistant.build(
+        predictor, env, config, calibration, PoseTracker(tracking, seed))
 
 
 def _summary_line(summary: dict) -> str:
@@ -139,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
         env = make_env(args.task, seed)
         recorder = FrameRecorder() if args.frames is not None else None
         try:
-            episode = run_episode(env, make_operator(env, seed), build(env),
+            episode = run_episode(env, make_operator(env, seed), build(env, seed),
                                   max_steps=args.max_steps, on_step=recorder)
         except ValueError as err:
             _fail(err)

@@ -8,6 +8,8 @@ Features (float32 unless noted; every vector feature carries its component ``nam
   pytorch-kinematics forward kinematics of the measured joints, ``x, y, z`` (m, world frame),
   plus ``roll, theta`` (rad) for the laparoscopic tools;
 * ``observation.object_pose`` ``(7,)``: object ``x, y, z`` (m) and quaternion ``qw, qx, qy, qz``;
+* ``observation.goal_pose`` ``(7,)``: the task's goal landmark (basin, first destination area,
+  target area, target peg), same layout; constant within an episode (a context feature);
 * ``action``: commanded targets, ``leader_<component>`` then ``follower_<component>``;
 * ``next.success`` ``(1,)`` bool: task accomplished after the frame's action; the episode
   succeeded iff its last frame says so.
@@ -59,6 +61,7 @@ def dataset_features(env: TeleopEnv) -> dict[str, dict]:
         "observation.leader_ee": vec(list(lead)),
         "observation.follower_ee": vec(list(follow)),
         "observation.object_pose": vec(_OBJECT_NAMES),
+        "observation.goal_pose": vec(_OBJECT_NAMES),
         "action": vec([f"leader_{n}" for n in lead] + [f"follower_{n}" for n in follow]),
         "next.success": vec(["success"], "bool"),
     }
@@ -82,6 +85,7 @@ def make_frame(obs: dict[str, np.ndarray], leader_target: np.ndarray,
         "observation.leader_ee": obs["leader_pose"],
         "observation.follower_ee": obs["follower_pose"],
         "observation.object_pose": obs["object_pose"],
+        "observation.goal_pose": obs["goal_pose"],
         "action": np.concatenate([np.ravel(leader_target), np.ravel(follower_target)]),
     }
     frame = {k: np.asarray(v, dtype=np.float32) for k, v in frame.items()}
@@ -98,7 +102,8 @@ def episode_frames(episode: Episode) -> Iterator[dict]:
     text = TASK_TEXT[episode.task]
     for t in range(len(episode)):
         obs = {"joint_pos": episode.joint_pos[t], "leader_pose": episode.leader_pose[t],
-               "follower_pose": episode.follower_pose[t], "object_pose": episode.object_pose[t]}
+               "follower_pose": episode.follower_pose[t], "object_pose": episode.object_pose[t],
+               "goal_pose": episode.goal_pose[t]}
         yield make_frame(obs, episode.leader_target[t], episode.follower_target[t],
                          bool(episode.success[t]), text)
 
@@ -135,7 +140,7 @@ class EpisodeStats:
 def _units(key: str, names: list[str]) -> str:
     if key == "observation.state":
         return "rad" if all("joint" in n for n in names) else "rad (hinges), m (insertion)"
-    if key == "observation.object_pose":
+    if key in ("observation.object_pose", "observation.goal_pose"):
         return "m, unit quaternion"
     if key == "next.success":
         return "bool"

@@ -14,6 +14,7 @@ from torch_it2pf.sim.env import CONTROL_DT, TASKS, TeleopEnv, make_env
 from torch_it2pf.sim.episode import Episode, record_episode
 from torch_it2pf.sim.kinematics import LimbKinematics
 from torch_it2pf.sim.operators import ScriptedOperator, make_operator
+from torch_it2pf.sim.tracker import PoseTracker, TrackerConfig
 
-__all__ = ["CONTROL_DT", "TASKS", "Episode", "LimbKinematics", "ScriptedOperator", "TeleopEnv",
-           "make_env", "make_operator", "record_episode"]
+__all__ = ["CONTROL_DT", "TASKS", "Episode", "LimbKinematics", "PoseTracker", "ScriptedOperator",
+           "TeleopEnv", "TrackerConfig", "make_env", "make_operator", "record_episode"]

@@ -13,7 +13,9 @@ Observations are dicts of float64 NumPy arrays:
 * ``"leader_pose"``, ``"follower_pose"`` ``(target_dim,)`` end-effector pose from
   pytorch-kinematics forward kinematics of the measured joints (``target_names``);
 * ``"object_pose"`` ``(7,)`` object position (m) and quaternion (wxyz);
-* ``"object_velocity"`` ``(6,)`` object linear (m/s, world) and angular (rad/s, local) velocity.
+* ``"object_velocity"`` ``(6,)`` object linear (m/s, world) and angular (rad/s, local) velocity;
+* ``"goal_pose"`` ``(7,)`` the task's goal landmark (basin, the block's first destination area,
+  the conveyor's target area, the target peg), position and an upright quaternion.
 
 Closed-loop assistance replaces the scripted follower by a model; the scripted leader reacts to
 the object only, never to the follower::
@@ -200,6 +202,7 @@ class TeleopEnv:
             "follower_pose": self.follower.pose(self.data),
             "object_pose": self.task.object_pose(self.data),
             "object_velocity": self.task.object_velocity(self.data),
+            "goal_pose": self.task.goal_pose(),
         }
 
     def in_contact(self) -> tuple[bool, bool]:

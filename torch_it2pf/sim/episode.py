@@ -22,6 +22,7 @@ class Episode:
         leader_pose, follower_pose: ``(T, d)`` FK poses of the measured joints.
         leader_target, follower_target: ``(T, d)`` commanded targets (after workspace clipping).
         object_pose: ``(T, 7)`` object position and quaternion (wxyz).
+        goal_pose: ``(T, 7)`` the task's goal landmark (see :mod:`torch_it2pf.sim.env`).
         success: ``(T,)`` task accomplished after command ``t``; the episode succeeded iff
             ``success[-1]``.
         leader_error, follower_error: ``(T,)`` distance (m) between the commanded position and
@@ -37,6 +38,7 @@ class Episode:
     leader_target: np.ndarray
     follower_target: np.ndarray
     object_pose: np.ndarray
+    goal_pose: np.ndarray
     success: np.ndarray
     leader_error: np.ndarray
     follower_error: np.ndarray
@@ -81,7 +83,7 @@ def record_episode(env: TeleopEnv, operator: ScriptedOperator, max_frames: int |
         raise ValueError(f"max_frames must be >= 1, got {max_frames}")
     obs = env.reset(seed)
     operator.reset(obs, env.layout())
-    keys = ("joint_pos", "leader_pose", "follower_pose", "object_pose")
+    keys = ("joint_pos", "leader_pose", "follower_pose", "object_pose", "goal_pose")
     rows: dict[str, list] = {k: [] for k in keys + ("leader_target", "follower_target", "success",
                                                     "leader_error", "follower_error",
                                                     "leader_contact", "follower_contact")}

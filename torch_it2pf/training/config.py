@@ -18,9 +18,9 @@ import yaml
 
 from torch_it2pf.data.selection import split_specs
 
-__all__ = ["DataConfig", "DatasetConfig", "EvalConfig", "ForwardKinematicsConfig",
-           "ModelConfig", "SelectConfig", "SplitConfig", "TrainConfig", "TuneConfig",
-           "config_to_dict"]
+__all__ = ["ContextConfig", "DataConfig", "DatasetConfig", "EvalConfig", "ForwardKinematicsConfig",
+           "FrameConfig", "ModelConfig", "SelectConfig", "SplitConfig", "TrainConfig",
+           "TuneConfig", "config_to_dict"]
 
 
 @dataclass
@@ -50,6 +50,43 @@ class ForwardKinematicsConfig:
             raise ValueError("a derived feature needs model (an MJCF/URDF path) and joints (e.g. "
                              f"'observation.state[0:7]'), got model={self.model!r}, "
                              f"joints={self.joints!r}")
+
+
+@dataclass
+class ContextConfig:
+    """A per-episode context feature ``context.NAME`` (:mod:`torch_it2pf.data.context`).
+
+    Attributes:
+        source: selection spec of one recorded feature, e.g. ``observation.object_pose[x,y]``.
+        at: when it is read: ``start`` (the episode's first frame), then held.
+    """
+
+    source: str = ""
+    at: str = "start"
+
+    def __post_init__(self) -> None:
+        if not self.source:
+            raise ValueError("a context feature needs source, e.g. --context.object_start.source"
+                             " 'observation.object_pose[x,y]'")
+
+
+@dataclass
+class FrameConfig:
+    """A task frame (:mod:`torch_it2pf.data.context`): ``input`` / ``output`` elements minus
+    ``origin`` (e.g. ``context.object_start[x,y]``), one per origin element, in its order."""
+
+    origin: list[str] = field(default_factory=list)
+    input: list[str] = field(default_factory=list)
+    output: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.origin = split_specs(self.origin) if self.origin else []
+        self.input = split_specs(self.input) if self.input else []
+        self.output = split_specs(self.output) if self.output else []
+        if not self.origin or not (self.input or self.output):
+            raise ValueError("frame needs origin and input and/or output, e.g. --frame.origin "
+                             "'context.object_start[x,y]' --frame.output "
+                             "'action[follower_x,follower_y]'")
 
 
 @dataclass
@@ -133,6 +170,10 @@ class DataConfig:
     output: list[str] = field(default_factory=list)
     derived: dict[str, ForwardKinematicsConfig] = field(default_factory=dict)
     split: SplitConfig = field(default_factory=SplitConfig)
+    #: per-episode context features, selectable as ``context.NAME`` (data/context.py)
+    context: dict[str, ContextConfig] = field(default_factory=dict)
+    #: learn and predict with input / output columns relative to an origin (data/context.py)
+    frame: FrameConfig | None = None
 
     def __post_init__(self) -> None:
         self.input = split_specs(self.input) if self.input else []

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from torch_it2pf.data.context import ContextFeature, TaskFrame
 from torch_it2pf.data.derived import ForwardKinematicsFeature
 from torch_it2pf.data.selection import (
     ColumnSelection,
@@ -25,9 +26,11 @@ from torch_it2pf.data.selection import (
 from torch_it2pf.data.source import LeRobotSource
 from torch_it2pf.data.splits import DatasetSplit, Segment, split_dataset
 from torch_it2pf.training.config import (
+    ContextConfig,
     DataConfig,
     DatasetConfig,
     ForwardKinematicsConfig,
+    FrameConfig,
     SplitConfig,
 )
 
@@ -61,8 +64,10 @@ class PreparedData:
         inputs, outputs: the resolved selections (``n`` and ``p`` columns in all).
         derived: the derived features by name.
         split: the segments of each part.
-        x_all: ``(n_frames, n)`` float64 inputs of every dataset row.
-        y_all: ``(n_frames, p)`` float64 outputs of every dataset row.
+        x_all: ``(n_frames, n)`` float64 inputs of every dataset row (in the frame, if any).
+        y_all: ``(n_frames, p)`` float64 outputs of every dataset row (in the frame, if any).
+        context: the context features by name (``context.NAME``).
+        frame: the task frame, or None.
     """
 
     source: LeRobotSource
@@ -72,6 +77,8 @@ class PreparedData:
     split: DatasetSplit
     x_all: np.ndarray
     y_all: np.ndarray
+    context: dict[str, ContextFeature] = dataclasses.field(default_factory=dict)
+    frame: TaskFrame | None = None
 
     @property
     def fps(self) -> float:
@@ -123,6 +130,9 @@ class PreparedData:
             "workspace_bounds": {"lower": y_train.min(0).tolist(),
                                  "upper": y_train.max(0).tolist()},
             "input_bounds": {"lower": x_train.min(0).tolist(), "upper": x_train.max(0).tolist()},
+            **({"context": {k: v.to_dict() for k, v in self.context.items()}}
+               if self.context else {}),
+            **({"frame": self.frame.to_dict()} if self.frame is not None else {}),
         }
 
 
@@ -145,6 +155,9 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
         derived[name] = ForwardKinematicsFeature(name, fk.model, fk.joints, fk.end_link,
                                                  source.features)
         features[name] = derived[name].spec()
+    context = {name: ContextFeature(name, c.source, c.at, source.features)
+               for name, c in config.context.items()}
+    features.update({c.key: c.spec() for c in context.values()})
     inputs = resolve_selection(config.input, features)
     outputs = resolve_selection(config.output, features)
     shared = {(s.key, i) for s in inputs for i in s.indices} & \
@@ -152,20 +165,29 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
     if shared:
         raise ValueError(f"input and output share element(s) {sorted(shared)}: the model would "
                          "learn the identity; select disjoint columns")
-    keys = {s.key for s in inputs + outputs if s.key not in derived}
+    frame = None if config.frame is None else TaskFrame(
+        config.frame.origin, config.frame.input, config.frame.output, features, inputs, outputs)
+    computed = set(derived) | {c.key for c in context.values()}
+    keys = {s.key for s in inputs + outputs + (frame.origin if frame else []) if s.key not in
+            computed}
     keys |= {k for name, d in derived.items() for k in d.keys}
+    keys |= {c.selection.key for c in context.values()}
     columns = source.read(sorted(keys))
     for name, feature in derived.items():
         columns[name] = feature.compute(columns)
+    for feature in context.values():
+        columns[feature.key] = feature.compute(columns, source.episodes)
     if split is None:
         s = config.split or SplitConfig()
         split = split_dataset(source.episodes, source.fps, test=s.test, val=s.val, seed=s.seed,
                               train_episodes=s.train_episodes, val_episodes=s.val_episodes,
                               test_episodes=s.test_episodes, gap_s=s.gap_s)
     x_all, y_all = select_columns(columns, inputs), select_columns(columns, outputs)
+    if frame is not None:
+        x_all, y_all = frame.apply(x_all, y_all, frame.origin_values(columns))
     for what, values, selections in (("input", x_all, inputs), ("output", y_all, outputs)):
         _check_finite(values, what, column_labels(selections), split, source)
-    return PreparedData(source, inputs, outputs, derived, split, x_all, y_all)
+    return PreparedData(source, inputs, outputs, derived, split, x_all, y_all, context, frame)
 
 
 def _check_finite(values: np.ndarray, what: str, labels: list[str], split: DatasetSplit,
@@ -202,9 +224,15 @@ def config_from_metadata(metadata: dict, config: DataConfig) -> tuple[DataConfig
         recorded.get("root", ""), recorded.get("repo_id"))
     derived = config.derived or {k: ForwardKinematicsConfig(**v)
                                  for k, v in metadata.get("derived", {}).items()}
+    context = config.context or {k: ContextConfig(v["source"], v.get("at", "start"))
+                                 for k, v in metadata.get("context", {}).items()}
+    recorded_frame = metadata.get("frame")
+    frame = config.frame or (None if not recorded_frame else FrameConfig(
+        recorded_frame["origin_spec"], recorded_frame["input"], recorded_frame["output"]))
     merged = DataConfig(dataset=dataset, input=config.input or metadata.get("input_spec", []),
                         output=config.output or metadata.get("output_spec", []),
-                        derived=derived, split=config.split or SplitConfig())
+                        derived=derived, split=config.split or SplitConfig(), context=context,
+                        frame=frame)
     same = bool(recorded) and str(Path(dataset.root).expanduser().resolve()) == \
         recorded.get("root")
     if config.split is None and not same:

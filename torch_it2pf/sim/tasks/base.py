@@ -49,6 +49,8 @@ class Task(ABC):
 
     name: str
     workspace: dict[str, tuple[np.ndarray, np.ndarray]]
+    #: the :meth:`layout` landmark that is the task's goal (:meth:`goal_pose`)
+    goal: str
 
     def __init__(self, model: mujoco.MjModel) -> None:
         self.model = model
@@ -63,6 +65,10 @@ class Task(ABC):
     def object_velocity(self, data: mujoco.MjData) -> np.ndarray:
         """Object linear (world) and angular (local) velocity, shape ``(6,)``."""
         return data.qvel[self.object_dof: self.object_dof + 6].copy()
+
+    def goal_pose(self) -> np.ndarray:
+        """The goal landmark's position and an upright quaternion (wxyz), shape ``(7,)``."""
+        return np.r_[self.layout()[self.goal][:3], 1.0, 0.0, 0.0, 0.0]
 
     def set_object(self, data: mujoco.MjData, pos: np.ndarray, yaw: float = 0.0) -> None:
         """Place the object at rest at ``pos`` turned by ``yaw`` about z."""

@@ -58,6 +58,7 @@ class BallTask(HandFootTask):
     """
 
     name = "ball"
+    goal = "basin"
 
     def __init__(self, model: mujoco.MjModel) -> None:
         super().__init__(model)
@@ -88,6 +89,7 @@ class BlockTask(HandFootTask):
     """
 
     name = "block"
+    goal = "area_left"
 
     def __init__(self, model: mujoco.MjModel) -> None:
         super().__init__(model)
@@ -129,6 +131,7 @@ class ConveyorTask(HandFootTask):
     """
 
     name = "conveyor"
+    goal = "target_area"
 
     def __init__(self, model: mujoco.MjModel) -> None:
         super().__init__(model)

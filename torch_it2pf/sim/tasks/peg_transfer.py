@@ -29,6 +29,7 @@ class PegTransferTask(Task):
     """
 
     name = "peg_transfer"
+    goal = "target_peg"
     workspace = {
         "leader": (np.array([0.38, -0.12, 0.004, -1.0, -0.5]),
                    np.array([0.62, 0.16, 0.15, 1.0, 1.8])),
