@@ -173,3 +173,18 @@ def test_type1_ablation_stores_no_gp_observations(tmp_path, data):
     assert (tmp_path / "type1" / "model.safetensors").stat().st_size < 50_000
     torch.testing.assert_close(loaded.predict(train.x[:200], DT),
                                model.predict(train.x[:200], DT), rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("batch", [0, -1, 1.5, True])
+def test_init_state_rejects_a_bad_batch_size(model, batch):
+    with pytest.raises(ValueError, match="batch size"):
+        model.init_state(batch)
+
+
+def test_step_rejects_a_state_of_the_wrong_kind_or_dtype(data, model):
+    state = model.init_state(1)
+    x_t = data.x[:1]
+    for bad, match in [(state._replace(mean=state.mean.float()), "dtype"),
+                       ({"mean": state.mean}, "StreamState"), ((state.mean,), "StreamState")]:
+        with pytest.raises(ValueError, match=match):
+            model.step(x_t, bad)

@@ -92,3 +92,18 @@ def test_cli_no_verify_freeze_probe_steps_and_bounds_text(checkpoint, tmp_path, 
     assert "--probe-steps must be >= 3" in capsys.readouterr().err
     assert export_main([str(path), str(tmp_path), "--threads", "1"]) == 2
     assert "is a directory" in capsys.readouterr().err
+
+
+def test_exported_steps_do_not_require_grad(tmp_path):
+    """A deployed module computes no gradients (the network's step output used to require grad)."""
+    from torch_it2pf import make_model
+    from torch_it2pf.export import export_model
+    from torch_it2pf.synthetic import make_coupled_limb_benchmark
+
+    data = make_coupled_limb_benchmark(n_episodes=2, samples_per_episode=200, seed=4)
+    for name, options in [("neural_network", {"max_epochs": 3, "progress": False}),
+                          ("linear_tsk", {})]:
+        model = make_model(name, **options).fit(data.x, data.y, data.dt, data.episode_index)
+        module = export_model(model, tmp_path / f"{name}.pt")
+        y_t, _ = module.step(data.x[:1], module.init_state(1))
+        assert not y_t.requires_grad and not module(data.x[None, :5]).requires_grad

@@ -17,6 +17,7 @@ from torch import Tensor
 __all__ = [
     "DTYPES",
     "as_float_tensor",
+    "check_batch_size",
     "check_dt",
     "check_episode_index",
     "check_finite",
@@ -80,6 +81,14 @@ def check_non_constant_columns(tensor: Tensor, name: str) -> None:
     if constant:
         raise ValueError(f"{name} has constant column(s) {constant}: a constant input carries no "
                          "information and cannot be z-scored; drop it")
+
+
+def check_batch_size(batch_size: object) -> int:
+    """``batch_size`` of ``init_state``: an int >= 1 (ValueError otherwise)."""
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ValueError(f"init_state needs a batch size that is an int >= 1, got "
+                         f"{batch_size!r}")
+    return batch_size
 
 
 def check_dt(dt: object) -> float:

@@ -86,6 +86,8 @@ def export_model(model: nn.Module, path: str | Path, *, freeze: bool = False
             to a temporary sibling and renamed into place, so a failed export leaves no file.
     """
     predictor = build_predictor(model)
+    # a deployed module computes no gradients: outputs of its steps must not require grad
+    predictor.requires_grad_(False)
     bad = sorted(name for name, t in predictor.state_dict().items() if t.is_floating_point()
                  and (bool(torch.isnan(t).any())
                       or (name not in _UNBOUNDED and not bool(torch.isfinite(t).all()))))

@@ -39,6 +39,7 @@ from torch_it2pf._checkpoint import (
 )
 from torch_it2pf._validation import (
     as_float_tensor,
+    check_batch_size,
     check_matrix,
     resolve_dtype,
     validate_fit_data,
@@ -366,6 +367,7 @@ class GPIT2PFL(nn.Module):
     def init_state(self, batch_size: int) -> StreamState:
         """Streaming state for ``batch_size`` independent streams, before their first sample."""
         self._require_fitted()
+        check_batch_size(batch_size)
         n, dtype = self.n_inputs, self.dtype_
         device = self.rls.H.device
         return StreamState(torch.zeros(batch_size, n, 3, dtype=dtype, device=device),
@@ -399,6 +401,14 @@ class GPIT2PFL(nn.Module):
         self._require_fitted()
         x_t = as_float_tensor(x_t, "x_t", self.dtype_).to(self.rls.H.device)
         check_matrix(x_t, "x_t", n_columns=self.n_inputs)
+        if not (isinstance(state, tuple) and len(state) == 3
+                and all(isinstance(t, Tensor) for t in state)):
+            raise ValueError(f"state must be the StreamState of init_state / step (mean, cov, "
+                             f"started), got {type(state).__name__}")
+        state = StreamState(*state)
+        if state.mean.dtype != self.dtype_ or state.cov.dtype != self.dtype_:
+            raise ValueError(f"state has dtype {state.mean.dtype}, the model {self.dtype_}; "
+                             "use the state init_state returned")
         if state.mean.shape != (x_t.shape[0], self.n_inputs, 3):
             raise ValueError(f"state is for a batch of {tuple(state.mean.shape[:2])} but x_t is "
                              f"{tuple(x_t.shape)}; call init_state({x_t.shape[0]})")
