@@ -20,7 +20,7 @@ import torch
 from torch import nn
 
 from torch_it2pf.assist.monitor import grade_weighted_distance, interval_width, zscore_distance
-from torch_it2pf.baselines._base import BaseRegressor
+from torch_it2pf.baselines import BaseRegressor
 from torch_it2pf.models import GPIT2PFL
 
 __all__ = ["StepResult", "StreamingPredictor"]

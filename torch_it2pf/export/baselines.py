@@ -12,8 +12,7 @@ import copy
 import torch
 from torch import Tensor
 
-from torch_it2pf.baselines._exact_gp import rbf_posterior_mean
-from torch_it2pf.baselines._features import backward_difference_step
+from torch_it2pf.baselines import backward_difference_step, rbf_posterior_mean
 
 from ._metadata import ExportMetadata
 from .base import Predictor

@@ -47,10 +47,10 @@ from torch_it2pf._validation import (
 )
 from torch_it2pf.clustering import ZScore, fuzzy_c_means, subtractive_clustering
 from torch_it2pf.membership import GPMembership
-from torch_it2pf.models._features import Kinematics, kinematics
 from torch_it2pf.models.bounds import support_bounds
 from torch_it2pf.models.config import GPIT2PFLConfig
 from torch_it2pf.models.inference import FuzzyInference, inference_tensors
+from torch_it2pf.models.kinematics import Kinematics, kinematics
 from torch_it2pf.optim import RLSDFF, RLSDFFOptimizer, RLSState, global_regressor, split_global
 from torch_it2pf.polynomial import linear_regressor, polynomial_regressor_core
 from torch_it2pf.type_reduction import TypeReducer

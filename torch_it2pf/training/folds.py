@@ -16,7 +16,7 @@ import torch
 
 from torch_it2pf.data.splits import DatasetSplit, Segment
 from torch_it2pf.models import GPIT2PFL
-from torch_it2pf.models._features import Kinematics
+from torch_it2pf.models.kinematics import Kinematics
 from torch_it2pf.training.evaluation import prediction_metrics
 from torch_it2pf.training.prepared import PreparedData
 from torch_it2pf.training.tuning import refit_consequents

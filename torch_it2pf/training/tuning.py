@@ -38,7 +38,7 @@ import torch
 from torch import Tensor, nn
 
 from torch_it2pf.models import GPIT2PFL
-from torch_it2pf.models._features import Kinematics
+from torch_it2pf.models.kinematics import Kinematics
 from torch_it2pf.optim import split_global
 from torch_it2pf.type_reduction import TypeReducer
 
