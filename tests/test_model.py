@@ -53,7 +53,8 @@ def test_streaming_equals_causal_batch_prediction(data, model):
     for x_t in test.x:
         y_t, state = model.step(x_t.unsqueeze(0), state)
         outs.append(y_t)
-    torch.testing.assert_close(torch.cat(outs), batch, rtol=0, atol=1e-6)
+    # float64: one code path, so they agree to rounding (~1e-16), not merely to 1e-6
+    torch.testing.assert_close(torch.cat(outs), batch, rtol=0, atol=1e-12)
 
 
 def test_streams_in_a_batch_are_independent(data, model):
