@@ -10,9 +10,11 @@ mean axis RMSE (Table I's metric). A task's ``exclude_episodes`` (the episodes a
 tests on) take no part at all: they are neither fitted on nor held out, so a choice made here
 never sees them. :func:`run_cross_validation` writes ``results.md`` (tasks by
 candidates, the best per task in bold, and the spread over folds) and ``results.json`` (every
-fold's metrics) into the recipe's ``output_dir``. Run::
+fold's metrics) into the recipe's ``output_dir``. Folds and candidates run as Ray tasks
+(:mod:`torch_it2pf.parallel`): a local Ray by default, ``--ray.address`` (or ``RAY_ADDRESS``)
+joins a cluster, ``--ray.off`` runs serially, with the same numbers. Run::
 
-    python -m torch_it2pf.training.cross_validation trainers/defaults_cv.json
+    python -m torch_it2pf.training.cross_validation trainers/defaults_cv.json [--ray.off]
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from torch_it2pf.data.splits import split_dataset
+from torch_it2pf.parallel import RayConfig, add_ray_arguments, parallel_map, ray_config
 from torch_it2pf.training.command_line import run_cli
 from torch_it2pf.training.config import DataConfig, DatasetConfig, ModelConfig
 from torch_it2pf.training.evaluation import part_metrics
@@ -37,32 +40,42 @@ __all__ = ["cross_validate", "main", "run_cross_validation"]
 _KEYS = {"experiment", "description", "output_dir", "input", "output", "tasks", "models"}
 
 
-def cross_validate(data: PreparedData, spec: ModelConfig,
-                   exclude: tuple[int, ...] = ()) -> list[dict]:
+def _episodes(data: PreparedData, exclude: tuple[int, ...]) -> list[int]:
+    episodes = [s.episode for s in data.source.episodes if s.episode not in exclude]
+    if len(episodes) < 2:
+        raise ValueError(f"{data.source.root}: leave-one-episode-out needs >= 2 episodes, "
+                         f"the dataset has {len(episodes)}")
+    return episodes
+
+
+def _fold(job: tuple[PreparedData, ModelConfig, list[int], int]) -> dict:
+    """One fold: fit ``spec`` on every episode but ``held_out``, score it on ``held_out``."""
+    data, spec, episodes, held_out = job
+    split = split_dataset(data.source.episodes, data.fps,
+                          train_episodes=[e for e in episodes if e != held_out],
+                          test_episodes=[held_out])
+    fold = data.with_split(split)
+    model = fit_model(spec, fold, progress=False)
+    metrics = part_metrics(model, fold.part("test"), fold.dt, fold.output_names)
+    return {"episode": held_out, **metrics}
+
+
+def cross_validate(data: PreparedData, spec: ModelConfig, exclude: tuple[int, ...] = (),
+                   ray: RayConfig | None = None) -> list[dict]:
     """Leave-one-episode-out scores of one candidate on one dataset.
 
     Args:
         data: a prepared dataset with at least two episodes (its own split is ignored).
         spec: registry model name and config overrides.
         exclude: episodes left out of every fold (neither fitted on nor scored).
+        ray: where the folds run (:func:`~torch_it2pf.parallel.parallel_map`; default serial).
 
     Returns:
         one dict per held-out episode: ``{"episode": e, **part_metrics on episode e}``.
     """
-    episodes = [s.episode for s in data.source.episodes if s.episode not in exclude]
-    if len(episodes) < 2:
-        raise ValueError(f"{data.source.root}: leave-one-episode-out needs >= 2 episodes, "
-                         f"the dataset has {len(episodes)}")
-    folds = []
-    for held_out in episodes:
-        split = split_dataset(data.source.episodes, data.fps,
-                              train_episodes=[e for e in episodes if e != held_out],
-                              test_episodes=[held_out])
-        fold = data.with_split(split)
-        model = fit_model(spec, fold, progress=False)
-        metrics = part_metrics(model, fold.part("test"), fold.dt, fold.output_names)
-        folds.append({"episode": held_out, **metrics})
-    return folds
+    episodes = _episodes(data, exclude)
+    return parallel_map(_fold, [(data, spec, episodes, e) for e in episodes],
+                        ray or RayConfig(off=True))
 
 
 def _markdown(recipe: dict, tasks: dict) -> str:
@@ -88,10 +101,14 @@ def _markdown(recipe: dict, tasks: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_cross_validation(path: str | Path, output_dir: str | None = None, log=print) -> dict:
+def run_cross_validation(path: str | Path, output_dir: str | None = None, log=print,
+                         ray: RayConfig | None = None) -> dict:
     """Runs the recipe at ``path`` (module docstring) and writes its results.
 
-    Tasks whose dataset directory does not exist are skipped with a message.
+    Every (candidate, fold) of a task is one task of :func:`~torch_it2pf.parallel.parallel_map`
+    (``ray``: default serial here; the command line's default is a local Ray); the results do
+    not depend on where they ran. Tasks whose dataset directory does not exist are skipped with
+    a message.
     """
     recipe = load_config_file(path)
     unknown = sorted(set(recipe) - _KEYS)
@@ -110,11 +127,18 @@ def run_cross_validation(path: str | Path, output_dir: str | None = None, log=pr
                                        input=task.get("input", recipe.get("input")),
                                        output=task.get("output", recipe.get("output"))))
         exclude = tuple(int(e) for e in task.get("exclude_episodes", ()))
-        candidates = {}
+        episodes = _episodes(data, exclude)
+        specs = {}
         for name, spec in recipe["models"].items():
             spec = dict(spec)
-            log(f"[{label}] {name}")
-            folds = cross_validate(data, ModelConfig(spec.pop("name"), spec), exclude)
+            specs[name] = ModelConfig(spec.pop("name"), spec)
+        log(f"[{label}] {len(specs)} candidate(s) x {len(episodes)} fold(s)")
+        # every fold of every candidate is one independent task
+        jobs = [(data, spec, episodes, e) for spec in specs.values() for e in episodes]
+        results = iter(parallel_map(_fold, jobs, ray or RayConfig(off=True)))
+        candidates = {}
+        for name in specs:
+            folds = [next(results) for _ in episodes]
             scores = np.array([f["mean_axis_rmse"] for f in folds])
             candidates[name] = {"mean_axis_rmse": float(scores.mean()),
                                 "fold_std": float(scores.std()), "folds": folds}
@@ -134,10 +158,11 @@ def main(argv: list[str] | None = None) -> int:
                                      description="Leave-one-episode-out cross-validation.")
     parser.add_argument("recipe", help="recipe file, e.g. trainers/defaults_cv.json")
     parser.add_argument("--output-dir", default=None, help="override the recipe's output_dir")
+    add_ray_arguments(parser)
     args = parser.parse_args(argv)
 
     def run() -> int:
-        run_cross_validation(args.recipe, args.output_dir)
+        run_cross_validation(args.recipe, args.output_dir, ray=ray_config(args))
         return 0
 
     return run_cli(run)

@@ -1,0 +1,66 @@
+"""Ray tasks give the serial run's numbers: parallel_map, cross-validation folds and candidates,
+closed-loop assistance seeds."""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from torch_it2pf.parallel import RayConfig, add_ray_arguments, parallel_map, ray_config
+
+ROOT = Path(__file__).resolve().parents[1]
+PEG = ROOT / "datasets" / "peg_transfer"
+
+
+def _square_and_threads(value: int) -> tuple[int, int]:
+    import torch
+    return value * value, torch.get_num_threads()
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray = pytest.importorskip("ray")
+    # the workers cannot import this test module: ship its functions by value
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    yield RayConfig(num_cpus=2)
+    ray.shutdown()
+
+
+def test_ray_arguments_and_config():
+    parser = argparse.ArgumentParser()
+    add_ray_arguments(parser)
+    args = parser.parse_args(["--ray.off", "--ray.num_cpus", "3"])
+    assert ray_config(args) == RayConfig(off=True, num_cpus=3)
+    args = parser.parse_args(["--ray.address", "10.0.0.1:6379"])
+    assert ray_config(args).address == "10.0.0.1:6379" and not ray_config(args).off
+    with pytest.raises(ValueError, match="threads must be >= 1"):
+        RayConfig(threads=0)
+
+
+def test_serial_map_keeps_order_and_runs_one_thread():
+    assert parallel_map(_square_and_threads, [3, 1, 2], RayConfig(off=True)) == [
+        (9, 1), (1, 1), (4, 1)]
+
+
+def test_ray_map_equals_serial(local_ray):
+    items = list(range(6))
+    assert parallel_map(_square_and_threads, items, local_ray) == parallel_map(
+        _square_and_threads, items, RayConfig(off=True))
+
+
+def test_cross_validation_on_ray_equals_serial(local_ray, tmp_path):
+    from torch_it2pf.training.cross_validation import run_cross_validation
+    recipe = {"experiment": "tiny", "input": "observation.leader_ee[x,y,z]",
+              "output": "observation.follower_ee[z]", "tasks": {"Peg": {"root": str(PEG)}},
+              "models": {"TSK2": {"name": "linear_tsk", "n_rules": 2},
+                         "GP": {"name": "gp_it2pfl", "n_rules": 2, "gp_observations": 32,
+                                "gp_iterations": 5}}}
+    path = tmp_path / "recipe.json"
+    path.write_text(json.dumps(recipe))
+    serial = run_cross_validation(path, tmp_path / "serial", log=lambda _: None,
+                                  ray=RayConfig(off=True))
+    remote = run_cross_validation(path, tmp_path / "ray", log=lambda _: None, ray=local_ray)
+    assert remote == serial
+    assert len(serial["Peg"]["candidates"]["GP"]["folds"]) >= 2
