@@ -10,6 +10,7 @@ it is built from in subpackages (``clustering``, ``filtering``, ``polynomial``, 
 from torch_it2pf.membership import GPMembership
 from torch_it2pf.models import GPIT2PFL, GPIT2PFLConfig, Prediction
 from torch_it2pf.polynomial import PolynomialRegressor, polynomial_operator, polynomial_regressor
+from torch_it2pf.protocol import Regressor
 from torch_it2pf.registry import MODEL_NAMES, load_model, make_model
 from torch_it2pf.type_reduction import TypeReducer, crisp_output, karnik_mendel
 
@@ -22,6 +23,7 @@ __all__ = [
     "MODEL_NAMES",
     "PolynomialRegressor",
     "Prediction",
+    "Regressor",
     "TypeReducer",
     "crisp_output",
     "karnik_mendel",

@@ -15,7 +15,6 @@ from pathlib import Path
 import torch
 
 from torch_it2pf.metrics import mean_fou_width, regression_metrics, results_json, results_table
-from torch_it2pf.models import GPIT2PFL
 from torch_it2pf.registry import MODEL_NAMES, make_model
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
 
@@ -48,14 +47,11 @@ def run_synthetic_benchmark(n_episodes: int = 8, samples_per_episode: int = 1000
         start = time.perf_counter()
         model.fit(train.x, train.y, data.dt, train.episode_index)
         fit_s = time.perf_counter() - start
-        if isinstance(model, GPIT2PFL):
-            out = model.predict(test.x, data.dt, test.episode_index, details=True)
-            pred = out.y
-        else:
-            out, pred = None, model.predict(test.x, data.dt, test.episode_index)
+        out = model.predict(test.x, data.dt, test.episode_index, details=True)
+        pred = out.y
         row = regression_metrics(test.y, pred, axes=tuple(data.output_names))
         row["fit_s"] = fit_s
-        if out is not None and name != "linear_tsk" and model.config.membership == "gp":
+        if model.has_interval and name != "linear_tsk" and model.config.membership == "gp":
             row["fou_width"] = mean_fou_width(out.firing_lower, out.firing_upper)
         rows[name] = row
         print(f"  {name:16s} mean-axis RMSE {row['mean_axis_rmse']:.4f}  ({fit_s:.1f} s)",

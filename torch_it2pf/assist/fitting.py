@@ -17,7 +17,6 @@ import numpy as np
 from torch_it2pf.assist.data import load_columns
 from torch_it2pf.assist.experiment_config import ExperimentConfig, TaskData
 from torch_it2pf.metrics import rmse_per_axis
-from torch_it2pf.models import GPIT2PFL
 from torch_it2pf.registry import make_model
 from torch_it2pf.sim import CONTROL_DT, make_env
 
@@ -47,8 +46,7 @@ def held_out_rmse(model, xs: list[np.ndarray], ys: list[np.ndarray]) -> list[flo
     """Per-output RMSE of causal (streaming-equivalent) predictions over whole episodes."""
     preds = []
     for x in xs:
-        kw = {"causal": True} if isinstance(model, GPIT2PFL) else {}
-        preds.append(model.predict(x, CONTROL_DT, **kw).double().numpy())
+        preds.append(model.predict(x, CONTROL_DT, causal=True).double().numpy())
     return rmse_per_axis(np.concatenate(ys), np.concatenate(preds)).tolist()
 
 

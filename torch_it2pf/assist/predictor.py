@@ -20,8 +20,7 @@ import torch
 from torch import nn
 
 from torch_it2pf.assist.monitor import grade_weighted_distance, interval_width, zscore_distance
-from torch_it2pf.baselines import BaseRegressor
-from torch_it2pf.models import GPIT2PFL
+from torch_it2pf.protocol import Regressor
 
 __all__ = ["StepResult", "StreamingPredictor"]
 
@@ -53,11 +52,11 @@ class StreamingPredictor:
         self.exported = isinstance(model, torch.jit.ScriptModule)
         if self.exported:
             self._init_exported(model)
-        elif isinstance(model, GPIT2PFL | BaseRegressor):
+        elif isinstance(model, Regressor):
             model._require_fitted()
             self.n_inputs, self.n_outputs, self.dt = model.n_inputs, model.n_outputs, model.dt
             self.metadata = dict(model.metadata)
-            self.has_interval = isinstance(model, GPIT2PFL)
+            self.has_interval = model.has_interval
             self._dtype = model.dtype_
             if self.has_interval:
                 self._mean, self._std = model.input_scaler.mean, model.input_scaler.std
@@ -120,12 +119,11 @@ class StreamingPredictor:
         if self.exported and self.has_interval:
             y, y_l, y_r, _, _, self._state = self.model.step_details(xt, self._state)
             width = float(interval_width(y_l, y_r, self._scale)[0])
-        elif self.has_interval:
+        else:
             pred, self._state = self.model.step_details(xt, self._state)
             y = pred.y
-            width = float(interval_width(pred.y_lower, pred.y_upper, self._scale)[0])
-        else:
-            y, self._state = self.model.step(xt, self._state)
+            if self.has_interval:
+                width = float(interval_width(pred.y_lower, pred.y_upper, self._scale)[0])
         return StepResult(y[0].double().numpy().copy(), float(self._distance(xt)[0]), width)
 
     @torch.no_grad()

@@ -25,6 +25,7 @@ from .._validation import (
     validate_fit_data,
     validate_predict_data,
 )
+from ..protocol import Prediction, point_prediction
 from ._features import (
     FEATURE_KINDS,
     backward_difference_step,
@@ -66,6 +67,7 @@ class BaseRegressor(nn.Module):
 
     kind: ClassVar[str]
     config_class: ClassVar[type[RegressorConfig]]
+    has_interval: ClassVar[bool] = False
 
     def __init__(self, config: RegressorConfig | None = None) -> None:
         super().__init__()
@@ -136,13 +138,25 @@ class BaseRegressor(nn.Module):
         return self
 
     @torch.no_grad()
-    def predict(self, x: object, dt: float, episode_index: object = None) -> Tensor:
-        """Predicts ``(N, p)`` assisted-limb samples from ``x (N, n)`` (args as in :meth:`fit`)."""
+    def predict(self, x: object, dt: float, episode_index: object = None, *,
+                causal: bool | None = None, details: bool = False) -> Tensor | Prediction:
+        """Predicts ``(N, p)`` assisted-limb samples from ``x (N, n)`` (args as in :meth:`fit`).
+
+        Args:
+            causal: the features are causal either way (backward differences); ``False``, an
+                offline (look-ahead) estimate, does not exist for these models.
+            details: return a :class:`~torch_it2pf.protocol.Prediction` (interval ``[y, y]``,
+                no firing bounds), as every registry model does.
+        """
         self._require_fitted()
+        if causal is False:
+            raise ValueError(f"{type(self).__name__} has only causal features; causal=False "
+                             "(offline derivatives) applies to GP-IT2PFL")
         x_t, dt, episodes = validate_predict_data(x, dt, episode_index, self.n_inputs, self.dtype_)
         device = self.feature_mean.device
         features = build_features(x_t.to(device), dt, episodes.to(device), self.config.features)
-        return self._predict_scaled(self._scale(features))
+        y = self._predict_scaled(self._scale(features))
+        return point_prediction(y) if details else y
 
     def init_state(self, batch_size: int) -> dict[str, Tensor]:
         """Streaming state for ``batch_size`` independent streams (empty for position features)."""
@@ -176,6 +190,12 @@ class BaseRegressor(nn.Module):
                                                    state["count"], self.dt)
         y_t = self._predict_scaled(self._scale(torch.cat([x_t, v_t, a_t], dim=-1)))
         return y_t, {"x_prev": x_t, "v_prev": v_t, "count": count}
+
+    def step_details(self, x_t: object, state: dict[str, Tensor]
+                     ) -> tuple[Prediction, dict[str, Tensor]]:
+        """:meth:`step` as a :class:`~torch_it2pf.protocol.Prediction` (interval ``[y, y]``)."""
+        y_t, state = self.step(x_t, state)
+        return point_prediction(y_t), state
 
     def save(self, path: str | Path) -> Path:
         """Writes ``model.safetensors`` and ``config.json`` into directory ``path``."""

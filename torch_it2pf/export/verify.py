@@ -11,8 +11,6 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from torch_it2pf.models import GPIT2PFL
-
 __all__ = ["check_parity", "eager_forward", "probe_inputs"]
 
 
@@ -21,8 +19,7 @@ def eager_forward(model: nn.Module, x: Tensor) -> Tensor:
     """The eager predictions ``(B, T, p)`` an export must reproduce for ``x (B, T, n)``."""
     if x.dim() != 3:
         raise ValueError(f"x must be (B, T, n), got shape {tuple(x.shape)}")
-    kwargs = {"causal": True} if isinstance(model, GPIT2PFL) else {}
-    return torch.stack([model.predict(seq, model.dt, **kwargs) for seq in x])
+    return torch.stack([model.predict(seq, model.dt, causal=True) for seq in x])
 
 
 def probe_inputs(model: nn.Module, batch: int = 2, steps: int = 200, seed: int = 0) -> Tensor:

@@ -53,31 +53,12 @@ from torch_it2pf.models.inference import FuzzyInference, inference_tensors
 from torch_it2pf.models.kinematics import Kinematics, kinematics
 from torch_it2pf.optim import RLSDFF, RLSDFFOptimizer, RLSState, global_regressor, split_global
 from torch_it2pf.polynomial import linear_regressor, polynomial_regressor_core
+from torch_it2pf.protocol import Prediction
 from torch_it2pf.type_reduction import TypeReducer
 
 __all__ = ["GPIT2PFL", "Prediction", "StreamState"]
 
 _RLS_CHUNK = 2000
-
-
-class Prediction(NamedTuple):
-    """Everything ``predict(..., details=True)`` returns, in output units.
-
-    Attributes:
-        y: ``(N, p)`` crisp prediction (eq 23).
-        y_lower: ``(N, p)`` left end of the type-reduced interval (eq 21).
-        y_upper: ``(N, p)`` right end (eq 22).
-        firing_lower: ``(N, l)`` lower membership grades (LMF, eq 19).
-        firing_upper: ``(N, l)`` upper membership grades (UMF, eq 19).
-        rule_outputs: ``(N, p, l)`` consequent of every rule, y^j = H^j Z_i (eq 11).
-    """
-
-    y: Tensor
-    y_lower: Tensor
-    y_upper: Tensor
-    firing_lower: Tensor
-    firing_upper: Tensor
-    rule_outputs: Tensor
 
 
 class StreamState(NamedTuple):
@@ -97,6 +78,7 @@ class GPIT2PFL(nn.Module):
     """
 
     kind = "gp_it2pfl"
+    has_interval = True
 
     def __init__(self, config: GPIT2PFLConfig | None = None) -> None:
         super().__init__()

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from torch_it2pf.metrics import mean_fou_width, regression_metrics
-from torch_it2pf.models import GPIT2PFL, Prediction
+from torch_it2pf.models import Prediction
 from torch_it2pf.training.prepared import Part
 
 __all__ = ["ANGLE_NAMES", "comparison_table", "is_angle", "part_metrics", "predict_part",
@@ -32,15 +32,13 @@ def is_angle(label: str) -> bool:
 
 def predict_part(model: nn.Module, part: Part, dt: float) -> tuple[np.ndarray,
                                                                   Prediction | None]:
-    """Predictions ``(N, p)`` on a part and, for GP-IT2PFL models, the full
-    :class:`~torch_it2pf.models.Prediction` (firing interval, rule outputs)."""
+    """Predictions ``(N, p)`` on a part and, for models with a type-2 interval, the full
+    :class:`~torch_it2pf.protocol.Prediction` (firing interval, rule outputs)."""
     if len(part) == 0:
         raise ValueError("cannot predict on an empty split part")
-    if isinstance(model, GPIT2PFL):
-        details = model.predict(part.x, dt, part.episode_index, details=True)
-        return details.y.numpy(), details
     with torch.no_grad():
-        return model.predict(part.x, dt, part.episode_index).numpy(), None
+        details = model.predict(part.x, dt, part.episode_index, details=True)
+    return details.y.numpy(), details if model.has_interval else None
 
 
 def prediction_metrics(y_true: np.ndarray, y_pred: np.ndarray, names: list[str],
