@@ -7,9 +7,9 @@
     v_t = (x_t - x_{t-1}) / dt,        a_t = (v_t - v_{t-1}) / dt,
 
 with ``v = 0`` on an episode's first sample and ``a = 0`` on its first two (no history yet). It is
-a stand-in: the project's UKF derivative estimator (``torch_it2pf.filtering``) is far less noisy
-and will replace it. The streaming form carries ``x_{t-1}``, ``v_{t-1}`` and a sample count in an
-explicit state, and reproduces the batch form exactly.
+the simple causal estimate the baselines use (GP-IT2PFL's constant-acceleration filter,
+``torch_it2pf.filtering``, is less noisy). The streaming form carries ``x_{t-1}``, ``v_{t-1}``
+and a sample count in an explicit state, and reproduces the batch form exactly.
 """
 
 from __future__ import annotations
