@@ -64,3 +64,22 @@ def test_cross_validation_on_ray_equals_serial(local_ray, tmp_path):
     remote = run_cross_validation(path, tmp_path / "ray", log=lambda _: None, ray=local_ray)
     assert remote == serial
     assert len(serial["Peg"]["candidates"]["GP"]["folds"]) >= 2
+
+
+def test_closed_loop_seeds_on_ray_equal_serial(local_ray):
+    from torch_it2pf.assist.experiment import closed_loop
+    from torch_it2pf.assist.experiment_config import ExperimentConfig, TaskData
+    from torch_it2pf.assist.fitting import fit_task_model, load_task_episodes, task_columns
+    cfg = ExperimentConfig(tasks={"ball": TaskData(str(ROOT / "datasets" / "hand_foot_ball"), 0,
+                                                   (0, 1), (2,))},
+                           seeds=(1000, 1001),
+                           models={"gp_it2pfl": {"n_rules": 2, "gp_observations": 32,
+                                                 "gp_iterations": 5}})
+    episodes = load_task_episodes(cfg, "ball")
+    model = fit_task_model("gp_it2pfl", cfg.models["gp_it2pfl"], cfg.tasks["ball"],
+                           task_columns(cfg, "ball"), episodes)
+    serial = closed_loop(cfg, "ball", model, safety=True, ray=RayConfig(off=True))
+    remote = closed_loop(cfg, "ball", model, safety=True, ray=local_ray)
+    # a failed episode's completion time is NaN: compare the JSON the experiment writes
+    assert json.dumps(remote, sort_keys=True) == json.dumps(serial, sort_keys=True)
+    assert len(serial["episodes"]) == 2

@@ -12,7 +12,10 @@ closed-loop seeds. Regenerate everything with::
     python -m torch_it2pf.assist.experiment --config trainers/assist/experiment.json
 
 (``--tasks ball block`` runs a subset; each task's results go to ``<work_dir>/<task>.json`` and
-the tables are rebuilt from all tasks present, :mod:`torch_it2pf.assist.report`).
+the tables are rebuilt from all tasks present, :mod:`torch_it2pf.assist.report`). The
+closed-loop seeds run as Ray tasks (:mod:`torch_it2pf.parallel`): a local Ray by default,
+``--ray.address`` (or ``RAY_ADDRESS``) joins a cluster, ``--ray.off`` runs serially; every seed
+is independent, so the numbers are the same either way.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from torch_it2pf.assist.monitor import calibrate
 from torch_it2pf.assist.predictor import StreamingPredictor
 from torch_it2pf.assist.report import write_report
 from torch_it2pf.assist.runner import run_episode
+from torch_it2pf.parallel import RayConfig, add_ray_arguments, parallel_map, ray_config
 from torch_it2pf.registry import load_model
 from torch_it2pf.sim import make_env, make_operator
 
@@ -79,30 +83,42 @@ def _train(cfg: ExperimentConfig, task: str, name: str, episodes: dict, reuse: b
     return record
 
 
+def _seed_episode(job: tuple) -> tuple[EpisodeMetrics, FrameRecorder | None]:
+    """One closed-loop episode on ``seed``: ``(metrics, frames)`` (frames only if asked)."""
+    task, seed, model, safety, calibration, record = job
+    env = make_env(task, seed)
+    assistant = None if model is None else Assistant.build(
+        StreamingPredictor(model), env, safety, calibration)
+    recorder = FrameRecorder() if record else None
+    episode = run_episode(env, make_operator(env, seed), assistant, on_step=recorder)
+    env.close()
+    return EpisodeMetrics.of(episode), recorder
+
+
 def closed_loop(cfg: ExperimentConfig, task: str, model, safety: bool,
-                frames: Path | None = None) -> dict:
-    """Run ``model`` (None: the reference) on every seed; summary and per-episode metrics."""
-    predictor = None if model is None else StreamingPredictor(model)
+                frames: Path | None = None, ray: RayConfig | None = None) -> dict:
+    """Run ``model`` (None: the reference) on every seed; summary and per-episode metrics.
+
+    Each seed is one task of :func:`~torch_it2pf.parallel.parallel_map` (``ray``; default
+    serial): a fresh environment, operator and predictor stream, so the metrics do not depend on
+    where or in which order the seeds ran.
+    """
     calibration = None
-    if predictor is not None and safety:
+    if model is not None and safety:
         data = cfg.tasks[task]
         cols = task_columns(cfg, task)["input"]
         inputs = load_columns(data.dataset, selection_spec(*cols), data.train_episodes,
                               data.repo_id)
-        calibration = calibrate(predictor, inputs)
-    per_episode = []
-    for i, seed in enumerate(cfg.seeds):
-        env = make_env(task, seed)
-        assistant = None if predictor is None else Assistant.build(
-            predictor, env, cfg.safety if safety else None, calibration)
-        recorder = FrameRecorder() if frames is not None and i == 0 else None
-        episode = run_episode(env, make_operator(env, seed), assistant, on_step=recorder)
-        env.close()
-        per_episode.append(EpisodeMetrics.of(episode))
-        if recorder is not None:
-            outcome = "success" if per_episode[-1].success else "failure"
-            recorder.save_strip(frames, title=f"{task}: GP-IT2PFL drives the follower (seed "
-                                              f"{seed}, {outcome})")
+        calibration = calibrate(StreamingPredictor(model), inputs)
+    jobs = [(task, seed, model, cfg.safety if safety and model is not None else None,
+             calibration, frames is not None and i == 0) for i, seed in enumerate(cfg.seeds)]
+    runs = parallel_map(_seed_episode, jobs, ray or RayConfig(off=True))
+    per_episode = [metrics for metrics, _ in runs]
+    recorder = runs[0][1]
+    if recorder is not None:
+        outcome = "success" if per_episode[0].success else "failure"
+        recorder.save_strip(frames, title=f"{task}: GP-IT2PFL drives the follower (seed "
+                                          f"{cfg.seeds[0]}, {outcome})")
     out = {"summary": summarise(per_episode),
            "episodes": [dataclasses.asdict(m) for m in per_episode]}
     if calibration is not None:
@@ -110,8 +126,10 @@ def closed_loop(cfg: ExperimentConfig, task: str, model, safety: bool,
     return out
 
 
-def run_task(cfg: ExperimentConfig, task: str, reuse: bool = False) -> dict:
-    """Train (or reuse) every model of ``task``, run the closed loop, write its JSON."""
+def run_task(cfg: ExperimentConfig, task: str, reuse: bool = False,
+             ray: RayConfig | None = None) -> dict:
+    """Train (or reuse) every model of ``task``, run the closed loop (seeds as ``ray`` tasks,
+    default serial), write its JSON."""
     data, cols = cfg.tasks[task], task_columns(cfg, task)
     load = load_task_episodes(cfg, task)
     result = {"task": task, "dataset": data.dataset, "recording_seed": data.recording_seed,
@@ -121,15 +139,16 @@ def run_task(cfg: ExperimentConfig, task: str, reuse: bool = False) -> dict:
               "input": {"feature": cols["input"][0], "names": cols["input"][1]},
               "output": {"feature": cols["output"][0], "names": cols["output"][1]},
               "safety": dataclasses.asdict(cfg.safety), "runs": {}}
-    result["runs"]["reference"] = closed_loop(cfg, task, None, safety=False)
+    result["runs"]["reference"] = closed_loop(cfg, task, None, safety=False, ray=ray)
     for name in cfg.models:
         trained = _train(cfg, task, name, load, reuse)
         model = trained.pop("model")
         frames = (Path(cfg.frames_dir) / f"assist_{task}.png"
                   if cfg.frames_dir and name == "gp_it2pfl" else None)
-        result["runs"][name] = {**trained, **closed_loop(cfg, task, model, True, frames)}
+        result["runs"][name] = {**trained, **closed_loop(cfg, task, model, True, frames, ray)}
         if name in cfg.without_safety:
-            result["runs"][f"{name} (no safety)"] = closed_loop(cfg, task, model, False)
+            result["runs"][f"{name} (no safety)"] = closed_loop(cfg, task, model, False,
+                                                                ray=ray)
     path = Path(cfg.work_dir) / f"{task}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=1))
@@ -144,6 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reuse", action="store_true", help="reuse saved checkpoints")
     parser.add_argument("--report-only", action="store_true",
                         help="only rebuild the tables from the task JSONs present")
+    add_ray_arguments(parser)
     args = parser.parse_args(argv)
     try:
         cfg = ExperimentConfig.from_json(args.config)
@@ -152,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(err))
     if not args.report_only:
         for task in tasks:
-            run_task(cfg, task, reuse=args.reuse)
+            run_task(cfg, task, reuse=args.reuse, ray=ray_config(args))
             print(f"{task}: done", flush=True)
     paths = write_report(cfg)
     print("wrote " + ", ".join(str(p) for p in paths))
