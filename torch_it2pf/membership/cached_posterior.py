@@ -35,7 +35,8 @@ __all__ = ["CachedGPPosterior", "FACTOR_NAMES", "low_rank_variance", "posterior_
 #: above, the expanded square ``|x|^2 + |q|^2 - 2 x.q`` as one matrix product.
 _DIRECT_ROWS = 16
 
-FACTOR_NAMES = ("inv_lengthscale", "inputs", "sqnorm", "weights", "chol", "outputscale", "alpha")
+FACTOR_NAMES = ("inv_lengthscale", "inputs", "sqnorm", "weights", "chol", "outputscale",
+                "log_outputscale", "alpha")
 
 
 def posterior_factors(membership, used: bool = True, refactorize: bool = False
@@ -51,7 +52,8 @@ def posterior_factors(membership, used: bool = True, refactorize: bool = False
     Returns:
         ``{name: tensor}`` for :data:`FACTOR_NAMES`: ``inv_lengthscale (l, 1, 1)``, scaled
         observation inputs ``(l, m, n)``, their squared norms ``(l, m, 1)``, posterior weights
-        ``(l, 1, m)``, Cholesky factors ``(l, m, m)``, kernel variances ``(l, 1)``, alpha ``()``.
+        ``(l, 1, m)``, Cholesky factors ``(l, m, m)``, kernel variances ``(l, 1)`` and their logs
+        ``(l, 1, 1)``, alpha ``()``.
     """
     m = membership.chol.shape[-1] if used else 0
     if refactorize and used:
@@ -63,6 +65,7 @@ def posterior_factors(membership, used: bool = True, refactorize: bool = False
     return {"inv_lengthscale": inv_ell, "inputs": scaled,
             "sqnorm": scaled.square().sum(-1, keepdim=True), "weights": weights.unsqueeze(-2),
             "chol": chol, "outputscale": membership.outputscale.reshape(-1, 1),
+            "log_outputscale": membership.outputscale.log().reshape(-1, 1, 1),
             "alpha": membership.alpha.reshape(())}
 
 
@@ -105,7 +108,7 @@ class CachedGPPosterior(nn.Module):
         else:
             sq = (self.sqnorm + query.square().sum(-1).unsqueeze(-2) - 2.0 * (
                 self.inputs @ query.transpose(-1, -2))).clamp_min(0.0)  # (l, m, N)
-        k_star = torch.exp(torch.add(self.outputscale.log().unsqueeze(-1), sq, alpha=-0.5))
+        k_star = torch.exp(torch.add(self.log_outputscale, sq, alpha=-0.5))
         mean = prior + (self.weights @ k_star).squeeze(-2).transpose(0, 1)
         if self.basis.size(-1) > 0:
             variance = self.outputscale - (k_star.transpose(-1, -2) @ self.basis).square().sum(-1)

@@ -217,9 +217,9 @@ class FuzzyInference(nn.Module):
             interval = _saturate(interval, self.output_lower, self.output_upper,
                                  self.output_margin)
         scale, shift = self.output_scale, self.output_shift
-        crisp = 0.5 * interval.sum(1)
-        interval = interval * scale + shift
-        return (crisp * scale + shift, interval[:, 0], interval[:, 1], lower, upper,
+        # crisp output (eq 23) beside the interval, all three rescaled by one product
+        outputs = torch.cat([interval.mean(1, keepdim=True), interval], 1) * scale + shift
+        return (outputs[:, 0], outputs[:, 1], outputs[:, 2], lower, upper,
                 rules * scale.unsqueeze(-1) + shift.unsqueeze(-1))
 
     def forward(self, pos: Tensor, vel: Tensor, acc: Tensor) -> InferenceOutput:
