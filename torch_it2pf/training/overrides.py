@@ -25,7 +25,7 @@ from pathlib import Path
 import yaml
 
 from torch_it2pf.data.selection import split_top_level
-from torch_it2pf.registry import config_class
+from torch_it2pf.registry import MODEL_NAMES, config_class
 from torch_it2pf.training.config import ModelConfig
 
 __all__ = ["build_config", "load_config_file", "merge_configs", "option_rows"]
@@ -56,20 +56,43 @@ def option_rows(cls: type, prefix: str = "") -> list[tuple[str, str]]:
         hint, name = _strip_none(hints[f.name]), f"--{prefix}{f.name}"
         args = typing.get_args(hint)
         if hint is ModelConfig:
-            rows += [(f"{name}.name", "registry model, default gp_it2pfl"),
-                     (f"{name}.FIELD", "any field of that model's config class")]
+            rows += _model_rows(name)
         elif dataclasses.is_dataclass(hint):
             rows += option_rows(hint, f"{prefix}{f.name}.")
         elif typing.get_origin(hint) is dict and args and dataclasses.is_dataclass(args[1]):
             docs, item_hints = _attribute_docs(args[1]), typing.get_type_hints(args[1])
             rows += [(f"{name}.NAME.{g.name}",
-                      f"{getattr(item_hints[g.name], '__name__', item_hints[g.name])}, default "
-                      f"{g.default!r}: "
+                      f"{_type_name(item_hints[g.name])}, default {_default(g)!r}: "
                       + docs.get(g.name, f"{args[1].__name__}.{g.name}").replace("``", ""))
                      for g in dataclasses.fields(args[1])]
         else:
-            default = f.default_factory() if f.default is dataclasses.MISSING else f.default
-            rows.append((name, f"{getattr(hint, '__name__', str(hint))}, default {default!r}"))
+            rows.append((name, f"{_type_name(hint)}, default {_default(f)!r}"))
+    return rows
+
+
+def _type_name(hint: object) -> str:
+    return getattr(hint, "__name__", str(hint).replace("typing.", ""))
+
+
+def _default(f: dataclasses.Field) -> object:
+    return f.default_factory() if f.default is dataclasses.MISSING else f.default
+
+
+def _model_rows(option: str) -> list[tuple[str, str]]:
+    """``--model.name`` and every field of every registry model's config, with the models that
+    have it."""
+    users: dict[type, list[str]] = {}
+    for model in MODEL_NAMES:
+        users.setdefault(config_class(model), []).append(model)
+    rows = [(f"{option}.name", f"registry model, default gp_it2pfl; one of "
+                               f"{', '.join(MODEL_NAMES)}")]
+    for cls, models in users.items():
+        hints = typing.get_type_hints(cls)
+        where = models[0] if len(models) == 1 else \
+            f"{models[0]}; {', '.join(models[1:])} preset some fields"
+        rows += [(f"{option}.{f.name}", f"{_type_name(hints[f.name])}, default {_default(f)!r}"
+                                        f" [{where}]")
+                 for f in dataclasses.fields(cls)]
     return rows
 
 
