@@ -83,3 +83,24 @@ def test_closed_loop_seeds_on_ray_equal_serial(local_ray):
     # a failed episode's completion time is NaN: compare the JSON the experiment writes
     assert json.dumps(remote, sort_keys=True) == json.dumps(serial, sort_keys=True)
     assert len(serial["episodes"]) == 2
+
+
+def test_cross_operator_splits_on_ray_equal_serial(local_ray, tmp_path):
+    from torch_it2pf.training.cross_operator import run_cross_operator
+    part = {"episodes": 1, "samples": 200}
+    recipe = {"experiment": "tiny", "output_dir": str(tmp_path / "out"),
+              "splits": {f"nominal -> brisk {seed}": {
+                  "kind": "synthetic", "train": {"profile": "nominal", "seed": seed, **part},
+                  "test": {"profile": "brisk", "seed": seed + 10, **part}} for seed in (1, 2)},
+              "models": {"Neural network": {"name": "neural_network", "max_epochs": 3,
+                                            "progress": False},
+                         "GP-IT2PFL": {"name": "gp_it2pfl", "n_rules": 2,
+                                       "gp_observations": 32, "gp_iterations": 5}}}
+    path = tmp_path / "recipe.json"
+    path.write_text(json.dumps(recipe))
+    one = RayConfig(off=True, threads=1)
+    serial = run_cross_operator(path, tmp_path / "serial", log=lambda _: None, ray=one)
+    remote = run_cross_operator(path, tmp_path / "ray", log=lambda _: None, ray=local_ray)
+    assert remote["summary"] == serial["summary"]
+    for name, split in serial["splits"].items():
+        assert remote["splits"][name]["rmse"] == split["rmse"]

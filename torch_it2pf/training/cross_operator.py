@@ -17,7 +17,9 @@ model's predictions leave the training output range (``output_excess``, the larg
 fractions of the range's span, negative when they stay inside), and a
 ``summary``: ``geomean_ratio_vs_nn`` (GP-IT2PFL / network RMSE, geometric mean over splits),
 ``worse_than_mean`` (splits where GP-IT2PFL loses to the training mean), ``max_output_excess``
-and ``geomean_ratio_it2_vs_type1``.
+and ``geomean_ratio_it2_vs_type1``. Splits run as Ray tasks from the command line
+(:mod:`torch_it2pf.parallel`: a local Ray by default, ``--ray.address`` or ``RAY_ADDRESS`` for a
+cluster, ``--ray.off`` serial).
 """
 
 import argparse
@@ -32,6 +34,7 @@ import torch
 from torch_it2pf.data.selection import resolve_selection, select_columns
 from torch_it2pf.data.source import LeRobotSource
 from torch_it2pf.metrics import mean_axis_rmse
+from torch_it2pf.parallel import RayConfig, add_ray_arguments, parallel_map, ray_config
 from torch_it2pf.registry import make_model
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
 
@@ -76,7 +79,10 @@ def load_split(spec: dict) -> tuple[Part, Part, float]:
     raise ValueError(f"unknown split kind {spec['kind']!r}; valid: synthetic, lerobot")
 
 
-def _score_split(spec: dict, models: dict[str, dict]) -> dict:
+def _score_split(job: tuple[dict, dict[str, dict]]) -> dict:
+    """One split ``(spec, models)``: every model fitted on its training part, scored on its
+    test part."""
+    spec, models = job
     train, test, dt = load_split(spec)
     (x, y, episode), (x_test, y_test, episode_test) = train, test
     mean = np.repeat(y.mean(0, keepdims=True), len(y_test), 0)
@@ -134,14 +140,21 @@ def _markdown(recipe: dict, splits: dict[str, dict], summary: dict) -> str:
     return "\n".join(lines)
 
 
-def run_cross_operator(path: str | Path, output_dir: str | None = None, log=print) -> dict:
-    """Runs a cross-operator recipe; writes ``results.json`` and ``results.md``; returns both."""
+def run_cross_operator(path: str | Path, output_dir: str | None = None, log=print,
+                       ray: RayConfig | None = None) -> dict:
+    """Runs a cross-operator recipe; writes ``results.json`` and ``results.md``; returns both.
+
+    Each split is one task of :func:`~torch_it2pf.parallel.parallel_map` (``ray``; default
+    serial); the scores do not depend on where they ran (``seconds`` does).
+    """
     recipe = json.loads(Path(path).read_text())
     out = Path(output_dir or recipe["output_dir"])
     out.mkdir(parents=True, exist_ok=True)
-    splits = {}
-    for name, spec in recipe["splits"].items():
-        splits[name] = _score_split(spec, recipe["models"])
+    names = list(recipe["splits"])
+    scored = parallel_map(_score_split, [(recipe["splits"][n], recipe["models"]) for n in names],
+                          ray or RayConfig(off=True, threads=torch.get_num_threads()))
+    splits = dict(zip(names, scored, strict=True))
+    for name in names:
         log(f"{name}: " + ", ".join(f"{k} {v:.4f}" for k, v in splits[name]["rmse"].items()))
     summary = summarise(splits)
     results = {"experiment": recipe["experiment"], "splits": splits, "summary": summary,
@@ -157,10 +170,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("recipe", help="recipe JSON, e.g. trainers/cross_operator.json")
     parser.add_argument("--output_dir", default=None, help="default: the recipe's output_dir")
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch CPU threads per split (default 1)")
+    add_ray_arguments(parser)
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    run_cross_operator(args.recipe, args.output_dir)
+    config = ray_config(args)
+    run_cross_operator(args.recipe, args.output_dir,
+                       ray=RayConfig(config.address, config.off, config.num_cpus, args.threads))
     return 0
 
 
