@@ -125,3 +125,18 @@ def test_step_details_equal_batch_details(data, model):
 def _train(data):
     train, _ = data.split(test_episodes=[3])
     return train.x, train.y, data.dt, train.episode_index
+
+
+def test_tuning_substitutes_every_fitted_buffer_of_the_inference_module(model):
+    """functional_call leaves a buffer it is not given as built: every buffer that depends on
+    fitted values must come from inference_tensors, or its gradient would be lost in tuning."""
+    from torch_it2pf.models import inference_tensors
+
+    core = model.inference()
+    # constants of the structure (vertex codes, the regressor's affine map, the filter) and the
+    # opt-in low-rank variance basis of deployed copies
+    structural = {"vertices", "regressor_map", "gp.basis"} | {
+        name for name, _ in core.named_buffers() if name.startswith("derivative_filter.")}
+    given = set(inference_tensors(model))
+    assert {name for name, _ in core.named_buffers()} - structural <= given
+    assert given <= {name for name, _ in core.named_buffers()}
