@@ -54,22 +54,22 @@ def workspace_bounds(env: TeleopEnv, signals: SignalMap, metadata: dict, n_outpu
     """The follower's safe box: the environment's workspace, narrowed on the predicted
     components to the training targets' range widened by ``margin`` times that range.
 
-    A model with a frame has its training range in the frame: the framed outputs are narrowed
-    by that range shifted by ``origin (k,)`` (the episode's constant origin), or not at all when
-    ``origin`` is None (not known yet, or a live origin)."""
+    A model with frames has its training range in the frames: a framed output is narrowed by
+    that range shifted by its origin in ``origin (k,)`` when that is a context value (constant
+    for the episode), else (``origin`` None: not known yet, or a live origin) not at all."""
     low, high = (np.asarray(b, dtype=np.float64).copy() for b in env.workspace["follower"])
     recorded = training_workspace(metadata, n_outputs)
     if recorded is not None:
         t_low, t_high = (b.copy() for b in recorded)
         pad = margin * (t_high - t_low)
         keep = np.ones(n_outputs, dtype=bool)
-        if signals.frame_outputs:
-            cols = list(signals.frame_outputs)
-            if origin is None:
-                keep[cols] = False
+        constant = signals.constant_origin
+        for col, pos in signals.frame_outputs:
+            if origin is None or not constant[pos]:
+                keep[col] = False
             else:
-                t_low[cols] += origin
-                t_high[cols] += origin
+                t_low[col] += origin[pos]
+                t_high[col] += origin[pos]
         idx = [i for i, k in zip(signals.output_index, keep, strict=True) if k]
         t_low, t_high, pad = t_low[keep], t_high[keep], pad[keep]
         low[idx] = np.maximum(low[idx], t_low - pad)
@@ -106,8 +106,6 @@ class Assistant:
         self.context: dict[str, np.ndarray] | None = None
         self._default: np.ndarray | None = None
         self._frame_bounds = frame_bounds
-        self._constant_origin = bool(signals.origin) and all(
-            s.startswith("context:") for s, _ in signals.origin)
 
     @classmethod
     def build(cls, predictor: StreamingPredictor, env: TeleopEnv,
@@ -153,7 +151,7 @@ class Assistant:
     def _latch_context(self, leader_target, obs, readings) -> None:
         self.context = self.signals.read_context(obs, readings, leader_target)
         if self.context is None or self.safety is None or self._frame_bounds is None \
-                or not self._constant_origin:
+                or not any(self.signals.constant_origin):
             return
         origin = self.signals.origin_value(leader_target, obs, readings, self.context)
         env, metadata, margin = self._frame_bounds

@@ -62,7 +62,7 @@ def training_inputs(metadata: dict) -> list[np.ndarray]:
     """The training episodes' model inputs of a checkpoint, from the dataset in its metadata.
 
     Needs ``dataset.root``, ``train_episodes`` and the input selection (:func:`input_spec`).
-    A checkpoint with ``context`` or a ``frame`` gets its inputs as the trainer made them
+    A checkpoint with ``context`` or ``frames`` gets its inputs as the trainer made them
     (:func:`torch_it2pf.training.prepared.prepare_data`): context held, framed columns shifted.
 
     Raises:
@@ -73,7 +73,7 @@ def training_inputs(metadata: dict) -> list[np.ndarray]:
         raise ValueError("model metadata lacks dataset.root or train_episodes: cannot find the "
                          "training inputs to calibrate the safety layer (train with "
                          "it2pf-train, or run without safety)")
-    if metadata.get("context") or metadata.get("frame"):
+    if metadata.get("context") or metadata.get("frames"):
         from torch_it2pf.training.config import DataConfig, SplitConfig
         from torch_it2pf.training.prepared import config_from_metadata, prepare_data
 

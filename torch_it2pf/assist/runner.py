@@ -36,6 +36,8 @@ class AssistEpisode:
         interventions: ``(T, len(INTERVENTIONS))`` which safety kinds acted at step ``t``.
         contact: ``(T, 2)`` the leader / follower touched the object after step ``t``.
         object_pos: ``(T, 3)`` object position after step ``t``; ``object_z0`` its starting height.
+        observations: the observation before each step (``run_episode(keep_observations=True)``,
+            for :mod:`torch_it2pf.assist.dagger`), else empty.
         follower_names: names of the follower's target components.
         predicted_index: the components the model predicts (all of them for the reference).
         dt: control period (s).
@@ -53,6 +55,7 @@ class AssistEpisode:
     contact: np.ndarray
     object_pos: np.ndarray
     object_z0: float
+    observations: list[dict[str, np.ndarray]] = field(default_factory=list)
     follower_names: tuple[str, ...] = field(default=())
     predicted_index: tuple[int, ...] = field(default=())
     dt: float = CONTROL_DT
@@ -63,7 +66,8 @@ class AssistEpisode:
 
 def run_episode(env: TeleopEnv, operator: ScriptedOperator, assistant: Assistant | None = None,
                 *, seed: int | None = None, max_steps: int | None = None,
-                on_step: Callable[[TeleopEnv, int], None] | None = None) -> AssistEpisode:
+                on_step: Callable[[TeleopEnv, int], None] | None = None,
+                keep_observations: bool = False) -> AssistEpisode:
     """Run one episode until the operator's script ends (or ``max_steps``).
 
     Args:
@@ -74,6 +78,7 @@ def run_episode(env: TeleopEnv, operator: ScriptedOperator, assistant: Assistant
         seed: passed to ``env.reset``.
         max_steps: cap on the number of control steps.
         on_step: called as ``on_step(env, t)`` after every step (frame capture).
+        keep_observations: keep the observation before every step in the result.
     """
     if max_steps is not None and max_steps < 1:
         raise ValueError(f"max_steps must be >= 1, got {max_steps}")
@@ -86,9 +91,12 @@ def run_episode(env: TeleopEnv, operator: ScriptedOperator, assistant: Assistant
                                              "distance", "width", "interventions", "contact",
                                              "object_pos")}
     object_z0 = float(obs["object_pose"][2])
+    observations = []
     while not operator.done and (max_steps is None or len(rows["success"]) < max_steps):
         leader, reference = operator(obs)
         follower = reference if assistant is None else assistant(leader, obs)
+        if keep_observations:
+            observations.append(obs)
         obs = env.step(leader, follower)
         lt, ft = env.last_targets
         rows["leader"].append(lt)
@@ -118,5 +126,5 @@ def run_episode(env: TeleopEnv, operator: ScriptedOperator, assistant: Assistant
         interventions=np.asarray(rows["interventions"], dtype=bool).reshape(-1, k),
         contact=np.asarray(rows["contact"], dtype=bool).reshape(-1, 2),
         object_pos=np.asarray(rows["object_pos"], dtype=np.float64).reshape(-1, 3),
-        object_z0=object_z0,
+        object_z0=object_z0, observations=observations,
         follower_names=tuple(names), predicted_index=tuple(index))

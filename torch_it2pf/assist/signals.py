@@ -3,7 +3,7 @@
 A checkpoint written by ``it2pf-train`` (or :mod:`torch_it2pf.assist.experiment`) records the
 LeRobot features it was fitted on (:mod:`torch_it2pf.data.recording`): ``input_spec`` /
 ``output_spec`` (or ``input_features`` with ``input_names``), its ``context`` features and its
-``frame`` (:mod:`torch_it2pf.data.context`). In the loop every input element comes from:
+``frames`` (:mod:`torch_it2pf.data.context`). In the loop every input element comes from:
 
 * ``action`` elements ``leader_<c>``: the leader's commanded target (what the operator's
   interface reads); ``observation.leader_ee`` elements ``<c>``: its measured pose;
@@ -14,7 +14,7 @@ LeRobot features it was fitted on (:mod:`torch_it2pf.data.recording`): ``input_s
 
 Outputs ``action`` elements ``follower_<c>`` (the commanded target) or ``observation.follower_ee``
 elements ``<c>`` (the reached pose) are written into component ``c`` of the follower's target,
-after the frame's origin is added back. Follower components the model does not predict (the
+after their frame's origin is added back. Follower components the model does not predict (the
 tools' roll) keep the follower's pose at the start of the episode.
 """
 
@@ -107,8 +107,9 @@ class SignalMap:
         output_key: the LeRobot feature the outputs come from.
         blocks: every input block ``(source, indices)`` in input order (default: the first).
         context: ``(name, source, indices)`` of each context feature, read once per episode.
-        origin: the frame origin's blocks (``()``: no frame).
-        frame_inputs, frame_outputs: input / output columns shifted by the origin.
+        origin: the frames' origin blocks, concatenated into one origin vector (``()``: none).
+        frame_inputs, frame_outputs: ``(column, origin position)`` of every shifted input /
+            output column.
     """
 
     input_source: str
@@ -119,8 +120,8 @@ class SignalMap:
     blocks: tuple[Block, ...] = field(default=())
     context: tuple[tuple[str, str, tuple[int, ...]], ...] = field(default=())
     origin: tuple[Block, ...] = field(default=())
-    frame_inputs: tuple[int, ...] = field(default=())
-    frame_outputs: tuple[int, ...] = field(default=())
+    frame_inputs: tuple[tuple[int, int], ...] = field(default=())
+    frame_outputs: tuple[tuple[int, int], ...] = field(default=())
 
     def __post_init__(self) -> None:
         if not self.blocks:
@@ -156,19 +157,29 @@ class SignalMap:
             sel = resolve_selection(record["source"], table)[0]
             source, index = _block(sel.key, sel.names, target_names, {}, "input")
             ctx.append((name, source, index))
-        frame = metadata.get("frame") or {}
-        origin = tuple(_block(o["feature"], tuple(o["names"]), target_names, context, "input")
-                       for o in frame.get("origin", []))
+        origin, shifted, offset = [], {"input": [], "output": []}, 0
+        for frame in (metadata.get("frames") or {}).values():
+            origin += [_block(o["feature"], tuple(o["names"]), target_names, context, "input")
+                       for o in frame["origin"]]
+            for role in shifted:
+                shifted[role] += [(int(c), offset + k)
+                                  for k, c in enumerate(frame.get(f"{role}_columns", ()))]
+            offset = sum(len(i) for _, i in origin)
         first = next((b for b in blocks if b[0] in INPUT_SOURCES.values()), blocks[0])
         return cls(first[0], first[1], out_index, len(target_names["follower"]), out_keys.pop(),
-                   tuple(blocks), tuple(ctx), origin, tuple(frame.get("input_columns", ())),
-                   tuple(frame.get("output_columns", ())))
+                   tuple(blocks), tuple(ctx), tuple(origin), tuple(shifted["input"]),
+                   tuple(shifted["output"]))
 
     @property
     def needs_tracker(self) -> bool:
         """Whether an input, context or origin is read from the tracker."""
         sources = [s for s, _ in self.blocks + self.origin] + [s for _, s, _ in self.context]
         return any(s.startswith("tracked:") for s in sources)
+
+    @property
+    def constant_origin(self) -> tuple[bool, ...]:
+        """Per origin position: whether it is a context value (fixed for the episode)."""
+        return tuple(s.startswith("context:") for s, idx in self.origin for _ in idx)
 
     @property
     def live_object(self) -> bool:
@@ -206,7 +217,7 @@ class SignalMap:
     def origin_value(self, leader_target: np.ndarray | None, obs: dict[str, np.ndarray],
                      readings: dict | None = None,
                      context: dict | None = None) -> np.ndarray | None:
-        """The frame origin ``(k,)`` now (``(0,)`` without a frame); None when unreadable."""
+        """The frames' origin ``(k,)`` now (``(0,)`` without frames); None when unreadable."""
         if not self.origin:
             return np.zeros(0)
         return self._gather(self.origin, leader_target, obs, readings, context)
@@ -221,19 +232,20 @@ class SignalMap:
             return x
         if origin is None:
             return None
-        x[list(self.frame_inputs)] -= origin
+        for col, pos in self.frame_inputs:
+            x[col] -= origin[pos]
         return x
 
     def compose(self, y: np.ndarray, default: np.ndarray,
                 origin: np.ndarray | None = None) -> np.ndarray:
         """The follower's full target: ``default (d,)`` with the predicted ``y (p,)`` written in,
-        the frame's ``origin (k,)`` added back to the framed outputs (NaN when it is None)."""
+        the frames' ``origin (k,)`` added back to the framed outputs (NaN when it is None)."""
         target = np.array(default, dtype=np.float64)
         if target.shape != (self.follower_dim,):
             raise ValueError(f"default must have shape ({self.follower_dim},), got {target.shape}")
         y = np.array(y, dtype=np.float64)
-        if self.frame_outputs:
-            y[list(self.frame_outputs)] += np.nan if origin is None else origin
+        for col, pos in self.frame_outputs:
+            y[col] += np.nan if origin is None else origin[pos]
         target[list(self.output_index)] = y
         return target
 

@@ -112,9 +112,9 @@ def _assistant_factory(args: argparse.Namespace):
     describe = (f"{name}, {'TorchScript' if predictor.exported else 'eager'}, safety "
                 f"{'off' if config is None else 'on'}")
     metadata = predictor.metadata
-    if metadata.get("frame") or metadata.get("context"):
-        describe += f", context {sorted(metadata.get('context', {}))}"
-        describe += ", frame" if metadata.get("frame") else ""
+    if metadata.get("frames") or metadata.get("context"):
+        describe += (f", context {sorted(metadata.get('context', {}))}, frames "
+                     f"{sorted(metadata.get('frames', {}))}")
     if any(str(s).startswith("observation.object_pose") for s in metadata.get("input_spec", [])):
         print("warning: the model reads the object's live pose; in the loop the leader moves the "
               "object before the follower arrives, and a model that follows it may never grasp "

@@ -10,7 +10,8 @@ pose as input: README, "Task frames and context").
 A **task frame** shifts selected input and output columns by an origin: a context feature (the
 start-of-episode object frame) or a live input (the leader's own command, which turns the
 follower's target into the plate separation). The model learns and predicts in the frame; the
-loop adds the origin back. Both are named in the checkpoint metadata (``context``, ``frame``).
+loop adds the origin back. A model may have several named frames (each column in one at most);
+all are named in the checkpoint metadata (``context``, ``frames``).
 """
 
 from __future__ import annotations
@@ -116,7 +117,7 @@ class TaskFrame:
                  outputs: list[ColumnSelection]) -> None:
         if not origin or not (input or output):
             raise ValueError("a frame needs an origin and input and/or output elements to shift,"
-                             " e.g. frame.origin 'context.object_start[x,y]', frame.output "
+                             " e.g. origin 'context.object_start[x,y]', output "
                              "'action[follower_x,follower_y]'")
         self.origin = resolve_selection(list(origin), features)
         self.input_spec, self.output_spec = list(input), list(output)

@@ -84,9 +84,9 @@ class FrameConfig:
         self.input = split_specs(self.input) if self.input else []
         self.output = split_specs(self.output) if self.output else []
         if not self.origin or not (self.input or self.output):
-            raise ValueError("frame needs origin and input and/or output, e.g. --frame.origin "
-                             "'context.object_start[x,y]' --frame.output "
-                             "'action[follower_x,follower_y]'")
+            raise ValueError("a frame needs origin and input and/or output, e.g. "
+                             "--frames.object.origin 'context.object_start[x,y]' "
+                             "--frames.object.output 'action[follower_x,follower_y]'")
 
 
 @dataclass
@@ -172,8 +172,8 @@ class DataConfig:
     split: SplitConfig = field(default_factory=SplitConfig)
     #: per-episode context features, selectable as ``context.NAME`` (data/context.py)
     context: dict[str, ContextConfig] = field(default_factory=dict)
-    #: learn and predict with input / output columns relative to an origin (data/context.py)
-    frame: FrameConfig | None = None
+    #: named task frames: input / output columns relative to an origin (data/context.py)
+    frames: dict[str, FrameConfig] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.input = split_specs(self.input) if self.input else []

@@ -67,7 +67,7 @@ class PreparedData:
         x_all: ``(n_frames, n)`` float64 inputs of every dataset row (in the frame, if any).
         y_all: ``(n_frames, p)`` float64 outputs of every dataset row (in the frame, if any).
         context: the context features by name (``context.NAME``).
-        frame: the task frame, or None.
+        frames: the task frames by name (each column shifted by at most one).
     """
 
     source: LeRobotSource
@@ -78,7 +78,7 @@ class PreparedData:
     x_all: np.ndarray
     y_all: np.ndarray
     context: dict[str, ContextFeature] = dataclasses.field(default_factory=dict)
-    frame: TaskFrame | None = None
+    frames: dict[str, TaskFrame] = dataclasses.field(default_factory=dict)
 
     @property
     def fps(self) -> float:
@@ -132,7 +132,8 @@ class PreparedData:
             "input_bounds": {"lower": x_train.min(0).tolist(), "upper": x_train.max(0).tolist()},
             **({"context": {k: v.to_dict() for k, v in self.context.items()}}
                if self.context else {}),
-            **({"frame": self.frame.to_dict()} if self.frame is not None else {}),
+            **({"frames": {k: v.to_dict() for k, v in self.frames.items()}}
+               if self.frames else {}),
         }
 
 
@@ -165,11 +166,16 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
     if shared:
         raise ValueError(f"input and output share element(s) {sorted(shared)}: the model would "
                          "learn the identity; select disjoint columns")
-    frame = None if config.frame is None else TaskFrame(
-        config.frame.origin, config.frame.input, config.frame.output, features, inputs, outputs)
+    frames = {name: TaskFrame(f.origin, f.input, f.output, features, inputs, outputs)
+              for name, f in config.frames.items()}
+    for role in ("input", "output"):
+        shifted = [c for f in frames.values() for c in getattr(f, f"{role}_columns")]
+        if len(shifted) != len(set(shifted)):
+            raise ValueError(f"two frames shift the same {role} column; each column may be in "
+                             "one frame only")
+    origins = [s for f in frames.values() for s in f.origin]
     computed = set(derived) | {c.key for c in context.values()}
-    keys = {s.key for s in inputs + outputs + (frame.origin if frame else []) if s.key not in
-            computed}
+    keys = {s.key for s in inputs + outputs + origins if s.key not in computed}
     keys |= {k for name, d in derived.items() for k in d.keys}
     keys |= {c.selection.key for c in context.values()}
     columns = source.read(sorted(keys))
@@ -183,11 +189,11 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
                               train_episodes=s.train_episodes, val_episodes=s.val_episodes,
                               test_episodes=s.test_episodes, gap_s=s.gap_s)
     x_all, y_all = select_columns(columns, inputs), select_columns(columns, outputs)
-    if frame is not None:
+    for frame in frames.values():  # origins are read from the unshifted columns
         x_all, y_all = frame.apply(x_all, y_all, frame.origin_values(columns))
     for what, values, selections in (("input", x_all, inputs), ("output", y_all, outputs)):
         _check_finite(values, what, column_labels(selections), split, source)
-    return PreparedData(source, inputs, outputs, derived, split, x_all, y_all, context, frame)
+    return PreparedData(source, inputs, outputs, derived, split, x_all, y_all, context, frames)
 
 
 def _check_finite(values: np.ndarray, what: str, labels: list[str], split: DatasetSplit,
@@ -226,13 +232,12 @@ def config_from_metadata(metadata: dict, config: DataConfig) -> tuple[DataConfig
                                  for k, v in metadata.get("derived", {}).items()}
     context = config.context or {k: ContextConfig(v["source"], v.get("at", "start"))
                                  for k, v in metadata.get("context", {}).items()}
-    recorded_frame = metadata.get("frame")
-    frame = config.frame or (None if not recorded_frame else FrameConfig(
-        recorded_frame["origin_spec"], recorded_frame["input"], recorded_frame["output"]))
+    frames = config.frames or {k: FrameConfig(v["origin_spec"], v["input"], v["output"])
+                               for k, v in metadata.get("frames", {}).items()}
     merged = DataConfig(dataset=dataset, input=config.input or metadata.get("input_spec", []),
                         output=config.output or metadata.get("output_spec", []),
                         derived=derived, split=config.split or SplitConfig(), context=context,
-                        frame=frame)
+                        frames=frames)
     same = bool(recorded) and str(Path(dataset.root).expanduser().resolve()) == \
         recorded.get("root")
     if config.split is None and not same:
