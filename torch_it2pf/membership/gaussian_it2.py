@@ -18,6 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from torch_it2pf.constraints import inverse_softplus
 from torch_it2pf.membership.base import MembershipLayer
 
 __all__ = ["GAUSSIAN_UNCERTAINTIES", "GaussianIT2Membership"]
@@ -35,7 +36,7 @@ def _raw_positive(name: str, value: float | Tensor, shape: torch.Size, like: Ten
     except RuntimeError as err:
         raise ValueError(f"{name} of shape {tuple(tensor.shape)} does not broadcast to the "
                          f"centres' shape {tuple(shape)}") from err
-    return tensor + torch.log(-torch.expm1(-tensor))
+    return inverse_softplus(tensor)
 
 
 class GaussianIT2Membership(MembershipLayer):

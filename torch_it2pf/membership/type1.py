@@ -7,6 +7,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from torch_it2pf.clustering import fcm_grades
+from torch_it2pf.constraints import inverse_softplus
 from torch_it2pf.membership.base import MembershipLayer
 
 __all__ = ["FCMMembership"]
@@ -46,7 +47,7 @@ class FCMMembership(MembershipLayer):
             raise ValueError(f"chi must be finite and > 1, got {chi}")
         self.n_rules, self.n_inputs = int(centers.shape[0]), int(centers.shape[1])
         excess = centers.new_tensor(float(chi) - 1.0)
-        raw_chi = excess + torch.log(-torch.expm1(-excess))  # softplus^-1(chi - 1)
+        raw_chi = inverse_softplus(excess)
         if learn_centers:
             self.centers = nn.Parameter(centers.detach().clone())
         else:

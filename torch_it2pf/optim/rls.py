@@ -21,6 +21,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from torch_it2pf.constraints import inverse_softplus
+
 from ._checks import check_config, check_tensor
 from ._rls_core import rls_dff_fit_loop
 
@@ -32,12 +34,6 @@ class RLSState(NamedTuple):
 
     H: Tensor
     P: Tensor
-
-
-def _inverse_softplus(value: float) -> float:
-    if value == 0.0:
-        return float("-inf")
-    return value + float(torch.log(-torch.expm1(torch.tensor(-value, dtype=torch.float64))))
 
 
 class RLSDFF(nn.Module):
@@ -84,8 +80,8 @@ class RLSDFF(nn.Module):
         self.max_trace_ratio = float(max_trace_ratio)
         logit = torch.logit(torch.tensor(beta0, dtype=torch.float64))  # +inf for beta0 = 1
         self.raw_beta0 = nn.Parameter(logit.to(dtype))
-        self.raw_beta_star = nn.Parameter(torch.tensor(_inverse_softplus(beta_star), dtype=dtype))
-        self.raw_delta = nn.Parameter(torch.tensor(_inverse_softplus(delta), dtype=dtype))
+        self.raw_beta_star = nn.Parameter(inverse_softplus(float(beta_star)).to(dtype))
+        self.raw_delta = nn.Parameter(inverse_softplus(float(delta)).to(dtype))
         prior = self.init_state()
         self.register_buffer("H", prior.H.detach().clone())
         self.register_buffer("P", prior.P.detach().clone())

@@ -23,6 +23,7 @@ from pathlib import Path
 import torch
 from tqdm.auto import tqdm
 
+from torch_it2pf.constraints import inverse_softplus
 from torch_it2pf.data.splits import validation_folds
 from torch_it2pf.models import GPIT2PFL, GPIT2PFLConfig
 from torch_it2pf.registry import load_model
@@ -109,7 +110,7 @@ def _move_off_boundary(model: GPIT2PFL) -> list[str]:
     notes = []
     with torch.no_grad():
         if float(model.rls.beta_star) == 0.0:
-            model.rls.raw_beta_star.fill_(math.log(math.expm1(_OFF_BOUNDARY)))
+            model.rls.raw_beta_star.fill_(inverse_softplus(_OFF_BOUNDARY))
             notes.append(f"beta_star 0 -> {_OFF_BOUNDARY} (off the boundary so it can move)")
         if float(model.rls.beta0) == 1.0:
             model.rls.raw_beta0.fill_(math.log((1 - _OFF_BOUNDARY) / _OFF_BOUNDARY))

@@ -1,20 +1,15 @@
 """``nn.Module`` wrapper around the type reducers, with a gradient-tunable soft temperature."""
 
-import math
-
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+
+from torch_it2pf.constraints import inverse_softplus
 
 from ._validation import check_rule_tensors, check_temperature
 from .functional import TYPE_REDUCTION_METHODS, crisp_output, type_reduce
 
 __all__ = ["TypeReducer"]
-
-
-def _inverse_softplus(value: float) -> float:
-    """``x`` with ``softplus(x) == value`` for ``value > 0``, stable for small and large values."""
-    return value + math.log(-math.expm1(-value))
 
 
 @torch.jit.unused
@@ -53,7 +48,7 @@ class TypeReducer(nn.Module):
         if temperature is None:
             self.register_parameter("raw_temperature", None)
         else:
-            raw = torch.tensor(_inverse_softplus(float(temperature)), dtype=torch.float64)
+            raw = inverse_softplus(float(temperature))
             self.raw_temperature = nn.Parameter(raw.to(torch.get_default_dtype()))
 
     @property
