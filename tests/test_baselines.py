@@ -456,3 +456,50 @@ def test_config_validation(cls, kwargs, message):
 def test_model_rejects_other_config_type():
     with pytest.raises(ValueError, match="config must be a GPRegressorConfig"):
         GPRegressor(NeuralNetworkConfig())
+
+
+def test_sparse_gp_with_every_point_inducing_is_the_exact_gp():
+    """Z = X: the collapsed bound is the exact log marginal likelihood and the posterior mean
+    the exact one (closed form, same hyperparameters)."""
+    from torch_it2pf.baselines._sparse_gp import _factors, _inverse_softplus
+    generator = torch.Generator().manual_seed(3)
+    u = torch.randn(60, 2, generator=generator, dtype=torch.float64)
+    y = torch.stack([torch.sin(u[:, 0]), u[:, 1] ** 2], 1)
+    y = y + 0.05 * torch.randn(y.shape, generator=generator, dtype=torch.float64)
+    raw = {"lengthscale": _inverse_softplus(torch.tensor([[0.8, 1.3], [1.1, 0.6]],
+                                                         dtype=torch.float64)),
+           "outputscale": _inverse_softplus(torch.tensor([1.2, 0.7], dtype=torch.float64)),
+           "noise": _inverse_softplus(torch.tensor([0.01, 0.02], dtype=torch.float64)),
+           "constant": torch.tensor([0.1, -0.2], dtype=torch.float64)}
+    loss, weights = _factors(u, y, u, raw, 1e-4, jitter=0.0)
+    noise = weights["noise"]
+    gram = rbf_kernel(u, u, weights["lengthscale"], weights["outputscale"]) + torch.diag_embed(
+        noise.unsqueeze(-1).expand(-1, 60))
+    residual = y.T - raw["constant"].unsqueeze(-1)
+    alpha = torch.linalg.solve(gram, residual.unsqueeze(-1)).squeeze(-1)
+    exact = (-0.5 * (residual * alpha).sum(-1) - 0.5 * torch.logdet(gram)
+             - 30 * math.log(2 * math.pi)) / 60
+    torch.testing.assert_close(loss, -exact.sum(), rtol=1e-9, atol=1e-9)
+    # K_ZZ alone is ill-conditioned here: compare the posterior means, not the weights
+    query = torch.randn(20, 2, generator=generator, dtype=torch.float64)
+    ours = rbf_posterior_mean(query, u, weights["lengthscale"], weights["outputscale"],
+                              raw["constant"], weights["alpha"])
+    reference = rbf_posterior_mean(query, u, weights["lengthscale"], weights["outputscale"],
+                                   raw["constant"], alpha)
+    torch.testing.assert_close(ours, reference, rtol=0, atol=1e-7)
+
+
+def test_sparse_gp_regression_fits_saves_and_predicts(problem, tmp_path):
+    config = GPRegressorConfig(progress=False, method="sparse", inducing_points=40,
+                               max_train_points=200, training_iterations=30)
+    gp = GPRegressor(config).fit(problem["x"], problem["y"], DT, problem["ep"])
+    assert gp.train_inputs.shape == (40, 3) and gp.alpha.shape == (3, 40)
+    pred = gp.predict(problem["x_test"], DT, problem["ep_test"])
+    baseline = _rmse(problem["y_test"], problem["y"].mean(0).expand_as(problem["y_test"]))
+    assert _rmse(pred, problem["y_test"]) < 0.3 * baseline
+    gp.save(tmp_path / "sparse")
+    loaded = GPRegressor.load(tmp_path / "sparse")
+    torch.testing.assert_close(loaded.predict(problem["x_test"], DT, problem["ep_test"]), pred,
+                               rtol=0, atol=0)
+    with pytest.raises(ValueError, match="unknown GP regression method 'svgp'; valid: exact"):
+        GPRegressorConfig(method="svgp")

@@ -8,6 +8,10 @@ samples then fit as fast as N = 2000. After fitting, the posterior mean weights
 ``alpha = (K + sigma^2 I)^{-1} (y - c)`` are precomputed by Cholesky and prediction is plain torch
 (:func:`._exact_gp.rbf_posterior_mean`, TorchScript-compatible), in batches of
 ``predict_batch_size`` queries. Only the mean is predicted, so ``fast_pred_var`` has no use here.
+
+``method="sparse"`` uses every sample instead, through ``inducing_points`` inducing inputs
+(SGPR, :mod:`._sparse_gp`): O(N M^2) per evaluation, N = 1e4 in seconds; the same buffers and
+prediction (``benchmarks/gp_baseline.py`` compares it with the exact GP).
 """
 
 from __future__ import annotations
@@ -20,8 +24,12 @@ from torch import Tensor
 
 from ._base import BaseRegressor, RegressorConfig
 from ._exact_gp import posterior_mean_weights, rbf_posterior_mean, train_exact_gp
+from ._sparse_gp import train_sparse_gp
 
-__all__ = ["GPRegressor", "GPRegressorConfig"]
+__all__ = ["GP_METHODS", "GPRegressor", "GPRegressorConfig"]
+
+#: ``exact``: exact GP on a random subset; ``sparse``: SGPR on every sample.
+GP_METHODS = ("exact", "sparse")
 
 
 @dataclasses.dataclass
@@ -29,14 +37,22 @@ class GPRegressorConfig(RegressorConfig):
     """Config of :class:`GPRegressor` (plus the fields of ``RegressorConfig``).
 
     Attributes:
-        max_train_points: largest training subset ``m`` (seeded random choice when N > m).
+        method: ``exact`` (an exact GP on a subset of ``max_train_points``) or ``sparse`` (SGPR
+            conditioned on every sample through ``inducing_points`` inducing inputs,
+            hyperparameters by L-BFGS on the collapsed bound of ``max_train_points`` samples, at
+            most ``training_iterations`` iterations).
+        max_train_points: largest training subset ``m`` (seeded random choice when N > m); for
+            ``sparse``, the subset the hyperparameters are fitted on.
+        inducing_points: ``M`` of the sparse GP.
         training_iterations: Adam steps on the marginal log-likelihood.
         learning_rate: Adam step size.
         min_noise: lower bound of the noise variance (of the standardised targets).
         predict_batch_size: queries per kernel evaluation in ``predict``.
     """
 
+    method: str = "exact"
     max_train_points: int = 2000
+    inducing_points: int = 256
     training_iterations: int = 100
     learning_rate: float = 0.1
     min_noise: float = 1e-4
@@ -44,7 +60,11 @@ class GPRegressorConfig(RegressorConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("max_train_points", "training_iterations", "predict_batch_size"):
+        if self.method not in GP_METHODS:
+            raise ValueError(f"unknown GP regression method {self.method!r}; valid: "
+                             f"{', '.join(GP_METHODS)}")
+        for name in ("max_train_points", "inducing_points", "training_iterations",
+                     "predict_batch_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not (self.learning_rate > 0 and math.isfinite(self.learning_rate)):
@@ -65,7 +85,9 @@ class GPRegressor(BaseRegressor):
     config_class = GPRegressorConfig
 
     def _model_extra(self, n_samples: int) -> dict:
-        return {"n_train_points": min(n_samples, self.config.max_train_points)}
+        cfg = self.config
+        size = cfg.inducing_points if cfg.method == "sparse" else cfg.max_train_points
+        return {"n_train_points": min(n_samples, size)}
 
     def _build(self, n_features: int, n_outputs: int, extra: dict) -> None:
         m = int(extra["n_train_points"])
@@ -78,6 +100,9 @@ class GPRegressor(BaseRegressor):
 
     def _fit_scaled(self, z: Tensor, y: Tensor, episode_index: Tensor) -> None:
         cfg = self.config
+        if cfg.method == "sparse":
+            self._fit_sparse(z, y)
+            return
         generator = torch.Generator().manual_seed(cfg.seed)
         m = self.train_inputs.shape[0]
         rows = torch.randperm(z.shape[0], generator=generator)[:m].sort().values
@@ -94,6 +119,17 @@ class GPRegressor(BaseRegressor):
         for name, value in posterior_mean_weights(model, likelihood).items():
             getattr(self, name).copy_(value)
         self.gpytorch_fit_ = (model, likelihood)  # a tuple: kept out of the state_dict
+
+    def _fit_sparse(self, z: Tensor, y: Tensor) -> None:
+        cfg = self.config
+        std = y.std(dim=0)
+        self.target_mean.copy_(y.mean(dim=0))
+        self.target_std.copy_(torch.where(std > 0, std, torch.ones_like(std)))
+        y_std = (y - self.target_mean) / self.target_std
+        weights = train_sparse_gp(z, y_std, self.train_inputs.shape[0], cfg.training_iterations,
+                                  cfg.min_noise, cfg.seed, cfg.max_train_points)
+        for name, value in weights.items():
+            getattr(self, name).copy_(value)
 
     def _predict_scaled(self, z: Tensor) -> Tensor:
         out = [rbf_posterior_mean(chunk, self.train_inputs, self.lengthscale, self.outputscale,
