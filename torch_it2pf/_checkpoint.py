@@ -47,6 +47,7 @@ __all__ = [
     "process_alive",
     "read_header",
     "replace_directory",
+    "restore_module",
     "save_checkpoint",
     "temporary_sibling",
 ]
@@ -426,6 +427,41 @@ def _shapes_without_data(build: Callable[[dict, dict], nn.Module], header: Check
     cause = real[0] if real else errors[-1]
     raise CheckpointError(f"checkpoint {header.directory} has an invalid config: "
                           f"{cause!r}") from cause
+
+
+def restore_module(path: str | Path, kind: str, build: Callable[[dict, dict], nn.Module],
+                   infinite_ok: Iterable[str] = ()) -> nn.Module:
+    """A model's ``load``: checks the checkpoint against ``build`` (no memory), builds the model,
+    loads its tensors and its metadata (through :func:`torch_it2pf.metadata.read_metadata`).
+
+    Args:
+        path: checkpoint directory.
+        kind: the model kind it must hold.
+        build: ``build(config, extra)``, the unfitted model of that config and extra.
+        infinite_ok: tensors that may hold +-inf (e.g. a raw parameter at a closed end).
+
+    Raises:
+        CheckpointError: on anything :func:`load_checkpoint` refuses, a config ``build`` rejects,
+            tensors of other shapes, or malformed metadata.
+    """
+    from torch_it2pf.metadata import read_metadata
+
+    _, config, tensors, extra = load_checkpoint(path, expected_kind=kind, build=build,
+                                                infinite_ok=infinite_ok)
+    try:
+        model = build(config, extra)
+    except (TypeError, ValueError, KeyError, RuntimeError) as err:
+        raise CheckpointError(f"checkpoint {path} has an invalid config: {err!r}") from err
+    check_tensor_shapes(tensors, {k: tuple(v.shape) for k, v in model.state_dict().items()},
+                        path)
+    model.load_state_dict(tensors)
+    metadata = dict(extra.get("metadata", {}))
+    try:
+        read_metadata(metadata)
+    except ValueError as err:
+        raise CheckpointError(f"checkpoint {path} has malformed metadata: {err}") from err
+    model.metadata = metadata
+    return model
 
 
 def check_finite(tensors: dict[str, Tensor], where: object,

@@ -17,7 +17,7 @@ from typing import ClassVar, Self
 import torch
 from torch import Tensor, nn
 
-from .._checkpoint import CheckpointError, check_tensor_shapes, load_checkpoint, save_checkpoint
+from .._checkpoint import restore_module, save_checkpoint
 from .._validation import (
     as_float_tensor,
     check_matrix,
@@ -216,14 +216,4 @@ class BaseRegressor(nn.Module):
                             rest)
             return model
 
-        # build runs first without data (meta or fake tensors) against the tensor file's header
-        _, config, tensors, extra = load_checkpoint(path, expected_kind=cls.kind, build=build)
-        try:
-            model = build(config, extra)
-        except (TypeError, ValueError, KeyError, RuntimeError) as err:
-            raise CheckpointError(f"checkpoint {path} has an invalid config: {err!r}") from err
-        check_tensor_shapes(tensors, {k: tuple(v.shape) for k, v in model.state_dict().items()},
-                            path)
-        model.load_state_dict(tensors)
-        model.metadata = dict(extra.get("metadata", {}))
-        return model
+        return restore_module(path, cls.kind, build)

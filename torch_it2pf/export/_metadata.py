@@ -1,7 +1,8 @@
 """What an exported predictor records about its model and data, gathered from a fitted model.
 
 The trainer stores facts about the data in ``model.metadata`` (a JSON dict saved with the
-checkpoint). The export reads these keys, all optional:
+checkpoint, read through :func:`torch_it2pf.metadata.read_metadata`). The export uses these keys,
+all optional:
 
 * ``input_features``, ``output_features``: LeRobot feature keys (a string or a list of strings),
   e.g. ``"observation.leader_ee"`` -> ``"observation.follower_ee"``;
@@ -21,6 +22,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+
+from torch_it2pf.metadata import Bounds, read_metadata
 
 __all__ = ["ExportMetadata", "collect_metadata"]
 
@@ -59,48 +62,22 @@ class ExportMetadata:
     source_json: str
 
 
-def _feature_list(value: object, key: str) -> list[str]:
-    if value is None:
-        return []
-    items = [value] if isinstance(value, str) else value
-    if not isinstance(items, list | tuple) or not all(isinstance(v, str) for v in items):
-        raise ValueError(f"metadata[{key!r}] must be a string or a list of strings, got {value!r}")
-    return list(items)
-
-
-def _names(value: object, key: str, width: int, prefix: str) -> list[str]:
-    if value is None:
+def _names(names: tuple[str, ...], key: str, width: int, prefix: str) -> list[str]:
+    if not names:
         return [f"{prefix}{i}" for i in range(width)]
-    names = _feature_list(value, key)
     if len(names) != width:
         raise ValueError(f"metadata[{key!r}] has {len(names)} names but the model has {width} "
-                         f"columns: {names}")
-    return names
+                         f"columns: {list(names)}")
+    return list(names)
 
 
-def _bounds(value: object, key: str, width: int) -> tuple[list[float], list[float]] | None:
-    """Parses one bounds entry into ``(lower, upper)`` lists of ``width`` floats."""
-    if value is None:
+def _bounds(bounds: Bounds | None, key: str, width: int) -> tuple[list[float], list[float]] | None:
+    if bounds is None:
         return None
-    if isinstance(value, dict):
-        pair = next(((value[a], value[b]) for a, b in (("lower", "upper"), ("min", "max"))
-                     if a in value and b in value), None)
-    else:
-        pair = tuple(value) if isinstance(value, list | tuple) and len(value) == 2 else None
-    if pair is None or not all(isinstance(side, list | tuple) for side in pair):
-        raise ValueError(f"metadata[{key!r}] must be {{'lower': [...], 'upper': [...]}}, "
-                         f"{{'min': [...], 'max': [...]}} or [lower, upper], got {value!r}")
-    try:
-        lower, upper = ([float(v) for v in side] for side in pair)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"metadata[{key!r}] must hold numbers, got {value!r}") from err
-    if len(lower) != width or len(upper) != width:
+    if len(bounds.lower) != width:
         raise ValueError(f"metadata[{key!r}] must give {width} lower and upper bounds, got "
-                         f"{len(lower)} and {len(upper)}")
-    if any(math.isnan(v) for v in lower + upper) or any(
-            lo > hi for lo, hi in zip(lower, upper, strict=True)):
-        raise ValueError(f"metadata[{key!r}] needs lower <= upper without NaN, got {value!r}")
-    return lower, upper
+                         f"{len(bounds.lower)} and {len(bounds.upper)}")
+    return list(bounds.lower), list(bounds.upper)
 
 
 def collect_metadata(model_name: str, config: dict, metadata: dict, n_inputs: int,
@@ -124,12 +101,12 @@ def collect_metadata(model_name: str, config: dict, metadata: dict, n_inputs: in
     from torch_it2pf import __version__
 
     fps = 1.0 / dt
-    if metadata.get("fps") is not None and not math.isclose(float(metadata["fps"]), fps,
-                                                            rel_tol=1e-6):
-        raise ValueError(f"metadata['fps'] = {metadata['fps']} disagrees with the model's fitted "
+    record = read_metadata(metadata)
+    if record.fps is not None and not math.isclose(record.fps, fps, rel_tol=1e-6):
+        raise ValueError(f"metadata['fps'] = {record.fps} disagrees with the model's fitted "
                          f"dt = {dt} s (fps {fps:.6g})")
-    inputs = _bounds(metadata.get("input_bounds"), "input_bounds", n_inputs)
-    workspace = _bounds(metadata.get("workspace_bounds"), "workspace_bounds", n_outputs)
+    inputs = _bounds(record.input_bounds, "input_bounds", n_inputs)
+    workspace = _bounds(record.workspace_bounds, "workspace_bounds", n_outputs)
     source = "metadata"
     if workspace is None:
         workspace = target_range
@@ -142,9 +119,9 @@ def collect_metadata(model_name: str, config: dict, metadata: dict, n_inputs: in
                               "metadata": metadata}, sort_keys=True)
     return ExportMetadata(
         model_name=model_name, package_version=__version__,
-        input_features=_feature_list(metadata.get("input_features"), "input_features"),
-        output_features=_feature_list(metadata.get("output_features"), "output_features"),
-        input_names=_names(metadata.get("input_names"), "input_names", n_inputs, "x"),
-        output_names=_names(metadata.get("output_names"), "output_names", n_outputs, "y"),
+        input_features=list(record.input_features),
+        output_features=list(record.output_features),
+        input_names=_names(record.input_names, "input_names", n_inputs, "x"),
+        output_names=_names(record.output_names, "output_names", n_outputs, "y"),
         fps=fps, input_lower=inputs[0], input_upper=inputs[1], workspace_lower=workspace[0],
         workspace_upper=workspace[1], bounds_source=source, source_json=source_json)

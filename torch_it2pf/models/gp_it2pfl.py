@@ -31,12 +31,7 @@ from torch import Tensor, nn
 from torch.func import functional_call
 from tqdm.auto import tqdm
 
-from torch_it2pf._checkpoint import (
-    CheckpointError,
-    check_tensor_shapes,
-    load_checkpoint,
-    save_checkpoint,
-)
+from torch_it2pf._checkpoint import restore_module, save_checkpoint
 from torch_it2pf._validation import (
     as_float_tensor,
     check_batch_size,
@@ -416,16 +411,6 @@ class GPIT2PFL(nn.Module):
                             float(extra["dt"]))
             return model
 
-        # build runs first without data (meta or fake tensors) against the tensor file's header;
-        # beta* = 1 is a raw +inf
-        _, config, tensors, extra = load_checkpoint(path, expected_kind=cls.kind, build=build,
-                                                    infinite_ok=("rls.raw_beta_star",))
-        try:
-            model = build(config, extra)
-        except (TypeError, ValueError, KeyError, RuntimeError) as err:
-            raise CheckpointError(f"checkpoint {path} has an invalid config: {err!r}") from err
-        check_tensor_shapes(tensors, {k: tuple(v.shape) for k, v in model.state_dict().items()},
-                            path)
-        model.load_state_dict(tensors)
-        model.metadata = dict(extra.get("metadata", {}))
-        return model
+        # beta0 = 1 is a raw +inf (logit of 1)
+        return restore_module(path, cls.kind, build, infinite_ok=("rls.raw_beta0",
+                                                                  "rls.raw_beta_star"))
