@@ -82,9 +82,11 @@ def _train(config_data: dict, root: Path, train_eps: list[int], test_eps: list[i
 
 
 def run_dagger(task: str, config_data: dict, iterations: int, episodes: int, seed: int,
-               output_dir: Path, safety: SafetyConfig | None = None, log=print) -> dict:
+               output_dir: Path, safety: SafetyConfig | None = None, log=print,
+               max_steps: int | None = None) -> dict:
     """DAgger as in the module docstring; returns the per-iteration record (also written to
-    ``output_dir/dagger.json``). The last checkpoint is ``output_dir/final/checkpoint``.
+    ``output_dir/dagger.json``). The last checkpoint is ``output_dir/final/checkpoint``;
+    ``max_steps`` caps the assisted episodes (quick checks).
 
     Raises:
         ValueError: on a bad task, count, or a dataset without the recording's features.
@@ -130,7 +132,8 @@ def run_dagger(task: str, config_data: dict, iterations: int, episodes: int, see
         for s in seeds:
             env = make_env(task, s)
             assistant = Assistant.build(predictor, env, safety, calibration)
-            episode = run_episode(env, make_operator(env, s), assistant, keep_observations=True)
+            episode = run_episode(env, make_operator(env, s), assistant, max_steps=max_steps,
+                                  keep_observations=True)
             env.close()
             metrics.append(EpisodeMetrics.of(episode))
             aggregated.append(list(labelled_frames(episode, task)))
@@ -163,13 +166,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=5000, help="first aggregation seed")
     parser.add_argument("--output_dir", type=Path, required=True)
     parser.add_argument("--safety-config", type=Path, help="JSON of SafetyConfig fields")
+    parser.add_argument("--max-steps", type=int, default=None, help="cap on assisted steps")
     args = parser.parse_args(argv)
     try:
         config_data = load_config_file(args.config)
         safety = SafetyConfig(**(json.loads(args.safety_config.read_text())
                                  if args.safety_config else {}))
         record = run_dagger(args.task, config_data, args.iterations, args.episodes, args.seed,
-                            args.output_dir, safety)
+                            args.output_dir, safety, max_steps=args.max_steps)
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
