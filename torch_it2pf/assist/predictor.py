@@ -119,6 +119,8 @@ class StreamingPredictor:
         if self.exported and self.has_interval:
             y, y_l, y_r, _, _, self._state = self.model.step_details(xt, self._state)
             width = float(interval_width(y_l, y_r, self._scale)[0])
+        elif self.exported:  # an exported baseline has step, no step_details
+            y, self._state = self.model.step(xt, self._state)
         else:
             pred, self._state = self.model.step_details(xt, self._state)
             y = pred.y

@@ -73,7 +73,13 @@ class ContextConfig:
 @dataclass
 class FrameConfig:
     """A task frame (:mod:`torch_it2pf.data.context`): ``input`` / ``output`` elements minus
-    ``origin`` (e.g. ``context.object_start[x,y]``), one per origin element, in its order."""
+    ``origin``, one per origin element, in its order.
+
+    Attributes:
+        origin: selection spec(s) of the origin, e.g. context.object_start[x,y] or a live input.
+        input: input elements learnt relative to the origin, e.g. action[leader_x,leader_y].
+        output: output elements predicted relative to it (the loop adds the origin back).
+    """
 
     origin: list[str] = field(default_factory=list)
     input: list[str] = field(default_factory=list)
