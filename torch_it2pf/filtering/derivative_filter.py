@@ -101,6 +101,10 @@ class DerivativeFilter(nn.Module):
         """
         if not torch.jit.is_scripting():
             check_trailing("x0", x0, tuple(x0.shape[-1:]), "(*batch, n)")
+        return self.start(x0)
+
+    def start(self, x0: Tensor) -> tuple[Tensor, Tensor]:
+        """:meth:`init_state` without the input checks (for ``torch.export``)."""
         zero = torch.zeros_like(x0)
         mean = torch.stack([x0, zero, zero], dim=-1)
         cov = self.initial_cov.expand(x0.shape + (3, 3))
@@ -123,6 +127,11 @@ class DerivativeFilter(nn.Module):
         """
         if not torch.jit.is_scripting():
             self._check_step(x, mean, cov)
+        return self.advance(x, mean, cov)
+
+    def advance(self, x: Tensor, mean: Tensor, cov: Tensor
+                ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """:meth:`step` without the input checks (for ``torch.export``)."""
         mean = mean @ self.transition_t
         entries = cov.flatten(-2) @ self.cov_map + self.noise_entries  # (*batch, n, 6)
         cov = entries.index_select(-1, self.symmetric_index).unflatten(-1, (3, 3))
