@@ -4,6 +4,9 @@ Every registry model is fitted on 4 episodes (4000 samples) of the synthetic cou
 with the configs of ``benchmarks/model.py``, exported with :func:`torch_it2pf.export.export_model`
 and loaded back with ``torch.jit.load``, as a deployment would. Sections:
 
+* the headline: the batch-1 step of the exported network and GP-IT2PFL side by side in one
+  process, GP-IT2PFL as TorchScript (plain and frozen) and as a ``torch.export`` program, each
+  exact and with the opt-in low-rank GP variance (its rank and largest difference printed);
 * latency of one step at batch 1 (the 1 kHz haptic-loop case), median and p99 over a held-out
   episode: eager ``model.step`` (with its input validation), the exported ``step`` and the
   exported ``step`` after ``torch.jit.freeze``, measured in alternating blocks of 20 calls so that
@@ -43,9 +46,12 @@ from _common import (
 )
 from model import bench_model, benchmark_data
 
-from torch_it2pf.clustering import fcm_membership
+from torch_it2pf.clustering import fcm_grades, fcm_membership
 from torch_it2pf.export import build_predictor, export_model
+from torch_it2pf.export.exported_program import export_program
 from torch_it2pf.membership.posterior import rbf_kernel
+from torch_it2pf.models._vertex_reduction import reduce_vertices
+from torch_it2pf.models.inference import low_rank_inference
 from torch_it2pf.registry import MODEL_NAMES
 
 
@@ -124,21 +130,94 @@ def _eager_way_firing(z: torch.Tensor, centers: torch.Tensor, chi: float, train_
     return (mean - alpha * std).clamp(0.0, 1.0), (mean + alpha * std).clamp(0.0, 1.0)
 
 
-def breakdown_rows(model, module, x, repeats, warmup):
-    """Median time of the exported GP-IT2PFL step and of its parts, at batch 1."""
+def low_rank_predictor(model, train, path: Path, freeze: bool = False):
+    """The exported GP-IT2PFL with the opt-in low-rank GP variance (tolerance 1e-12 at the
+    training positions), saved to ``path`` and loaded back; returns ``(module, rank)``."""
+    predictor = build_predictor(model)
+    probes = model.features(train.x, train.dt, train.episode_index)[0]
+    rank = low_rank_inference(predictor.core, probes, tolerance=1e-12)
+    module = torch.jit.script(predictor)
+    if freeze:
+        module = torch.jit.freeze(module.eval(), preserved_attrs=["step", "init_state",
+                                                                  "forward_details"])
+    module.save(str(path))
+    return torch.jit.load(str(path)), rank
+
+
+class ProgramStepper:
+    """``step(x_t, state) -> (y, state)`` of a ``torch.export`` streaming-step program."""
+
+    def __init__(self, program) -> None:
+        self.module = program.module()
+
+    def step(self, x_t, state):
+        mean, cov, started = state
+        y, _, _, _, _, mean, cov = self.module(x_t, mean, cov, started)
+        return y, (mean, cov, torch.ones_like(started))
+
+
+def side_by_side_rows(modules: dict, x, repeats, warmup):
+    """Batch-1 ``step`` of several exported modules interleaved in one process (one thread,
+    inference mode): the headline comparison against the network. A ``torch.export`` program
+    (:class:`ProgramStepper`) shares the TorchScript predictor's state layout."""
+    calls = {}
+    for name, module in modules.items():
+        state = (module.init_state(1) if not isinstance(module, ProgramStepper)
+                 else modules["gp_it2pfl script"].init_state(1))
+        calls[name] = stepper(module.step, x, state)
+    with torch.inference_mode():
+        timings = interleaved(calls, repeats, warmup)
+    return [{"module": name, "median_us": 1e6 * t["median_s"], "p99_us": 1e6 * t["p99_s"], **t}
+            for name, t in timings.items()]
+
+
+def _eager_way_firing(z: torch.Tensor, centers: torch.Tensor, chi: float, train_x: torch.Tensor,
+                      chol: torch.Tensor, weights: torch.Tensor, outputscale: torch.Tensor,
+                      lengthscale: torch.Tensor, alpha: float
+                      ) -> tuple[torch.Tensor, torch.Tensor]:
+    """LMF/UMF computed as ``GPMembership.forward`` does, scripted: the library kernel (which
+    rescales the observations on every call), a weighted sum and a triangular solve
+    (:func:`~torch_it2pf.membership.posterior.rbf_posterior` itself does not script: it calls
+    ``torch.finfo``)."""
+    k_star = rbf_kernel(train_x, z, outputscale, lengthscale)  # (l, m, B)
+    mean = fcm_membership(z, centers, chi) + (weights.unsqueeze(-1) * k_star).sum(-2).T
+    v = torch.linalg.solve_triangular(chol, k_star, upper=False)
+    std = (outputscale.unsqueeze(-1) - (v * v).sum(-2)).clamp_min(1e-300).sqrt().T
+    return (mean - alpha * std).clamp(0.0, 1.0), (mean + alpha * std).clamp(0.0, 1.0)
+
+
+def breakdown_rows(model, module, low_rank, x, repeats, warmup):
+    """Median time of the exported GP-IT2PFL step and of its stages, at batch 1.
+
+    Stages are the inference core's scripted methods timed alone on the state of a running
+    stream: filter (eq 7), regressor and rule outputs (eq 11), membership (FCM eq 6, GP bounds
+    eq 18-19), type reduction (eq 21-22); "rows" is everything after the filter (the three
+    middle stages, the output saturation and scaling)."""
     x_t = x[:1]
     state = module.init_state(1)
-    _, state = module.step(x_t, state)
-    z = (x_t - module.input_mean) / module.input_std
-    mean = state[0]
-    pos, vel, acc = mean[:, :, 0], mean[:, :, 1], mean[:, :, 2]
+    for row in x[:20]:
+        _, state = module.step(row.unsqueeze(0), state)
+    core = module.core
+    kin = state[0].transpose(1, 2)
+    pos = kin[:, 0]
+    grades = torch.jit.script(fcm_grades)
+    vertices = torch.jit.script(reduce_vertices)
+    with torch.inference_mode():
+        prior = grades(pos, core.centers, core.chi)
+        lower, upper = core.gp(pos, prior)
+        rules = core._rules(kin)
     parts = {
         "step (all)": lambda: module.step(x_t, state),
         "input checks": lambda: module._check_step(x_t, state),
-        "derivative filter step (eq 7)": lambda: module.derivative_filter.step(z, state[0],
-                                                                                state[1]),
-        "rules + membership + type reduction": lambda: module._infer(pos, vel, acc),
-        "membership: FCM + GP bounds (eq 6, 18-19)": lambda: module._firing(pos),
+        "filter: z-score + derivative filter step (eq 7)": lambda: core.advance(x_t, state),
+        "rows: regressor .. output scaling": lambda: core._block(kin),
+        "regressor + rule outputs (eq 11)": lambda: core._rules(kin),
+        "membership: FCM grade (eq 6)": lambda: grades(pos, core.centers, core.chi),
+        "membership: GP bounds (eq 18-19), exact": lambda: core.gp(pos, prior),
+        "membership: GP bounds, low-rank variance": lambda: low_rank.core.gp(pos, prior),
+        "type reduction by vertices (eq 21-22)": lambda: vertices(
+            rules, lower.unsqueeze(-2), upper.unsqueeze(-2), core.vertices),
+        "step, low-rank variance": lambda: low_rank.step(x_t, state),
     }
     gp = model.membership
     eager_way = torch.jit.script(_eager_way_firing)
@@ -146,13 +225,30 @@ def breakdown_rows(model, module, x, repeats, warmup):
         pos, gp.centers, float(gp.chi), gp.train_x, gp.chol, gp.weights,
         gp.outputscale.detach(), gp.lengthscale.detach(), float(gp.alpha))
     library = build_predictor(model)
-    library.vertex_reduction = False
+    library.core.vertex_reduction = False
     library_module = torch.jit.script(library)
     parts["step with the library's sort-based type reducer"] = lambda: library_module.step(
         x_t, state)
     with torch.inference_mode():
         timings = interleaved(parts, repeats, warmup)
     return [{"part": label, "median_us": 1e6 * t["median_s"], **t} for label, t in timings.items()]
+
+
+def low_rank_accuracy(model, exported, low_rank, x) -> dict[str, float]:
+    """Largest difference of the low-rank export from the exact one on a held-out episode and
+    on inputs three training standard deviations wide (outside the data)."""
+    generator = torch.Generator().manual_seed(0)
+    wide = (3.0 * torch.randn(x.shape, generator=generator, dtype=x.dtype)
+            * model.input_scaler.std + model.input_scaler.mean)
+    out = {}
+    with torch.inference_mode():
+        for label, inputs in (("held_out", x), ("wide", wide)):
+            exact = exported.forward_details(inputs.unsqueeze(0))
+            approx = low_rank.forward_details(inputs.unsqueeze(0))
+            out[f"{label}_max_abs_y"] = float((exact[0] - approx[0]).abs().max())
+            out[f"{label}_max_abs_bounds"] = max(float((exact[k] - approx[k]).abs().max())
+                                                 for k in (3, 4))
+    return out
 
 
 def thread_rows(module, x, repeats, warmup):
@@ -203,6 +299,34 @@ def main() -> None:
             export_model(models[name], Path(folder) / f"{name}-frozen.pt", freeze=True)
             exported[name] = torch.jit.load(str(Path(folder) / f"{name}.pt"))
             frozen[name] = torch.jit.load(str(Path(folder) / f"{name}-frozen.pt"))
+        low_rank, rank = low_rank_predictor(models["gp_it2pfl"], train,
+                                            Path(folder) / "low-rank.pt")
+        low_rank_frozen, _ = low_rank_predictor(models["gp_it2pfl"], train,
+                                                Path(folder) / "low-rank-frozen.pt", freeze=True)
+        probes = models["gp_it2pfl"].features(train.x, train.dt, train.episode_index)[0]
+        programs = {}
+        for label, extra in (("", {}), (f" low-rank (r={rank})", {"low_rank_probes": probes})):
+            path = Path(folder) / f"program{len(programs)}.pt2"
+            export_program(models["gp_it2pfl"], path, **extra)
+            programs[f"gp_it2pfl{label} torch.export"] = ProgramStepper(
+                torch.export.load(str(path)))
+    side = side_by_side_rows({
+        "neural_network script": exported["neural_network"],
+        "neural_network frozen": frozen["neural_network"],
+        "gp_it2pfl script": exported["gp_it2pfl"], "gp_it2pfl frozen": frozen["gp_it2pfl"],
+        f"gp_it2pfl low-rank (r={rank}) script": low_rank,
+        f"gp_it2pfl low-rank (r={rank}) frozen": low_rank_frozen, **programs}, x, repeats,
+        warmup)
+    print(f"\nBatch-1 step side by side in one process, {torch.get_num_threads()} thread(s), "
+          f"inference mode, {repeats} steps each (us)")
+    print_table(side, [("module", "module", "s"), ("median_us", "median", ".0f"),
+                       ("p99_us", "p99", ".0f")])
+    accuracy = {"rank": rank, "m": int(models["gp_it2pfl"].membership.chol.shape[-1]),
+                **low_rank_accuracy(models["gp_it2pfl"], exported["gp_it2pfl"], low_rank, x)}
+    print(f"\nlow-rank variance: rank {rank} of m = {accuracy['m']}; largest difference from "
+          f"the exact export: held-out y {accuracy['held_out_max_abs_y']:.1e}, bounds "
+          f"{accuracy['held_out_max_abs_bounds']:.1e}; wide inputs y "
+          f"{accuracy['wide_max_abs_y']:.1e}, bounds {accuracy['wide_max_abs_bounds']:.1e}")
     latency = latency_rows(models, exported, frozen, x, repeats, warmup)
     print(f"\nStep latency at batch 1 (us), {torch.get_num_threads()} thread(s), "
           f"{repeats} steps")
@@ -211,8 +335,9 @@ def main() -> None:
                                                                           "frozen")
                             for q in ("median", "p99")],
                           ("speedup", "eager/script", ".1f")])
-    breakdown = breakdown_rows(models["gp_it2pfl"], exported["gp_it2pfl"], x, repeats, warmup)
-    print("\nExported GP-IT2PFL step at batch 1, by part (median us)")
+    breakdown = breakdown_rows(models["gp_it2pfl"], exported["gp_it2pfl"], low_rank, x, repeats,
+                               warmup)
+    print("\nExported GP-IT2PFL step at batch 1, by stage (median us)")
     print_table(breakdown, [("part", "part", "s"), ("median_us", "median us", ".0f")])
     threads = thread_rows(exported["gp_it2pfl"], x, repeats, warmup)
     print("\nExported GP-IT2PFL step at batch 1 against torch threads")
@@ -227,6 +352,7 @@ def main() -> None:
     output = args.output or (None if args.quick else RESULTS_DIR / "streaming.json")
     if output is not None:
         path = write_json(output, {"quick": args.quick, "n_train": n_train, "load_average": load,
+                                   "side_by_side": side, "low_rank": accuracy,
                                    "latency": latency, "gp_it2pfl_breakdown": breakdown,
                                    "threads": threads, "throughput": throughput})
         print(f"\nwrote {path}")
