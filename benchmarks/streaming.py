@@ -5,8 +5,9 @@ with the configs of ``benchmarks/model.py``, exported with :func:`torch_it2pf.ex
 and loaded back with ``torch.jit.load``, as a deployment would. Sections:
 
 * the headline: the batch-1 step of the exported network and GP-IT2PFL side by side in one
-  process, GP-IT2PFL as TorchScript (plain and frozen) and as a ``torch.export`` program, each
-  exact and with the opt-in low-rank GP variance (its rank and largest difference printed);
+  process, GP-IT2PFL as TorchScript (plain and frozen), as a ``torch.export`` program and (full
+  runs, with a C++ compiler) its AOTInductor package, each exact and with the opt-in low-rank
+  GP variance (its rank and largest difference printed);
 * latency of one step at batch 1 (the 1 kHz haptic-loop case), median and p99 over a held-out
   episode: eager ``model.step`` (with its input validation), the exported ``step`` and the
   exported ``step`` after ``torch.jit.freeze``, measured in alternating blocks of 20 calls so that
@@ -29,6 +30,7 @@ Run: ``python benchmarks/streaming.py [--quick] [--threads N]``.
 from __future__ import annotations
 
 import os
+import shutil
 import statistics
 import tempfile
 import time
@@ -48,7 +50,7 @@ from model import bench_model, benchmark_data
 
 from torch_it2pf.clustering import fcm_grades, fcm_membership
 from torch_it2pf.export import build_predictor, export_model
-from torch_it2pf.export.exported_program import export_program
+from torch_it2pf.export.exported_program import compile_package, export_program, load_package
 from torch_it2pf.membership.posterior import rbf_kernel
 from torch_it2pf.models._vertex_reduction import reduce_vertices
 from torch_it2pf.models.inference import low_rank_inference
@@ -145,10 +147,11 @@ def low_rank_predictor(model, train, path: Path, freeze: bool = False):
 
 
 class ProgramStepper:
-    """``step(x_t, state) -> (y, state)`` of a ``torch.export`` streaming-step program."""
+    """``step(x_t, state) -> (y, state)`` of a ``torch.export`` streaming-step program (or its
+    AOTInductor package: ``call(x_t, mean, cov, started)`` returning the same outputs)."""
 
-    def __init__(self, program) -> None:
-        self.module = program.module()
+    def __init__(self, call) -> None:
+        self.module = call
 
     def step(self, x_t, state):
         mean, cov, started = state
@@ -307,9 +310,12 @@ def main() -> None:
         programs = {}
         for label, extra in (("", {}), (f" low-rank (r={rank})", {"low_rank_probes": probes})):
             path = Path(folder) / f"program{len(programs)}.pt2"
-            export_program(models["gp_it2pfl"], path, **extra)
+            program = export_program(models["gp_it2pfl"], path, **extra)
             programs[f"gp_it2pfl{label} torch.export"] = ProgramStepper(
-                torch.export.load(str(path)))
+                torch.export.load(str(path)).module())
+            if not args.quick and shutil.which("c++"):  # AOTInductor: about a minute each
+                package = compile_package(program, Path(folder) / f"aoti{len(programs)}.pt2")
+                programs[f"gp_it2pfl{label} AOTInductor"] = ProgramStepper(load_package(package))
     side = side_by_side_rows({
         "neural_network script": exported["neural_network"],
         "neural_network frozen": frozen["neural_network"],

@@ -1,12 +1,14 @@
 """The torch.export program of the streaming step equals the TorchScript predictor's step
-(exact and low-rank), saved and loaded back."""
+(exact and low-rank), saved and loaded back; its AOTInductor package equals the program."""
+
+import shutil
 
 import pytest
 import torch
 
 from torch_it2pf import GPIT2PFL, GPIT2PFLConfig
 from torch_it2pf.export import build_predictor
-from torch_it2pf.export.exported_program import export_program
+from torch_it2pf.export.exported_program import compile_package, export_program, load_package
 from torch_it2pf.export.verify import probe_inputs
 from torch_it2pf.models.inference import low_rank_inference
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
@@ -45,3 +47,21 @@ def test_exported_program_step_equals_torchscript_step(fitted, low_rank, tmp_pat
 def test_export_program_rejects_a_bad_batch(fitted):
     with pytest.raises(ValueError, match="batch must be >= 1"):
         export_program(fitted[1], batch=0)
+
+
+@pytest.mark.skipif(shutil.which("c++") is None and shutil.which("g++") is None,
+                    reason="AOTInductor needs a C++ compiler")
+def test_aot_inductor_package_equals_the_program(fitted, tmp_path):
+    data, model = fitted
+    program = export_program(model, batch=1)
+    step = load_package(compile_package(program, tmp_path / "step.pt2"))
+    reference = program.module()
+    x = probe_inputs(model, batch=1, steps=20, seed=4)
+    mean, cov, started = model.inference().init_state(1)
+    state = (mean, cov)
+    for t in range(x.shape[1]):
+        got = step(x[:, t], *state, started)
+        expected = reference(x[:, t], *state, started)
+        for a, b in zip(got, expected, strict=True):
+            torch.testing.assert_close(a, b, rtol=0, atol=1e-12)
+        state, started = (expected[5], expected[6]), torch.ones_like(started)

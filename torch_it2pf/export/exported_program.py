@@ -12,6 +12,11 @@ A stream that has not started (``started`` False) restarts its filter on ``x_t``
 TorchScript ``step`` does; the inputs are not validated (the TorchScript predictor's checks need
 data-dependent control flow), so feed finite ``x_t`` of the model's dtype. The state is the
 TorchScript predictor's, ``started`` is True after the first step.
+
+:func:`compile_package` compiles the program ahead of time with AOTInductor (a C++ compiler is
+needed to compile, only torch to load: :func:`load_package`); Inductor fuses the step's small
+elementwise operations, which is where TorchScript spends most of its time at batch 1
+(``benchmarks/streaming.py``).
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from torch import Tensor, nn
 
 from torch_it2pf.models.inference import low_rank_inference
 
-__all__ = ["StreamingStep", "export_program"]
+__all__ = ["StreamingStep", "compile_package", "export_program", "load_package"]
 
 
 class StreamingStep(nn.Module):
@@ -79,3 +84,13 @@ def export_program(model, path: str | Path | None = None, *, batch: int = 1,
         torch.export.save(program, str(path))
     return program
 
+
+def compile_package(program: torch.export.ExportedProgram, path: str | Path) -> Path:
+    """AOTInductor package (``.pt2``) of ``program`` at ``path`` (about a minute on a CPU)."""
+    return Path(torch._inductor.aoti_compile_and_package(program, package_path=str(path)))
+
+
+def load_package(path: str | Path):
+    """The compiled step of :func:`compile_package`: ``step(x_t, mean, cov, started)`` returns
+    the program's outputs as a list."""
+    return torch._inductor.aoti_load_package(str(path))
