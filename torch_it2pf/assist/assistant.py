@@ -8,8 +8,9 @@ StreamingPredictor`), writes the prediction into the follower's target (componen
 not predict keep the follower's start pose) and passes it through the
 :class:`~torch_it2pf.assist.safety.SafetyLayer`, if any. Object and goal poses (live inputs,
 context features, a frame origin) come from a :class:`~torch_it2pf.sim.tracker.PoseTracker`;
-context features are latched at the episode's first complete reading. Until then, and whenever a
-needed reading is missing, the prediction is NaN and the safety layer holds.
+context features are latched as the element-wise mean of the episode's first ``context_samples``
+complete readings (the object is at rest then; the mean lowers tracker noise). Until then, and
+whenever a needed reading is missing, the prediction is NaN and the safety layer holds.
 """
 
 from __future__ import annotations
@@ -89,6 +90,7 @@ class Assistant:
         tracker: where object and goal poses come from (default: exact, at once).
         frame_bounds: ``(env, metadata, margin)`` to narrow the safety box by the training range
             shifted by a constant frame origin once it is known (:meth:`build` sets it).
+        context_samples: readings averaged into each context value (>= 1).
 
     Attributes:
         last: the last step's :class:`~torch_it2pf.assist.predictor.StepResult`.
@@ -98,8 +100,12 @@ class Assistant:
 
     def __init__(self, predictor: StreamingPredictor, signals: SignalMap,
                  safety: SafetyLayer | None = None, tracker: PoseTracker | None = None,
-                 frame_bounds: tuple | None = None) -> None:
+                 frame_bounds: tuple | None = None, context_samples: int = 1) -> None:
+        if context_samples < 1:
+            raise ValueError(f"context_samples must be >= 1, got {context_samples}")
         self.predictor, self.signals, self.safety = predictor, signals, safety
+        self.context_samples = int(context_samples)
+        self._readings: list[dict[str, np.ndarray]] = []
         self.tracker = PoseTracker() if tracker is None else tracker
         self.last: StepResult | None = None
         self.raw_target: np.ndarray | None = None
@@ -111,7 +117,7 @@ class Assistant:
     def build(cls, predictor: StreamingPredictor, env: TeleopEnv,
               config: SafetyConfig | None = None,
               calibration: Calibration | None = None,
-              tracker: PoseTracker | None = None) -> Assistant:
+              tracker: PoseTracker | None = None, context_samples: int = 1) -> Assistant:
         """Resolve the signals from the model's metadata and set up the safety layer.
 
         Args:
@@ -120,6 +126,7 @@ class Assistant:
             config: safety thresholds; None turns the safety layer off.
             calibration: training-data scores; None leaves the hold tests off.
             tracker: the pose tracker (default: exact poses at once).
+            context_samples: readings averaged into each context value.
 
         Raises:
             ValueError: on metadata that does not fit the environment, or a model fitted at
@@ -131,13 +138,13 @@ class Assistant:
         signals = SignalMap.from_metadata(predictor.metadata, env.target_names,
                                           predictor.n_inputs, predictor.n_outputs)
         if config is None:
-            return cls(predictor, signals, tracker=tracker)
+            return cls(predictor, signals, tracker=tracker, context_samples=context_samples)
         low, high = workspace_bounds(env, signals, predictor.metadata, predictor.n_outputs,
                                      config.workspace_margin)
         limits = (math.inf, math.inf) if calibration is None else calibration.thresholds(
             config.ood_factor, config.uncertainty_factor)
         return cls(predictor, signals, SafetyLayer(config, low, high, CONTROL_DT, *limits),
-                   tracker, (env, predictor.metadata, config.workspace_margin))
+                   tracker, (env, predictor.metadata, config.workspace_margin), context_samples)
 
     def reset(self, obs: dict[str, np.ndarray]) -> None:
         """Start an episode from its first observation."""
@@ -147,10 +154,16 @@ class Assistant:
         if self.safety is not None:
             self.safety.reset(self._default)
         self.last, self.raw_target, self.context = None, None, None
+        self._readings = []
 
     def _latch_context(self, leader_target, obs, readings) -> None:
-        self.context = self.signals.read_context(obs, readings, leader_target)
-        if self.context is None or self.safety is None or self._frame_bounds is None \
+        value = self.signals.read_context(obs, readings, leader_target)
+        if value is not None:
+            self._readings.append(value)
+        if len(self._readings) < self.context_samples:
+            return
+        self.context = {k: np.mean([r[k] for r in self._readings], axis=0) for k in value}
+        if self.safety is None or self._frame_bounds is None \
                 or not any(self.signals.constant_origin):
             return
         origin = self.signals.origin_value(leader_target, obs, readings, self.context)

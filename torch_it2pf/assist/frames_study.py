@@ -6,7 +6,9 @@ path: ``it2pf-train --config ...`` then ``it2pf-assist``), with the safety layer
 * ``leader only``: the config without its context and frames (GP-IT2PFL);
 * ``frame/context``: the config as is, with the network and the GP regression under the same
   settings when ``--baselines`` is given;
-* ``frame/context, tracker 2 mm / 20 ms``: the same checkpoint, the tracker noisy and late;
+* ``frame/context, tracker 2 mm / 20 ms``: the same checkpoint, the tracker noisy and late, each
+  context value the mean of the first 10 readings (chosen on seeds 3000-3009: 10/10 on the ball,
+  9/10 with one reading);
 * ``frame/context + aggregation``: the final checkpoint of a DAgger run
   (:mod:`torch_it2pf.assist.dagger`, ``--dagger DIR`` holding ``<task>/final/checkpoint``);
 * ``reference``: the operator's own second limb.
@@ -37,10 +39,11 @@ from torch_it2pf.sim import TASKS, PoseTracker, TrackerConfig, make_env, make_op
 __all__ = ["closed_loop", "main"]
 
 NOISY = TrackerConfig(noise=0.002, latency=0.02)
+NOISY_SAMPLES = 10
 
 
 def closed_loop(task: str, model, seeds: list[int], tracking: TrackerConfig | None = None,
-                safety: SafetyConfig | None = None) -> dict:
+                safety: SafetyConfig | None = None, context_samples: int = 1) -> dict:
     """Summary of ``model`` (None: the reference) on ``seeds``, safety on, as it2pf-assist."""
     predictor = None if model is None else StreamingPredictor(model)
     calibration = None if predictor is None else calibrate(
@@ -49,7 +52,8 @@ def closed_loop(task: str, model, seeds: list[int], tracking: TrackerConfig | No
     for seed in seeds:
         env = make_env(task, seed)
         assistant = None if predictor is None else Assistant.build(
-            predictor, env, safety or SafetyConfig(), calibration, PoseTracker(tracking, seed))
+            predictor, env, safety or SafetyConfig(), calibration, PoseTracker(tracking, seed),
+            context_samples)
         metrics.append(EpisodeMetrics.of(run_episode(env, make_operator(env, seed), assistant)))
         env.close()
     return summarise(metrics)
@@ -124,7 +128,8 @@ def main(argv: list[str] | None = None) -> int:
         rows = {}
         for label, model, tracking in _drivers(task, config, args.work_dir / task, args.dagger,
                                                args.baselines):
-            rows[label] = closed_loop(task, model, seeds, tracking)
+            rows[label] = closed_loop(task, model, seeds, tracking,
+                                      context_samples=1 if tracking is None else NOISY_SAMPLES)
             print(f"{task} {label}: {rows[label]['successes']}/{len(seeds)}", flush=True)
         result["tasks"][task] = rows
         stem.with_suffix(".json").write_text(json.dumps(result, indent=1, default=float))

@@ -54,6 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="tracker latency (ms, default 0)")
     p.add_argument("--tracker-dropout", type=float, default=0.0,
                    help="probability that a tracker reading is missing (default 0)")
+    p.add_argument("--context-samples", type=int, default=1,
+                   help="tracker readings averaged into each context value (default 1)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (default 1: fastest for a batch-1 stream)")
     return p
@@ -70,6 +72,8 @@ def _fail(err: BaseException) -> NoReturn:
 def _check(args: argparse.Namespace) -> None:
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.context_samples < 1:
+        raise ValueError(f"--context-samples must be >= 1, got {args.context_samples}")
     if args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
     if args.max_steps is not None and args.max_steps < 1:
@@ -121,7 +125,7 @@ def _assistant_factory(args: argparse.Namespace):
               "(README: causal confusion). Prefer a context feature or a task frame.",
               file=sys.stderr)
     return describe, lambda env, seed: Assistant.build(
-        predictor, env, config, calibration, PoseTracker(tracking, seed))
+        predictor, env, config, calibration, PoseTracker(tracking, seed), args.context_samples)
 
 
 def _summary_line(summary: dict) -> str:
