@@ -68,11 +68,11 @@ def _specs(metadata: dict, role: str) -> list[str]:
 def _block(key: str, names: tuple[str, ...], target_names: dict, context: dict,
            role: str) -> Block:
     """Where the elements ``names`` of feature ``key`` come from in the loop."""
-    if key == "action" or key == "observation.leader_ee" or key == "observation.follower_ee":
+    if key in ("action", "observation.leader_ee", "observation.follower_ee"):
         limb = "leader" if role == "input" else "follower"
         prefix = f"{limb}_" if key == "action" else ""
-        if role == "input" and key == "observation.follower_ee" or \
-                role == "output" and key == "observation.leader_ee":
+        if (role, key) in (("input", "observation.follower_ee"),
+                           ("output", "observation.leader_ee")):
             raise ValueError(f"{key} cannot be a model {role} in the closed loop")
         index = []
         for name in names:
