@@ -118,7 +118,7 @@ def run_dagger(task: str, config_data: dict, iterations: int, episodes: int, see
         first = copy_episodes(original, dataset, task)
         for frames in aggregated:
             for frame in frames:
-                dataset.add_frame(frame)
+                dataset.add_frame(dict(frame))  # add_frame takes 'task' out of its argument
             dataset.save_episode()
         dataset.finalize()
         eps = train_eps + list(range(first, first + len(aggregated)))
