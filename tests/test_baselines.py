@@ -461,15 +461,16 @@ def test_model_rejects_other_config_type():
 def test_sparse_gp_with_every_point_inducing_is_the_exact_gp():
     """Z = X: the collapsed bound is the exact log marginal likelihood and the posterior mean
     the exact one (closed form, same hyperparameters)."""
-    from torch_it2pf.baselines._sparse_gp import _factors, _inverse_softplus
+    from torch_it2pf.baselines._sparse_gp import _factors
+    from torch_it2pf.constraints import inverse_softplus
     generator = torch.Generator().manual_seed(3)
     u = torch.randn(60, 2, generator=generator, dtype=torch.float64)
     y = torch.stack([torch.sin(u[:, 0]), u[:, 1] ** 2], 1)
     y = y + 0.05 * torch.randn(y.shape, generator=generator, dtype=torch.float64)
-    raw = {"lengthscale": _inverse_softplus(torch.tensor([[0.8, 1.3], [1.1, 0.6]],
+    raw = {"lengthscale": inverse_softplus(torch.tensor([[0.8, 1.3], [1.1, 0.6]],
                                                          dtype=torch.float64)),
-           "outputscale": _inverse_softplus(torch.tensor([1.2, 0.7], dtype=torch.float64)),
-           "noise": _inverse_softplus(torch.tensor([0.01, 0.02], dtype=torch.float64)),
+           "outputscale": inverse_softplus(torch.tensor([1.2, 0.7], dtype=torch.float64)),
+           "noise": inverse_softplus(torch.tensor([0.01, 0.02], dtype=torch.float64)),
            "constant": torch.tensor([0.1, -0.2], dtype=torch.float64)}
     loss, weights = _factors(u, y, u, raw, 1e-4, jitter=0.0)
     noise = weights["noise"]

@@ -23,13 +23,11 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from torch_it2pf.constraints import inverse_softplus
+
 from ._exact_gp import rbf_kernel
 
 __all__ = ["train_sparse_gp"]
-
-
-def _inverse_softplus(value: Tensor) -> Tensor:
-    return value + torch.log(-torch.expm1(-value))
 
 
 def _factors(u: Tensor, y: Tensor, z: Tensor, raw: dict[str, Tensor], min_noise: float,
@@ -87,8 +85,8 @@ def train_sparse_gp(u: Tensor, y: Tensor, n_inducing: int, iterations: int, min_
     subset = torch.randperm(n, generator=generator)[:min(fit_points, n)].sort().values
     u_fit, y_fit = u[subset], y[subset]
     like = u.new_ones(p)
-    raw = {"lengthscale": _inverse_softplus(u.new_ones(p, u.shape[1])),
-           "outputscale": _inverse_softplus(like), "noise": _inverse_softplus(0.1 * like),
+    raw = {"lengthscale": inverse_softplus(u.new_ones(p, u.shape[1])),
+           "outputscale": inverse_softplus(like), "noise": inverse_softplus(0.1 * like),
            "constant": u.new_zeros(p)}
     for value in raw.values():
         value.requires_grad_(True)

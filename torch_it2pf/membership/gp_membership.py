@@ -28,6 +28,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from torch_it2pf.clustering import fcm_membership
+from torch_it2pf.constraints import inverse_softplus
 from torch_it2pf.membership.base import MembershipLayer
 from torch_it2pf.membership.posterior import (
     cholesky_with_jitter,
@@ -45,10 +46,6 @@ GP_OPTIMIZERS = ("adam", "lbfgs")
 
 #: Lower bound of the noise variance (GPyTorch's ``GaussianLikelihood`` default constraint).
 NOISE_FLOOR = 1e-4
-
-
-def _inverse_softplus(value: Tensor) -> Tensor:
-    return value + torch.log(-torch.expm1(-value))
 
 
 def _negative_mll(sqdist: Tensor, residual: Tensor, raw_outputscale: Tensor,
@@ -128,11 +125,11 @@ class GPMembership(MembershipLayer):
         l, n = centers.shape
         like = centers.new_ones(l)
         self.register_buffer("centers", centers.clone())
-        self.raw_chi = nn.Parameter(_inverse_softplus(centers.new_tensor(chi - 1.0)))
-        self.raw_alpha = nn.Parameter(_inverse_softplus(centers.new_tensor(alpha)))
-        self.raw_outputscale = nn.Parameter(_inverse_softplus(like * outputscale))
-        self.raw_lengthscale = nn.Parameter(_inverse_softplus(like * lengthscale))
-        self.raw_noise_std = nn.Parameter(_inverse_softplus(like * noise_std))
+        self.raw_chi = nn.Parameter(inverse_softplus(centers.new_tensor(chi - 1.0)))
+        self.raw_alpha = nn.Parameter(inverse_softplus(centers.new_tensor(alpha)))
+        self.raw_outputscale = nn.Parameter(inverse_softplus(like * outputscale))
+        self.raw_lengthscale = nn.Parameter(inverse_softplus(like * lengthscale))
+        self.raw_noise_std = nn.Parameter(inverse_softplus(like * noise_std))
         m = n_observations
         self.register_buffer("train_x", centers.new_zeros(m, n))
         self.register_buffer("observed_x", centers.new_zeros(m, n))
@@ -234,9 +231,9 @@ class GPMembership(MembershipLayer):
         with torch.no_grad():
             residual = self.train_y - self.prior(self.train_x).transpose(0, 1)  # (l, m)
             sqdist = torch.cdist(self.train_x, self.train_x).square()
-            raws = [_inverse_softplus(self.outputscale.detach()).clone(),
-                    _inverse_softplus(self.lengthscale.detach()).clone(),
-                    _inverse_softplus(self.noise_std.detach().pow(2) - NOISE_FLOOR).clone()]
+            raws = [inverse_softplus(self.outputscale.detach()).clone(),
+                    inverse_softplus(self.lengthscale.detach()).clone(),
+                    inverse_softplus(self.noise_std.detach().pow(2) - NOISE_FLOOR).clone()]
         learned = raws if learn_noise else raws[:2]
 
         def closure() -> Tensor:
@@ -257,17 +254,17 @@ class GPMembership(MembershipLayer):
                                           line_search_fn="strong_wolfe")
                 lbfgs.step(closure)
             raw_os, raw_ell, raw_noise = raws
-            self.raw_outputscale.copy_(_inverse_softplus(F.softplus(raw_os)))
-            self.raw_lengthscale.copy_(_inverse_softplus(F.softplus(raw_ell)))
+            self.raw_outputscale.copy_(inverse_softplus(F.softplus(raw_os)))
+            self.raw_lengthscale.copy_(inverse_softplus(F.softplus(raw_ell)))
             noise_std = (F.softplus(raw_noise) + NOISE_FLOOR).sqrt()
-            self.raw_noise_std.copy_(_inverse_softplus(noise_std))
+            self.raw_noise_std.copy_(inverse_softplus(noise_std))
 
     def marginal_log_likelihood(self) -> Tensor:
         """``(l,)`` exact marginal log-likelihood per observation of every rule's GP at the
         current hyperparameters (the quantity the fit maximises)."""
         with torch.no_grad():
             residual = self.train_y - self.prior(self.train_x).transpose(0, 1)
-            raw_noise = _inverse_softplus(self.noise_std.pow(2) - NOISE_FLOOR)
+            raw_noise = inverse_softplus(self.noise_std.pow(2) - NOISE_FLOOR)
             sqdist = torch.cdist(self.train_x, self.train_x).square()
             return -_negative_mll(sqdist, residual, self.raw_outputscale, self.raw_lengthscale,
                                   raw_noise, with_grad=False)[0]
