@@ -84,3 +84,11 @@ def test_a_live_object_input_holds_through_dropouts_and_the_episode_continues(ru
     held = episode.interventions[:, 0]
     assert len(episode) == 120 and 15 < held.sum() < 60
     assert np.all(np.isfinite(episode.follower_command))
+
+
+def test_the_lerobot_teleoperator_refuses_a_model_with_frames(run):
+    from torch_it2pf.assist.bimanual import BimanualAssist
+
+    with pytest.raises(ValueError, match="no tracker"):
+        BimanualAssist(StreamingPredictor(run[1]), ["j1"], ["j1"], "left_", "right_", [0.0],
+                       None)

@@ -77,6 +77,11 @@ class BimanualAssist:
             raise ValueError(f"start_joints must be {len(self.assisted_keys)} finite values "
                              f"({', '.join(self.assisted_keys)}), got {list(start_joints)}")
         meta = predictor.metadata
+        if meta.get("frames") or meta.get("context"):
+            raise ValueError(f"the model uses task frames {sorted(meta.get('frames') or {})} / "
+                             f"context {sorted(meta.get('context') or {})}; the assisted "
+                             "teleoperator has no tracker and does not apply them (use "
+                             "it2pf-assist, or train without frames and context)")
         table = {k: {"shape": (len(self.action_keys),), "names": self.action_keys}
                  for k in _JOINT_FEATURES}
         self.derived = {name: self._derived(name, fk, table)
