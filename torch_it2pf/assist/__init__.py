@@ -5,6 +5,9 @@ The scripted operator drives the leader limb; :class:`Assistant` streams the tra
 the follower through the :class:`SafetyLayer` (workspace, velocity and acceleration limits, holds
 on out-of-distribution input or a too-wide interval); :func:`run_episode` plays an episode and
 :class:`EpisodeMetrics` / :func:`summarise` score it against the operator's own second limb.
+Models with context features and task frames (:mod:`torch_it2pf.data.context`) read object and
+goal poses from a :class:`~torch_it2pf.sim.tracker.PoseTracker`; :mod:`torch_it2pf.assist.dagger`
+aggregates assisted episodes labelled by the scripted expert and refits.
 """
 
 from torch_it2pf.assist.assistant import Assistant, training_workspace, workspace_bounds
