@@ -308,7 +308,8 @@ def main() -> None:
                                                 Path(folder) / "low-rank-frozen.pt", freeze=True)
         probes = models["gp_it2pfl"].features(train.x, train.dt, train.episode_index)[0]
         programs = {}
-        for label, extra in (("", {}), (f" low-rank (r={rank})", {"low_rank_probes": probes})):
+        low = {"low_rank": True, "probes": probes}
+        for label, extra in (("", {}), (f" low-rank (r={rank})", low)):
             path = Path(folder) / f"program{len(programs)}.pt2"
             program = export_program(models["gp_it2pfl"], path, **extra)
             programs[f"gp_it2pfl{label} torch.export"] = ProgramStepper(

@@ -1,5 +1,7 @@
 """GP membership functions (eq 15-20) against GPyTorch and a direct NumPy evaluation of eq 18."""
 
+from types import SimpleNamespace
+
 import gpytorch
 import numpy as np
 import pytest
@@ -230,3 +232,18 @@ def test_low_rank_variance_is_within_its_tolerance_at_the_probes():
             torch.testing.assert_close(a, b, rtol=0, atol=1e-8)
     with pytest.raises(ValueError, match="probes must be"):
         low_rank_variance(compressed, clean[:, :1])
+
+
+def test_low_rank_inference_defaults_to_the_observation_inputs():
+    from torch_it2pf.membership.cached_posterior import CachedGPPosterior, low_rank_variance
+    from torch_it2pf.models.inference import low_rank_inference
+    centers, clean, measured = _blobs(8)
+    gp = GPMembership(centers, chi=2.0, lengthscale=1.5).fit(
+        clean, measured, n_observations=120, learn_hyperparameters=False)
+    core = SimpleNamespace(use_gp=True, gp=CachedGPPosterior(gp))
+    reference = CachedGPPosterior(gp)
+    assert low_rank_inference(core, tolerance=1e-10) == low_rank_variance(
+        reference, gp.train_x, tolerance=1e-10)
+    torch.testing.assert_close(core.gp.basis, reference.basis, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="needs a GP membership"):
+        low_rank_inference(SimpleNamespace(use_gp=False))

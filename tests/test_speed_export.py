@@ -26,7 +26,7 @@ def test_exported_program_step_equals_torchscript_step(fitted, low_rank, tmp_pat
     data, model = fitted
     probes = model.features(data.x, data.dt, data.episode_index)[0] if low_rank else None
     path = tmp_path / "step.pt2"
-    export_program(model, path, batch=2, low_rank_probes=probes)
+    export_program(model, path, batch=2, low_rank=low_rank, probes=probes)
     program = torch.export.load(str(path)).module()
     predictor = build_predictor(model)
     if low_rank:

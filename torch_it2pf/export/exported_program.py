@@ -56,16 +56,18 @@ class StreamingStep(nn.Module):
 
 
 def export_program(model, path: str | Path | None = None, *, batch: int = 1,
-                   low_rank_probes: Tensor | None = None, tolerance: float = 1e-12
-                   ) -> torch.export.ExportedProgram:
+                   low_rank: bool = False, probes: Tensor | None = None,
+                   tolerance: float = 1e-12) -> torch.export.ExportedProgram:
     """``torch.export`` of a fitted GP-IT2PFL's batch-``batch`` streaming step.
 
     Args:
         model: a fitted :class:`~torch_it2pf.models.GPIT2PFL`.
         path: where to ``torch.export.save`` the program (``.pt2``), or None.
         batch: the static number of streams ``B``.
-        low_rank_probes: ``(M, n)`` filtered z-scores: export with the opt-in low-rank GP
-            variance fitted on them (:func:`~torch_it2pf.models.inference.low_rank_inference`).
+        low_rank: export with the opt-in low-rank GP variance
+            (:func:`~torch_it2pf.models.inference.low_rank_inference`).
+        probes: ``(M, n)`` filtered z-scores the low rank is fitted on (default the GP's
+            observation inputs).
         tolerance: the low-rank variance tolerance at the probes.
 
     Returns:
@@ -74,8 +76,8 @@ def export_program(model, path: str | Path | None = None, *, batch: int = 1,
     if batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
     core = copy.deepcopy(model.inference())  # the low-rank option must not change the model
-    if low_rank_probes is not None:
-        low_rank_inference(core, low_rank_probes, tolerance)
+    if low_rank:
+        low_rank_inference(core, probes, tolerance)
     mean, cov, started = core.init_state(batch)
     example = (mean.new_zeros(batch, core.n_inputs), mean, cov, started)
     with torch.no_grad():

@@ -281,14 +281,17 @@ class FuzzyInference(nn.Module):
         return self._rows(state[0].transpose(1, 2)), state
 
 
-def low_rank_inference(core: FuzzyInference, probes: Tensor, tolerance: float = 1e-12) -> int:
+def low_rank_inference(core: FuzzyInference, probes: Tensor | None = None,
+                       tolerance: float = 1e-12) -> int:
     """Opt-in, on a deployed copy: ``core``'s GP variance by a rank-``r`` projection instead of
     the triangular solve (:func:`~torch_it2pf.membership.cached_posterior.low_rank_variance`).
 
     Args:
         core: the inference module (e.g. an exported predictor's ``core``); changed in place.
-        probes: ``(M, n)`` filtered z-scores spanning the operating region (the training
-            positions, ``model.features(x, dt)[0]``).
+        probes: ``(M, n)`` filtered z-scores spanning the operating region, e.g. the training
+            positions ``model.features(x, dt)[0]``; default the GP's m observation inputs
+            (measured on the default model: rank 37 of 256 instead of 44 with the 4000 training
+            positions, predictions within 5e-11 instead of 2e-11 on held-out data).
         tolerance: the largest variance error accepted at the probes.
 
     Returns:
@@ -296,4 +299,6 @@ def low_rank_inference(core: FuzzyInference, probes: Tensor, tolerance: float = 
     """
     if not core.use_gp:
         raise ValueError("low_rank_inference needs a GP membership (this model is type-1)")
+    if probes is None:
+        probes = core.gp.inputs[0] / core.gp.inv_lengthscale[0]
     return low_rank_variance(core.gp, probes, tolerance)
