@@ -189,3 +189,17 @@ def test_step_rejects_a_state_of_the_wrong_kind_or_dtype(data, model):
                        ({"mean": state.mean}, "StreamState"), ((state.mean,), "StreamState")]:
         with pytest.raises(ValueError, match=match):
             model.step(x_t, bad)
+
+
+def test_lbfgs_membership_fit_is_a_config_choice(data):
+    train, _ = data.split(test_episodes=[3])
+    adam = GPIT2PFL(GPIT2PFLConfig(gp_observations=64, gp_iterations=20))
+    lbfgs = GPIT2PFL(GPIT2PFLConfig(gp_observations=64, gp_iterations=20, gp_optimizer="lbfgs"))
+    for m in (adam, lbfgs):
+        m.fit(train.x, train.y, DT, train.episode_index)
+    assert not torch.equal(adam.membership.raw_lengthscale, lbfgs.membership.raw_lengthscale)
+    # L-BFGS reaches at least the likelihood of 20 Adam steps
+    assert float(lbfgs.membership.marginal_log_likelihood().sum()) >= float(
+        adam.membership.marginal_log_likelihood().sum()) - 1e-9
+    with pytest.raises(ValueError, match="gp_optimizer"):
+        GPIT2PFLConfig(gp_optimizer="sgd")

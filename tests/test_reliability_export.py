@@ -107,3 +107,23 @@ def test_exported_steps_do_not_require_grad(tmp_path):
         module = export_model(model, tmp_path / f"{name}.pt")
         y_t, _ = module.step(data.x[:1], module.init_state(1))
         assert not y_t.requires_grad and not module(data.x[None, :5]).requires_grad
+
+
+def test_low_rank_export_matches_the_exact_model(tmp_path):
+    """it2pf-export --low-rank: the projected GP variance keeps the predictions."""
+    from torch_it2pf import GPIT2PFL, GPIT2PFLConfig
+    from torch_it2pf.cli.export import main as export_main
+    from torch_it2pf.export.verify import eager_forward, probe_inputs
+    from torch_it2pf.synthetic import make_coupled_limb_benchmark
+
+    data = make_coupled_limb_benchmark(n_episodes=2, samples_per_episode=300, seed=7)
+    # the default m = 256 observations: a projection of rank < m / 2 pays
+    model = GPIT2PFL(GPIT2PFLConfig(gp_iterations=20))
+    model.fit(data.x, data.y, data.dt, data.episode_index)
+    path = model.save(tmp_path / "ckpt")
+    assert export_main([str(path), str(tmp_path / "low.pt"), "--low-rank",
+                        "--tolerance", "1e-8"]) == 0
+    module = torch.jit.load(str(tmp_path / "low.pt"))
+    x = probe_inputs(model, batch=2, steps=50)
+    torch.testing.assert_close(module(x), eager_forward(model, x), rtol=0, atol=1e-8)
+    assert 0 < module.core.gp.basis.shape[-1] < model.membership.chol.shape[-1]

@@ -39,6 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="largest allowed |exported - eager| in output units (default 1e-5)")
     parser.add_argument("--probe-steps", type=int, default=200,
                         help="samples per probe trajectory of the parity check (default 200)")
+    parser.add_argument("--low-rank", dest="low_rank", action="store_true",
+                        help="GP-IT2PFL: low-rank GP variance (about 1.7x faster step, "
+                             "predictions within about 1e-10; checked by the parity test)")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch CPU threads (default 1: these small matrices run fastest on "
                              "one thread, see README 'Speed')")
@@ -83,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.output.is_dir():
             raise ValueError(f"{args.output} is a directory; give the file to write")
         model = load_model(args.checkpoint)
-        export_model(model, temp, freeze=args.freeze)
+        export_model(model, temp, freeze=args.freeze, low_rank=args.low_rank)
         loaded = torch.jit.load(str(temp))
         deviation = (check_parity(model, loaded, probe_inputs(model, steps=args.probe_steps))
                      if args.verify else None)

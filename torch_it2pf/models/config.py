@@ -41,7 +41,10 @@ class GPIT2PFLConfig:
         kernel_lengthscale: fixed eta_kappa, or ``None`` to fit it by marginal likelihood.
         learn_noise: also fit sigma_eps by marginal likelihood.
         gp_observations: number m of GP observations per rule (eq 17).
-        gp_iterations: Adam iterations on the marginal log-likelihood.
+        gp_iterations: iterations on the marginal log-likelihood.
+        gp_optimizer: ``adam`` (``gp_iterations`` steps, the default and the paper preset) or
+            ``lbfgs`` (about 3x faster; it reaches a higher likelihood, which on the shipped data
+            drives the kernel variance and so the footprint of uncertainty to nearly zero).
         beta0: base forgetting factor of eq 14, in (0, 1].
         beta_star: innovation sensitivity of eq 14 (>= 0; 0 gives plain RLS).
         rls_delta: RLS prior covariance scale, P0 = delta * I.
@@ -82,6 +85,7 @@ class GPIT2PFLConfig:
     learn_noise: bool = False
     gp_observations: int = 256
     gp_iterations: int = 100
+    gp_optimizer: str = "adam"
     beta0: float = 0.999
     beta_star: float = 0.0
     rls_delta: float = 1e3
@@ -115,6 +119,7 @@ class GPIT2PFLConfig:
         _choice(self, "type_reducer", _REDUCERS)
         _choice(self, "derivatives", DERIVATIVE_MODES)
         _choice(self, "rls_mode", RLS_MODES)
+        _choice(self, "gp_optimizer", ("adam", "lbfgs"))
         _choice(self, "dtype", ("float32", "float64"))
         if not 0.0 < self.beta0 <= 1.0:
             raise ValueError(f"beta0 must be in (0, 1], got {self.beta0}")

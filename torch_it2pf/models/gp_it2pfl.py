@@ -243,7 +243,8 @@ class GPIT2PFL(nn.Module):
         learn = cfg.kernel_outputscale is None or cfg.kernel_lengthscale is None
         self.membership.fit(z_filtered, z_measured, n_observations=cfg.gp_observations,
                             seed=cfg.seed, learn_hyperparameters=learn and cfg.gp_iterations > 0,
-                            learn_noise=cfg.learn_noise, n_iter=cfg.gp_iterations)
+                            learn_noise=cfg.learn_noise, n_iter=cfg.gp_iterations,
+                            optimizer=cfg.gp_optimizer)
 
     def consequents(self) -> Tensor:
         """The fitted rule consequents H^j stacked, ``(l, p, D)`` (eq 11)."""
