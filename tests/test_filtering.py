@@ -350,3 +350,36 @@ def test_filters_reject_bad_state_shapes():
         filt.step(torch.zeros(2, 3, dtype=F64), mean[:, :2], cov)
     with pytest.raises(ValueError, match="dtype"):
         filt.step(torch.zeros(2, 3), mean.float(), cov.float())
+
+
+def test_innovation_gate_keeps_one_glitch_from_poisoning_the_estimates():
+    """A 1000-unit spike is rejected by the gate; without it the estimates stay off for long."""
+    from torch_it2pf.filtering import DerivativeFilter
+
+    dt = 0.01
+    t = torch.arange(600, dtype=torch.float64) * dt
+    x = torch.stack([torch.sin(2 * t), torch.cos(3 * t)], -1)
+    spiked = x.clone()
+    spiked[300, 0] += 1000.0
+    gated = DerivativeFilter(dt, process_noise=1000.0, measurement_noise=0.05, gate=100.0)
+    open_ = DerivativeFilter(dt, process_noise=1000.0, measurement_noise=0.05)
+    clean = gated.filter(x)
+    for k in range(3):  # the gate never acts on clean data: identical to the ungated filter
+        torch.testing.assert_close(clean[k], open_.filter(x)[k], rtol=0, atol=0)
+    with_gate = gated.filter(spiked)[0]
+    without = open_.filter(spiked)[0]
+    # the rejected sample costs one predict-only step: a deviation of 2e-4 here
+    assert float((with_gate - clean[0]).abs().max()) < 1e-3
+    assert float((without - clean[0]).abs()[300:].max()) > 100.0
+    # a sustained jump is taken once the predicted variance has grown past it
+    jumped = x.clone()
+    jumped[300:, 0] += 50.0
+    after = gated.filter(jumped)[0]
+    assert float((after[400:, 0] - jumped[400:, 0]).abs().max()) < 0.1
+
+
+def test_innovation_gate_must_be_positive():
+    from torch_it2pf.filtering import DerivativeFilter
+
+    with pytest.raises(ValueError, match="gate"):
+        DerivativeFilter(0.01, gate=0.0)

@@ -125,7 +125,8 @@ def test_paper_preset_and_overrides():
         (4, 2.0, 1.96, 0.1, 3)
     assert GPIT2PFLConfig.paper().to_dict() == {**GPIT2PFLConfig().to_dict(), "n_rules": 4,
                                                 "chi": 2.0, "input_margin": None,
-                                                "output_margin": None}
+                                                "output_margin": None,
+                                                "innovation_gate": None}
     with pytest.raises(ValueError, match="chi must be > 1"):
         GPIT2PFLConfig.paper(chi=0.5)
 
@@ -203,3 +204,20 @@ def test_lbfgs_membership_fit_is_a_config_choice(data):
         adam.membership.marginal_log_likelihood().sum()) - 1e-9
     with pytest.raises(ValueError, match="gp_optimizer"):
         GPIT2PFLConfig(gp_optimizer="sgd")
+
+
+@pytest.mark.parametrize("spike", [1000.0, 1e150])
+def test_one_glitch_in_the_leader_stream_does_not_poison_the_prediction(data, model, spike):
+    """Issue probe: one finite 1000 m (or 1e150) sample threw outputs off by up to 116 m for
+    1.5 s (26 s); the default innovation gate rejects it, in the batch and the stream."""
+    _, test = data.split(test_episodes=[3])
+    clean = model.predict(test.x, DT, causal=True)
+    x = test.x.clone()
+    x[100, 0] += spike
+    spiked = model.predict(x, DT, causal=True)
+    assert float((spiked - clean).norm(dim=1).max()) < 0.01
+    state, outs = model.init_state(1), []
+    for x_t in x[:150]:
+        y_t, state = model.step(x_t.unsqueeze(0), state)
+        outs.append(y_t)
+    torch.testing.assert_close(torch.cat(outs), spiked[:150], rtol=0, atol=1e-12)

@@ -36,8 +36,16 @@ class DerivativeFilter(nn.Module):
         process_noise: white-jerk standard deviation ``sigma_j`` (z units / s^3).
         measurement_noise: measurement noise standard deviation ``sigma_r`` (z units), ``> 0``.
         initial_std: prior standard deviation of velocity and acceleration at an episode start.
+        gate: a sample whose innovation exceeds ``gate`` standard deviations of its predicted
+            distribution, ``|x - x_pred| > gate sqrt(P_pp + sigma_r^2)``, is rejected for that
+            dimension (the prediction stands), so one glitch (a 1000 m spike) cannot poison
+            seconds of estimates; on the shipped and synthetic data the largest innovation is
+            under 6 standard deviations. A persistent jump is taken once the predicted variance
+            has grown past it (a few tenths of a second). ``inf`` disables the gate.
         dtype: dtype of the model buffers (inputs must match it).
     """
+
+    gate: float
 
     transition: Tensor
     process_noise: Tensor
@@ -55,11 +63,15 @@ class DerivativeFilter(nn.Module):
         process_noise: float = DEFAULT_PROCESS_NOISE,
         measurement_noise: float = DEFAULT_MEASUREMENT_NOISE,
         initial_std: Sequence[float] = DEFAULT_INITIAL_STD,
+        gate: float = float("inf"),
         dtype: torch.dtype = torch.float64,
     ):
         super().__init__()
         if not measurement_noise > 0:
             raise ValueError(f"measurement_noise must be > 0, got {measurement_noise}")
+        if not gate > 0:
+            raise ValueError(f"gate must be > 0 (inf: no gate), got {gate}")
+        self.gate = float(gate)
         transition, noise = ca_block(dt, process_noise, dtype)
         self.register_buffer("transition", transition)
         self.register_buffer("process_noise", noise)
@@ -79,11 +91,17 @@ class DerivativeFilter(nn.Module):
             [position[(min(i, j), max(i, j))] for i in range(3) for j in range(3)]))
 
     def _update(self, x: Tensor, mean: Tensor, cov: Tensor) -> tuple[Tensor, Tensor]:
+        """Kalman update with each dimension's scalar measurement, gated (class docstring)."""
         innovation_var = cov[..., 0, 0] + self.measurement_var
-        gain = cov[..., :, 0] / innovation_var.unsqueeze(-1)
-        mean = mean + gain * (x - mean[..., 0]).unsqueeze(-1)
+        innovation = x - mean[..., 0]
+        accept = innovation.abs() <= self.gate * innovation_var.sqrt()  # False for NaN too
+        innovation = torch.where(accept, innovation, torch.zeros_like(innovation))
+        gain = torch.where(accept.unsqueeze(-1), cov[..., 0, :] / innovation_var.unsqueeze(-1),
+                           torch.zeros_like(cov[..., 0, :]))
+        mean = mean + gain * innovation.unsqueeze(-1)
+        # g g^T s is symmetric entry for entry, so the updated covariance stays symmetric
         cov = cov - gain.unsqueeze(-1) * gain.unsqueeze(-2) * innovation_var[..., None, None]
-        return mean, 0.5 * (cov + cov.transpose(-1, -2))
+        return mean, cov
 
     @torch.jit.export
     def init_state(self, x0: Tensor) -> tuple[Tensor, Tensor]:
@@ -135,11 +153,7 @@ class DerivativeFilter(nn.Module):
         mean = mean @ self.transition_t
         entries = cov.flatten(-2) @ self.cov_map + self.noise_entries  # (*batch, n, 6)
         cov = entries.index_select(-1, self.symmetric_index).unflatten(-1, (3, 3))
-        innovation_var = cov[..., 0, 0] + self.measurement_var
-        gain = cov[..., 0, :] / innovation_var.unsqueeze(-1)
-        mean = mean + gain * (x - mean[..., 0]).unsqueeze(-1)
-        # g g^T s is symmetric entry for entry, so the updated covariance stays symmetric
-        cov = cov - gain.unsqueeze(-1) * gain.unsqueeze(-2) * innovation_var[..., None, None]
+        mean, cov = self._update(x, mean, cov)
         return mean[..., 0], mean[..., 1], mean[..., 2], mean, cov
 
     def forward(

@@ -56,6 +56,10 @@ class GPIT2PFLConfig:
             the paper's forward-difference acceleration) for both fit and predict.
         process_noise: derivative filter white-jerk intensity (z-score units / s^3).
         measurement_noise: derivative filter measurement std (z-score units).
+        innovation_gate: the causal derivative filter rejects a sample whose innovation exceeds
+            this many standard deviations (:class:`~torch_it2pf.filtering.DerivativeFilter`):
+            one glitch in the leader stream cannot throw the prediction off for seconds;
+            ``None`` (the paper) takes every sample.
         scale_outputs: z-score the outputs for fitting and undo it on predict.
         input_margin: the consequent inputs (filtered z-scores, velocities, accelerations)
             saturate smoothly beyond their training range widened by this fraction of its
@@ -95,6 +99,7 @@ class GPIT2PFLConfig:
     derivatives: str = "causal"
     process_noise: float = 1000.0
     measurement_noise: float = 0.05
+    innovation_gate: float | None = 100.0
     scale_outputs: bool = True
     input_margin: float | None = 0.25
     output_margin: float | None = 0.1
@@ -126,7 +131,7 @@ class GPIT2PFLConfig:
         if self.beta_star < 0.0:
             raise ValueError(f"beta_star must be >= 0, got {self.beta_star}")
         for name in ("kernel_outputscale", "kernel_lengthscale", "input_margin",
-                     "output_margin"):
+                     "output_margin", "innovation_gate"):
             value = getattr(self, name)
             if value is not None and not value > 0.0:
                 raise ValueError(f"{name} must be > 0 or None, got {value}")
@@ -142,9 +147,15 @@ class GPIT2PFLConfig:
     @classmethod
     def paper(cls, **overrides) -> GPIT2PFLConfig:
         """The paper's settings (l = 4 rules, chi = 2, alpha = 1.96, sigma_eps = 0.1) and its
-        unbounded consequents (no input or output saturation)."""
+        unbounded consequents (no input or output saturation, no innovation gate)."""
         return cls(**{"n_rules": 4, "chi": 2.0, "alpha": 1.96, "sigma_eps": 0.1,
-                      "input_margin": None, "output_margin": None, **overrides})
+                      "input_margin": None, "output_margin": None, "innovation_gate": None,
+                      **overrides})
+
+    @property
+    def gate(self) -> float:
+        """The derivative filter's innovation gate (``inf`` when off)."""
+        return float("inf") if self.innovation_gate is None else float(self.innovation_gate)
 
     def to_dict(self) -> dict:
         """A JSON-friendly dict (tuples become lists)."""

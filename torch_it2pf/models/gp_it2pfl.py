@@ -139,7 +139,7 @@ class GPIT2PFL(nn.Module):
     def _kinematics(self, z: Tensor, dt: float, episodes: Tensor, causal: bool) -> Kinematics:
         cfg = self.config
         return kinematics(z, dt, episodes, causal=causal, process_noise=cfg.process_noise,
-                          measurement_noise=cfg.measurement_noise)
+                          measurement_noise=cfg.measurement_noise, gate=cfg.gate)
 
     def regressor(self, kin: Kinematics) -> Tensor:
         """Z_i of eq 11 (or ``[z, 1]`` for the linear ablation), ``(N, D)``."""

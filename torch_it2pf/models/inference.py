@@ -169,7 +169,7 @@ class FuzzyInference(nn.Module):
                              if regressor_map is None else regressor_map)
         self.derivative_filter = DerivativeFilter(
             float(model.dt), process_noise=cfg.process_noise,
-            measurement_noise=cfg.measurement_noise, dtype=self.centers.dtype
+            measurement_noise=cfg.measurement_noise, gate=cfg.gate, dtype=self.centers.dtype
         ).to(self.centers.device)
 
     # ------------------------------------------------------------------ rows

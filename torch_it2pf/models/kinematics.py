@@ -28,15 +28,16 @@ def episode_bounds(episode_index: Tensor) -> list[int]:
 
 
 @functools.lru_cache(maxsize=8)
-def _scripted_filter(dt: float, process_noise: float, measurement_noise: float,
+def _scripted_filter(dt: float, process_noise: float, measurement_noise: float, gate: float,
                      dtype: torch.dtype) -> torch.jit.ScriptModule:
     module = DerivativeFilter(dt, process_noise=process_noise,
-                              measurement_noise=measurement_noise, dtype=dtype)
+                              measurement_noise=measurement_noise, gate=gate, dtype=dtype)
     return torch.jit.script(module)
 
 
 def kinematics(z: Tensor, dt: float, episode_index: Tensor, *, causal: bool,
-               process_noise: float, measurement_noise: float) -> Kinematics:
+               process_noise: float, measurement_noise: float,
+               gate: float = float("inf")) -> Kinematics:
     """Derivatives of ``z (N, n)`` by the constant-acceleration filter, restarted per episode.
 
     Causal mode gives the forward filter's states, what a streaming predictor sees. The model is
@@ -44,6 +45,7 @@ def kinematics(z: Tensor, dt: float, episode_index: Tensor, *, causal: bool,
     of :class:`~torch_it2pf.filtering.DerivativeFilter` in a scripted loop, about 7x faster than
     the generic UKF. Offline mode runs the UKF with the RTS smoother and the paper's
     forward-difference acceleration (:func:`~torch_it2pf.filtering.estimate_derivatives`).
+    ``gate`` is the causal filter's innovation gate (:class:`DerivativeFilter`).
     """
     bounds = episode_bounds(episode_index)
     if not causal:
@@ -51,7 +53,8 @@ def kinematics(z: Tensor, dt: float, episode_index: Tensor, *, causal: bool,
             z, dt, causal=False, process_noise=process_noise,
             measurement_noise=measurement_noise, episode_starts=bounds[1:-1])
         return Kinematics(position, velocity, acceleration)
-    filt = _scripted_filter(float(dt), float(process_noise), float(measurement_noise), z.dtype)
+    filt = _scripted_filter(float(dt), float(process_noise), float(measurement_noise),
+                            float(gate), z.dtype)
     parts = [filt.filter(z[start:stop]) for start, stop in zip(bounds[:-1], bounds[1:],
                                                                  strict=True)]
     return Kinematics(*(torch.cat([part[k] for part in parts]) for k in range(3)))
