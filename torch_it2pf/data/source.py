@@ -47,15 +47,15 @@ def _check_root(root: Path) -> dict:
     if not version.startswith("v3"):
         raise ValueError(f"{root} is a LeRobot dataset of format {version}; this reader needs "
                          "v3.x: convert it with lerobot's v2.1-to-v3.0 conversion script")
-    fps = info.get("fps")
-    if isinstance(fps, bool) or not isinstance(fps, int | float) or not math.isfinite(fps) \
-            or fps <= 0:
-        raise ValueError(f"{info_path}: fps must be a positive number, got {fps!r}")
     if not any((root / "meta" / "episodes").glob("**/*.parquet")):
         raise ValueError(f"{root} has no episode metadata (meta/episodes/*.parquet): the dataset "
                          "was not finalised; call LeRobotDataset.finalize() after recording")
     if not any((root / "data").glob("**/*.parquet")):
         raise ValueError(f"{root} has no data files (data/**/*.parquet)")
+    fps = info.get("fps")
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not math.isfinite(fps) \
+            or fps <= 0:
+        raise ValueError(f"{info_path}: fps must be a positive number, got {fps!r}")
     return info
 
 
