@@ -40,8 +40,9 @@ class DerivativeFilter(nn.Module):
             distribution, ``|x - x_pred| > gate sqrt(P_pp + sigma_r^2)``, is rejected for that
             dimension (the prediction stands), so one glitch (a 1000 m spike) cannot poison
             seconds of estimates; in the first episode of every shipped dataset and synthetic
-            operator profile the largest innovation is under 6 standard deviations. A persistent jump is taken once the predicted variance
-            has grown past it (a few tenths of a second). ``inf`` disables the gate.
+            operator profile the largest innovation is under 6 standard deviations. A
+            persistent jump is taken once the predicted variance has grown past it (a few
+            tenths of a second). ``inf`` disables the gate.
         dtype: dtype of the model buffers (inputs must match it).
     """
 
