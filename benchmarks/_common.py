@@ -50,8 +50,13 @@ def time_call(fn: Callable[[], object], *, repeats: int = 5, warmup: int = 1) ->
         samples.append(time.perf_counter() - start)
     ordered = sorted(samples)
     rank = max(0, min(len(ordered) - 1, -(-99 * len(ordered) // 100) - 1))
-    return {"median_s": statistics.median(ordered), "p99_s": ordered[rank],
-            "min_s": ordered[0], "max_s": ordered[-1], "repeats": repeats}
+    return {
+        "median_s": statistics.median(ordered),
+        "p99_s": ordered[rank],
+        "min_s": ordered[0],
+        "max_s": ordered[-1],
+        "repeats": repeats,
+    }
 
 
 def environment() -> dict[str, object]:
@@ -81,8 +86,9 @@ def print_table(rows: Sequence[dict[str, object]], columns: Sequence[tuple[str, 
     """
     cells = [[header for _, header, _ in columns]]
     for row in rows:
-        cells.append(["-" if row.get(key) is None else format(row[key], spec)
-                      for key, _, spec in columns])
+        cells.append(
+            ["-" if row.get(key) is None else format(row[key], spec) for key, _, spec in columns]
+        )
     widths = [max(len(line[i]) for line in cells) for i in range(len(columns))]
     for index, line in enumerate(cells):
         print("  ".join(cell.rjust(width) for cell, width in zip(line, widths, strict=True)))
@@ -102,18 +108,29 @@ def base_parser(description: str) -> argparse.ArgumentParser:
     """Argument parser with the options every benchmark takes: ``--quick``, ``--threads``,
     ``--output``."""
     parser = argparse.ArgumentParser(description=description)
-    parser.add_argument("--quick", action="store_true",
-                        help="small sizes and few repeats (smoke test); writes JSON only with "
-                             "--output")
-    parser.add_argument("--threads", type=int, default=None,
-                        help="torch.set_num_threads before timing (default: torch's choice)")
-    parser.add_argument("--output", type=Path, default=None,
-                        help="JSON path (default: benchmarks/results/<name>.json for full runs)")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="small sizes and few repeats (smoke test); writes JSON only with --output",
+    )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch.set_num_threads before timing (default: torch's choice)",
+    )
+    parser.add_argument(
+        "--output",
+        type=Path,
+        default=None,
+        help="JSON path (default: benchmarks/results/<name>.json for full runs)",
+    )
     return parser
 
 
-def parse_args(parser: argparse.ArgumentParser,
-               default_threads: int | None = None) -> argparse.Namespace:
+def parse_args(
+    parser: argparse.ArgumentParser, default_threads: int | None = None
+) -> argparse.Namespace:
     """Parses the command line and applies ``--threads`` (else ``default_threads``, else torch's
     choice) with ``torch.set_num_threads``."""
     args = parser.parse_args()
@@ -127,6 +144,8 @@ def load_average_since(start_1min: float, note: str = "") -> dict[str, float]:
     """Prints and returns ``{"start_1min", "end_1min"}``: the 1-minute load average when a run
     started (``os.getloadavg()[0]`` then) and now, how busy the shared machine was."""
     load = {"start_1min": start_1min, "end_1min": os.getloadavg()[0]}
-    print(f"\nload average (1 min) {start_1min:.2f} -> {load['end_1min']:.2f} on "
-          f"{os.cpu_count()} CPUs{note}")
+    print(
+        f"\nload average (1 min) {start_1min:.2f} -> {load['end_1min']:.2f} on "
+        f"{os.cpu_count()} CPUs{note}"
+    )
     return load

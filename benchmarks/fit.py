@@ -43,14 +43,19 @@ from torch_it2pf.membership._gpytorch_model import MembershipExactGP
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
 
 EPISODE = 1000
-STAGES = {"_kinematics": "filter", "_cluster": "fcm", "_fit_membership": "gp",
-          "_fit_consequents": "rls"}
+STAGES = {
+    "_kinematics": "filter",
+    "_cluster": "fcm",
+    "_fit_membership": "gp",
+    "_fit_consequents": "rls",
+}
 
 
 def timed_fit(n: int, config: GPIT2PFLConfig) -> dict[str, float]:
     """Seconds of one fit on ``n`` samples, in total and per stage."""
-    data = make_coupled_limb_benchmark(n_episodes=max(1, math.ceil(n / EPISODE)),
-                                       samples_per_episode=min(n, EPISODE), seed=0)
+    data = make_coupled_limb_benchmark(
+        n_episodes=max(1, math.ceil(n / EPISODE)), samples_per_episode=min(n, EPISODE), seed=0
+    )
     x, y, episodes = data.x[:n], data.y[:n], data.episode_index[:n]
     model = GPIT2PFL(config)
     seconds = dict.fromkeys(STAGES.values(), 0.0)
@@ -69,8 +74,12 @@ def timed_fit(n: int, config: GPIT2PFLConfig) -> dict[str, float]:
     start = time.perf_counter()
     model.fit(x, y, data.dt, episodes)
     total = time.perf_counter() - start
-    return {"n": n, "total_s": total, **{f"{k}_s": v for k, v in seconds.items()},
-            "other_s": total - sum(seconds.values())}
+    return {
+        "n": n,
+        "total_s": total,
+        **{f"{k}_s": v for k, v in seconds.items()},
+        "other_s": total - sum(seconds.values()),
+    }
 
 
 def gpytorch_adam(gp: GPMembership, n_iter: int, lr: float = 0.05) -> None:
@@ -80,8 +89,9 @@ def gpytorch_adam(gp: GPMembership, n_iter: int, lr: float = 0.05) -> None:
     train_x = gp.train_x.unsqueeze(0).expand(l, -1, -1)
     with torch.no_grad():
         train_y = gp.train_y
-    model = MembershipExactGP(train_x, train_y, gp.centers, float(gp.chi.detach()),
-                              likelihood).to(gp.centers.dtype)
+    model = MembershipExactGP(train_x, train_y, gp.centers, float(gp.chi.detach()), likelihood).to(
+        gp.centers.dtype
+    )
     with torch.no_grad():
         model.covar_module.outputscale = gp.outputscale.detach().clone()
         model.covar_module.base_kernel.lengthscale = gp.lengthscale.detach().reshape(l, 1, 1)
@@ -104,35 +114,51 @@ def membership_rows(n_iter: int, m: int) -> list[dict]:
     """The GP membership fit of the default model on 4000 samples, by optimiser."""
     data = make_coupled_limb_benchmark(n_episodes=4, samples_per_episode=EPISODE, seed=0)
     model = GPIT2PFL(GPIT2PFLConfig(gp_observations=m, gp_iterations=0)).fit(
-        data.x, data.y, data.dt, data.episode_index)
+        data.x, data.y, data.dt, data.episode_index
+    )
     z_measured = model.input_scaler.transform(data.x)
     z_filtered = model.features(data.x, data.dt, data.episode_index)[0]
     centers, chi = model.membership.centers.clone(), float(model.membership.chi.detach())
     rows = []
-    for label in ("gpytorch + autograd, adam", "closed-form gradient, adam",
-                  "closed-form gradient, lbfgs"):
+    for label in (
+        "gpytorch + autograd, adam",
+        "closed-form gradient, adam",
+        "closed-form gradient, lbfgs",
+    ):
         gp = GPMembership(centers, chi)
         gp.fit(z_filtered, z_measured, n_observations=m, learn_hyperparameters=False)
         start = time.perf_counter()
         if label.startswith("gpytorch"):
             gpytorch_adam(gp, n_iter)
         else:
-            gp.fit(z_filtered, z_measured, n_observations=m, n_iter=n_iter,
-                   optimizer=label.split(", ")[1])
+            gp.fit(
+                z_filtered,
+                z_measured,
+                n_observations=m,
+                n_iter=n_iter,
+                optimizer=label.split(", ")[1],
+            )
         seconds = time.perf_counter() - start
         mll = gp.marginal_log_likelihood()
         with torch.no_grad():
-            rows.append({"fit": label, "seconds": seconds,
-                         "mll_per_obs_mean": float(mll.mean()),
-                         "outputscale_mean": float(gp.outputscale.mean()),
-                         "lengthscale_mean": float(gp.lengthscale.mean())})
+            rows.append(
+                {
+                    "fit": label,
+                    "seconds": seconds,
+                    "mll_per_obs_mean": float(mll.mean()),
+                    "outputscale_mean": float(gp.outputscale.mean()),
+                    "lengthscale_mean": float(gp.lengthscale.mean()),
+                }
+            )
     return rows
 
 
 def plot(rows: list[dict], path) -> None:
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(5, 3.6))
     sizes = [r["n"] for r in rows]
     for key, label in (("total_s", "total"), *((f"{s}_s", s) for s in STAGES.values())):
@@ -149,8 +175,9 @@ def plot(rows: list[dict], path) -> None:
 
 def main() -> None:
     parser = base_parser(__doc__.splitlines()[0])
-    parser.add_argument("--max-n", type=int, default=1_000_000,
-                        help="largest N of the fit-time table (default 1e6)")
+    parser.add_argument(
+        "--max-n", type=int, default=1_000_000, help="largest N of the fit-time table (default 1e6)"
+    )
     args = parse_args(parser, default_threads=1)
     load_start = os.getloadavg()[0]
     if args.quick:
@@ -162,23 +189,47 @@ def main() -> None:
     timed_fit(sizes[0], config)  # warm-up: lazy imports and first-call initialisation
     fits = [timed_fit(n, config) for n in sizes]
     slope = loglog_slope(sizes, [r["total_s"] for r in fits])
-    print(f"\nGP-IT2PFL fit time against N (s), {torch.get_num_threads()} thread(s); "
-          f"log-log slope of the total {slope:.2f}")
-    print_table(fits, [("n", "N", "d"), ("total_s", "total", ".2f"), ("filter_s", "filter", ".2f"),
-                       ("fcm_s", "FCM", ".2f"), ("gp_s", "GP membership", ".2f"),
-                       ("rls_s", "RLS", ".2f"), ("other_s", "other", ".2f")])
+    print(
+        f"\nGP-IT2PFL fit time against N (s), {torch.get_num_threads()} thread(s); "
+        f"log-log slope of the total {slope:.2f}"
+    )
+    print_table(
+        fits,
+        [
+            ("n", "N", "d"),
+            ("total_s", "total", ".2f"),
+            ("filter_s", "filter", ".2f"),
+            ("fcm_s", "FCM", ".2f"),
+            ("gp_s", "GP membership", ".2f"),
+            ("rls_s", "RLS", ".2f"),
+            ("other_s", "other", ".2f"),
+        ],
+    )
     membership = membership_rows(n_iter, m)
     print(f"\nGP membership hyperparameter fit ({n_iter} iterations at most, m = {m})")
-    print_table(membership, [("fit", "fit", "s"), ("seconds", "s", ".2f"),
-                             ("mll_per_obs_mean", "MLL / obs (mean over rules)", ".5f"),
-                             ("outputscale_mean", "sigma^2", ".3g"),
-                             ("lengthscale_mean", "eta", ".3g")])
+    print_table(
+        membership,
+        [
+            ("fit", "fit", "s"),
+            ("seconds", "s", ".2f"),
+            ("mll_per_obs_mean", "MLL / obs (mean over rules)", ".5f"),
+            ("outputscale_mean", "sigma^2", ".3g"),
+            ("lengthscale_mean", "eta", ".3g"),
+        ],
+    )
     load = load_average_since(load_start)
     output = args.output or (None if args.quick else RESULTS_DIR / "fit.json")
     if output is not None:
-        path = write_json(output, {"quick": args.quick, "fit_time": fits,
-                                   "loglog_slope": slope, "membership_fit": membership,
-                                   "load_average": load})
+        path = write_json(
+            output,
+            {
+                "quick": args.quick,
+                "fit_time": fits,
+                "loglog_slope": slope,
+                "membership_fit": membership,
+                "load_average": load,
+            },
+        )
         print(f"\nwrote {path}")
         if not args.quick:
             plot(fits, RESULTS_DIR / "fit_time.png")

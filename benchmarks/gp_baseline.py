@@ -36,13 +36,24 @@ from torch_it2pf.registry import make_model
 
 def variants(quick: bool) -> list[tuple[str, dict]]:
     if quick:
-        return [("exact m=100", {"max_train_points": 100, "training_iterations": 5}),
-                ("sparse M=32", {"method": "sparse", "inducing_points": 32,
-                                 "max_train_points": 200, "training_iterations": 5})]
-    return [("exact m=500", {"max_train_points": 500}),
-            ("exact m=1000", {"max_train_points": 1000}),
-            ("sparse M=128", {"method": "sparse", "inducing_points": 128}),
-            ("sparse M=256", {"method": "sparse", "inducing_points": 256})]
+        return [
+            ("exact m=100", {"max_train_points": 100, "training_iterations": 5}),
+            (
+                "sparse M=32",
+                {
+                    "method": "sparse",
+                    "inducing_points": 32,
+                    "max_train_points": 200,
+                    "training_iterations": 5,
+                },
+            ),
+        ]
+    return [
+        ("exact m=500", {"max_train_points": 500}),
+        ("exact m=1000", {"max_train_points": 1000}),
+        ("sparse M=128", {"method": "sparse", "inducing_points": 128}),
+        ("sparse M=256", {"method": "sparse", "inducing_points": 256}),
+    ]
 
 
 def main() -> None:
@@ -56,21 +67,36 @@ def main() -> None:
         for label, config in variants(args.quick):
             start = time.perf_counter()
             model = make_model("gp_regression", progress=False, **config).fit(
-                train.x, train.y, train.dt, train.episode_index)
+                train.x, train.y, train.dt, train.episode_index
+            )
             seconds = time.perf_counter() - start
             pred = model.predict(test.x, test.dt, test.episode_index).numpy()
             predictions[label] = pred
-            rows.append({"n": n, "model": label, "fit_s": seconds,
-                         "held_out_rmse": mean_axis_rmse(test.y.numpy(), pred)})
+            rows.append(
+                {
+                    "n": n,
+                    "model": label,
+                    "fit_s": seconds,
+                    "held_out_rmse": mean_axis_rmse(test.y.numpy(), pred),
+                }
+            )
         exact = [label for label, config in variants(args.quick) if "method" not in config]
         reference = predictions[exact[-1]]
-        for row in rows[-len(predictions):]:
-            row["rmse_vs_exact"] = float(np.sqrt(np.mean((predictions[row["model"]]
-                                                          - reference) ** 2)))
+        for row in rows[-len(predictions) :]:
+            row["rmse_vs_exact"] = float(
+                np.sqrt(np.mean((predictions[row["model"]] - reference) ** 2))
+            )
     print("\nGP regression baseline: exact (subset) against sparse (all samples), one thread")
-    print_table(rows, [("n", "N", "d"), ("model", "model", "s"), ("fit_s", "fit s", ".1f"),
-                       ("held_out_rmse", "held-out RMSE", ".4f"),
-                       ("rmse_vs_exact", "RMSE vs the largest exact", ".4f")])
+    print_table(
+        rows,
+        [
+            ("n", "N", "d"),
+            ("model", "model", "s"),
+            ("fit_s", "fit s", ".1f"),
+            ("held_out_rmse", "held-out RMSE", ".4f"),
+            ("rmse_vs_exact", "RMSE vs the largest exact", ".4f"),
+        ],
+    )
     load = load_average_since(load_start)
     output = args.output or (None if args.quick else RESULTS_DIR / "gp_baseline.json")
     if output is not None:

@@ -100,8 +100,13 @@ def run_child(job: dict) -> dict:
     # freed, so the resident set tracks the live tensors (glibc otherwise raises the threshold
     # after frees and keeps freed blocks resident).
     env = {**os.environ, "MALLOC_MMAP_THRESHOLD_": "131072"}
-    result = subprocess.run([sys.executable, "-c", CHILD.format(here=str(HERE)), json.dumps(job)],
-                            capture_output=True, text=True, timeout=1800, env=env)
+    result = subprocess.run(
+        [sys.executable, "-c", CHILD.format(here=str(HERE)), json.dumps(job)],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+        env=env,
+    )
     if result.returncode != 0:
         raise RuntimeError(f"memory child {job} failed:\n{result.stderr[-2000:]}")
     return json.loads(result.stdout.strip().splitlines()[-1])
@@ -117,30 +122,54 @@ def main() -> None:
     fit_rows = []
     for name in models:
         for n in sizes:
-            job = {"kind": "fit", "model": name, "n": n, "quick": args.quick,
-                   "threads": args.threads, "file_sizes": n == sizes[0]}
+            job = {
+                "kind": "fit",
+                "model": name,
+                "n": n,
+                "quick": args.quick,
+                "threads": args.threads,
+                "file_sizes": n == sizes[0],
+            }
             row = {"model": name, "N": n, **run_child(job)}
             fit_rows.append(row)
             print(f"  {name} N={n}: peak +{row['peak_increase_mb']:.0f} MB", flush=True)
     tune_rows = []
     for m in unrolled:
-        job = {"kind": "tune", "model": "gp_it2pfl", "n": tune_n, "unrolled": m,
-               "quick": args.quick, "threads": args.threads}
+        job = {
+            "kind": "tune",
+            "model": "gp_it2pfl",
+            "n": tune_n,
+            "unrolled": m,
+            "quick": args.quick,
+            "threads": args.threads,
+        }
         row = {"unrolled_samples": m, **run_child(job)}
         tune_rows.append(row)
-        print(f"  tuning step, {m} unrolled samples: peak +{row['peak_increase_mb']:.0f} MB",
-              flush=True)
+        print(
+            f"  tuning step, {m} unrolled samples: peak +{row['peak_increase_mb']:.0f} MB",
+            flush=True,
+        )
 
     print("\nPeak resident memory added by a fit (MB), synthetic coupled-limb data, n = p = 3")
-    print_table(fit_rows, [("model", "model", "s"), ("N", "N", "d"),
-                           ("peak_increase_mb", "fit peak +MB", ".0f"),
-                           ("baseline_mb", "baseline MB", ".0f"),
-                           ("checkpoint_kb", "checkpoint KiB", ".0f"),
-                           ("torchscript_kb", "TorchScript KiB", ".0f")])
-    print(f"\nOne gradient-tuning step of GP-IT2PFL (fit on {tune_n} samples, backward through "
-          "the unrolled RLS)")
-    print_table(tune_rows, [("unrolled_samples", "unrolled samples", "d"),
-                            ("peak_increase_mb", "peak +MB", ".0f")])
+    print_table(
+        fit_rows,
+        [
+            ("model", "model", "s"),
+            ("N", "N", "d"),
+            ("peak_increase_mb", "fit peak +MB", ".0f"),
+            ("baseline_mb", "baseline MB", ".0f"),
+            ("checkpoint_kb", "checkpoint KiB", ".0f"),
+            ("torchscript_kb", "TorchScript KiB", ".0f"),
+        ],
+    )
+    print(
+        f"\nOne gradient-tuning step of GP-IT2PFL (fit on {tune_n} samples, backward through "
+        "the unrolled RLS)"
+    )
+    print_table(
+        tune_rows,
+        [("unrolled_samples", "unrolled samples", "d"), ("peak_increase_mb", "peak +MB", ".0f")],
+    )
     output = args.output or (None if args.quick else RESULTS_DIR / "memory.json")
     if output is not None:
         path = write_json(output, {"quick": args.quick, "fit": fit_rows, "tuning": tune_rows})

@@ -44,6 +44,7 @@ def _warm(value: int) -> int:
     """Imports what the tasks import, so that the timed runs do not pay it."""
     import torch_it2pf.assist.experiment  # noqa: F401
     import torch_it2pf.training.cross_validation  # noqa: F401
+
     return value
 
 
@@ -54,69 +55,102 @@ def timed(call) -> tuple[float, object]:
 
 
 def assistance_row(seeds: int, quick: bool, ray: RayConfig) -> dict:
-    model_config = ({"n_rules": 2, "gp_observations": 32, "gp_iterations": 5} if quick else {})
-    cfg = ExperimentConfig(tasks={"ball": TaskData(str(ROOT / "datasets" / "hand_foot_ball"), 0,
-                                                   (0, 1), (2,))},
-                           seeds=tuple(range(1000, 1000 + seeds)),
-                           models={"gp_it2pfl": model_config})
+    model_config = {"n_rules": 2, "gp_observations": 32, "gp_iterations": 5} if quick else {}
+    cfg = ExperimentConfig(
+        tasks={"ball": TaskData(str(ROOT / "datasets" / "hand_foot_ball"), 0, (0, 1), (2,))},
+        seeds=tuple(range(1000, 1000 + seeds)),
+        models={"gp_it2pfl": model_config},
+    )
     episodes = load_task_episodes(cfg, "ball")
-    model = fit_task_model("gp_it2pfl", model_config, cfg.tasks["ball"], task_columns(cfg, "ball"),
-                           episodes)
-    serial_s, serial = timed(lambda: closed_loop(cfg, "ball", model, True,
-                                                 ray=RayConfig(off=True)))
+    model = fit_task_model(
+        "gp_it2pfl", model_config, cfg.tasks["ball"], task_columns(cfg, "ball"), episodes
+    )
+    serial_s, serial = timed(lambda: closed_loop(cfg, "ball", model, True, ray=RayConfig(off=True)))
     ray_s, remote = timed(lambda: closed_loop(cfg, "ball", model, True, ray=ray))
-    return {"study": f"assistance closed loop, {seeds} seeds", "serial_s": serial_s,
-            "ray_s": ray_s, "speedup": serial_s / ray_s,
-            "equal": json.dumps(serial, sort_keys=True) == json.dumps(remote, sort_keys=True)}
+    return {
+        "study": f"assistance closed loop, {seeds} seeds",
+        "serial_s": serial_s,
+        "ray_s": ray_s,
+        "speedup": serial_s / ray_s,
+        "equal": json.dumps(serial, sort_keys=True) == json.dumps(remote, sort_keys=True),
+    }
 
 
 def cross_validation_row(quick: bool, ray: RayConfig) -> dict:
     small = {"gp_observations": 32, "gp_iterations": 5} if quick else {}
-    recipe = {"experiment": "benchmark", "input": "observation.leader_ee[x,y,z]",
-              "output": "observation.follower_ee", "tasks": {"Peg": {
-                  "root": str(ROOT / "datasets" / "peg_transfer")}},
-              "models": {"GP-IT2PFL l=4": {"name": "gp_it2pfl", "n_rules": 4, **small},
-                         "GP-IT2PFL l=8": {"name": "gp_it2pfl", "n_rules": 8, **small}}}
+    recipe = {
+        "experiment": "benchmark",
+        "input": "observation.leader_ee[x,y,z]",
+        "output": "observation.follower_ee",
+        "tasks": {"Peg": {"root": str(ROOT / "datasets" / "peg_transfer")}},
+        "models": {
+            "GP-IT2PFL l=4": {"name": "gp_it2pfl", "n_rules": 4, **small},
+            "GP-IT2PFL l=8": {"name": "gp_it2pfl", "n_rules": 8, **small},
+        },
+    }
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "recipe.json"
         path.write_text(json.dumps(recipe))
         quiet = lambda _: None  # noqa: E731
-        serial_s, serial = timed(lambda: run_cross_validation(
-            path, Path(folder) / "serial", log=quiet, ray=RayConfig(off=True)))
-        ray_s, remote = timed(lambda: run_cross_validation(
-            path, Path(folder) / "ray", log=quiet, ray=ray))
+        serial_s, serial = timed(
+            lambda: run_cross_validation(
+                path, Path(folder) / "serial", log=quiet, ray=RayConfig(off=True)
+            )
+        )
+        ray_s, remote = timed(
+            lambda: run_cross_validation(path, Path(folder) / "ray", log=quiet, ray=ray)
+        )
     folds = sum(len(c["folds"]) for c in serial["Peg"]["candidates"].values())
-    return {"study": f"cross-validation, 2 candidates, {folds} folds", "serial_s": serial_s,
-            "ray_s": ray_s, "speedup": serial_s / ray_s,
-            "equal": json.dumps(serial, sort_keys=True) == json.dumps(remote, sort_keys=True)}
+    return {
+        "study": f"cross-validation, 2 candidates, {folds} folds",
+        "serial_s": serial_s,
+        "ray_s": ray_s,
+        "speedup": serial_s / ray_s,
+        "equal": json.dumps(serial, sort_keys=True) == json.dumps(remote, sort_keys=True),
+    }
 
 
 def main() -> None:
     parser = base_parser(__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=None,
-                        help="closed-loop seeds (default 8; 2 with --quick)")
+    parser.add_argument(
+        "--seeds", type=int, default=None, help="closed-loop seeds (default 8; 2 with --quick)"
+    )
     args = parse_args(parser, default_threads=1)
     load_start = os.getloadavg()[0]
     ray = RayConfig(num_cpus=os.cpu_count())
     # starts the local Ray and its workers
     start_s, _ = timed(lambda: parallel_map(_warm, list(range(os.cpu_count())), ray))
-    rows = [assistance_row(args.seeds or (2 if args.quick else 8), args.quick, ray),
-            cross_validation_row(args.quick, ray)]
-    print(f"\nSerial against Ray on {os.cpu_count()} CPUs (Ray and its workers started in "
-          f"{start_s:.1f} s, not counted)")
-    print_table(rows, [("study", "study", "s"), ("serial_s", "serial s", ".1f"),
-                       ("ray_s", "Ray s", ".1f"), ("speedup", "speed-up", ".2f"),
-                       ("equal", "same numbers", "")])
+    rows = [
+        assistance_row(args.seeds or (2 if args.quick else 8), args.quick, ray),
+        cross_validation_row(args.quick, ray),
+    ]
+    print(
+        f"\nSerial against Ray on {os.cpu_count()} CPUs (Ray and its workers started in "
+        f"{start_s:.1f} s, not counted)"
+    )
+    print_table(
+        rows,
+        [
+            ("study", "study", "s"),
+            ("serial_s", "serial s", ".1f"),
+            ("ray_s", "Ray s", ".1f"),
+            ("speedup", "speed-up", ".2f"),
+            ("equal", "same numbers", ""),
+        ],
+    )
     load = load_average_since(load_start)
     try:
         import ray as ray_module
+
         ray_module.shutdown()
     except ImportError:
         pass
     output = args.output or (None if args.quick else RESULTS_DIR / "parallel.json")
     if output is not None:
-        path = write_json(output, {"quick": args.quick, "ray_start_s": start_s, "rows": rows,
-                                   "load_average": load})
+        path = write_json(
+            output,
+            {"quick": args.quick, "ray_start_s": start_s, "rows": rows, "load_average": load},
+        )
         print(f"\nwrote {path}")
 
 

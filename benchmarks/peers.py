@@ -72,8 +72,12 @@ def gaussian_system(model: GPIT2PFL, z: torch.Tensor, lower: torch.Tensor, upper
     """Centres ``(l, n)`` and widths ``(l, 2)`` of Gaussian IT2 sets fitted to our FOU."""
     centers = model.membership.centers.numpy()
     sq = ((z.numpy()[:, None, :] - centers[None]) ** 2).sum(-1)  # (N, l)
-    widths = np.array([[fit_width(sq[:, j], lower[:, j].numpy()),
-                        fit_width(sq[:, j], upper[:, j].numpy())] for j in range(len(centers))])
+    widths = np.array(
+        [
+            [fit_width(sq[:, j], lower[:, j].numpy()), fit_width(sq[:, j], upper[:, j].numpy())]
+            for j in range(len(centers))
+        ]
+    )
     return centers, np.sort(widths, axis=1)  # LMF width <= UMF width
 
 
@@ -91,12 +95,21 @@ def pyit2fls_system(model: GPIT2PFL, centers: np.ndarray, widths: np.ndarray) ->
     domain = np.linspace(-5.0, 5.0, 11)  # only used by PyIT2FLS's plotting
     for j in range(n_rules):
         centre, spread = widths[j].mean(), widths[j, 1] - widths[j, 0]
-        antecedent = [(f"z{i}", IT2FS_Gaussian_UncertStd(domain, [centers[j, i], centre,
-                                                                  spread, 1.0]))
-                      for i in range(n)]
-        consequent = [(f"y{k}", {"const": float(mean[k]), **{f"z{i}": 0.0 for i in range(n)},
-                                 **{f"r{d}": float(std[k] * h[j, k, d]) for d in range(width)}})
-                      for k in range(p)]
+        antecedent = [
+            (f"z{i}", IT2FS_Gaussian_UncertStd(domain, [centers[j, i], centre, spread, 1.0]))
+            for i in range(n)
+        ]
+        consequent = [
+            (
+                f"y{k}",
+                {
+                    "const": float(mean[k]),
+                    **{f"z{i}": 0.0 for i in range(n)},
+                    **{f"r{d}": float(std[k] * h[j, k, d]) for d in range(width)},
+                },
+            )
+            for k in range(p)
+        ]
         system.add_rule(antecedent, consequent)
     return system
 
@@ -120,8 +133,13 @@ def tsk_rows(model, x, dt, subset, repeats):
         lower, upper = model.firing_interval(z)
     centers, widths = gaussian_system(model, z, lower, upper)
     system = pyit2fls_system(model, centers, widths)
-    inputs = [{**{f"z{i}": float(v) for i, v in enumerate(z[t])},
-               **{f"r{d}": float(v) for d, v in enumerate(regressors[t])}} for t in range(subset)]
+    inputs = [
+        {
+            **{f"z{i}": float(v) for i, v in enumerate(z[t])},
+            **{f"r{d}": float(v) for d, v in enumerate(regressors[t])},
+        }
+        for t in range(subset)
+    ]
     outputs = np.zeros((subset, model.n_outputs))
 
     def run_pyit2fls():
@@ -131,8 +149,9 @@ def tsk_rows(model, x, dt, subset, repeats):
 
     py = time_call(run_pyit2fls, repeats=repeats, warmup=0)
     with torch.no_grad():
-        same = time_call(lambda: torch_gaussian_system(model, centers, widths, z, regressors),
-                         repeats=repeats)
+        same = time_call(
+            lambda: torch_gaussian_system(model, centers, widths, z, regressors), repeats=repeats
+        )
         ours_same = torch_gaussian_system(model, centers, widths, z, regressors)
     exported = torch.jit.script(build_predictor(model))
     seq = x.unsqueeze(0)
@@ -147,25 +166,44 @@ def tsk_rows(model, x, dt, subset, repeats):
 
         step = time_call(one_step, repeats=50 * repeats, warmup=5 * repeats)
     sq = (z.unsqueeze(-2) - torch.as_tensor(centers)).square().sum(-1)
-    fitted = {k: torch.exp(-sq / (2.0 * torch.as_tensor(widths)[:, i] ** 2))
-              for i, k in enumerate(("lower", "upper"))}
+    fitted = {
+        k: torch.exp(-sq / (2.0 * torch.as_tensor(widths)[:, i] ** 2))
+        for i, k in enumerate(("lower", "upper"))
+    }
     agreement = {
         "max_abs_pyit2fls_vs_torch_same_system": float(
-            np.abs(outputs - ours_same[:subset].numpy()).max()),
+            np.abs(outputs - ours_same[:subset].numpy()).max()
+        ),
         "gaussian_fit_mean_abs_lmf": float((fitted["lower"] - lower).abs().mean()),
         "gaussian_fit_mean_abs_umf": float((fitted["upper"] - upper).abs().mean()),
-        "gp_fou_mean_width": float((upper - lower).mean())}
+        "gp_fou_mean_width": float((upper - lower).mean()),
+    }
     n_samples = x.shape[0]
     rows = [
-        {"engine": "PyIT2FLS IT2TSK.evaluate (Gaussian IT2 sets, EIASC)", "samples": subset,
-         "samples_per_s": subset / py["median_s"], "timing": py},
-        {"engine": "torch, the same Gaussian system (exact KM), batch", "samples": n_samples,
-         "samples_per_s": n_samples / same["median_s"], "timing": same},
-        {"engine": "exported GP-IT2PFL forward_details, batch (GP, filter)",
-         "samples": n_samples, "samples_per_s": n_samples / forward["median_s"],
-         "timing": forward},
-        {"engine": "exported GP-IT2PFL step_details, batch 1", "samples": 1,
-         "samples_per_s": 1.0 / step["median_s"], "timing": step},
+        {
+            "engine": "PyIT2FLS IT2TSK.evaluate (Gaussian IT2 sets, EIASC)",
+            "samples": subset,
+            "samples_per_s": subset / py["median_s"],
+            "timing": py,
+        },
+        {
+            "engine": "torch, the same Gaussian system (exact KM), batch",
+            "samples": n_samples,
+            "samples_per_s": n_samples / same["median_s"],
+            "timing": same,
+        },
+        {
+            "engine": "exported GP-IT2PFL forward_details, batch (GP, filter)",
+            "samples": n_samples,
+            "samples_per_s": n_samples / forward["median_s"],
+            "timing": forward,
+        },
+        {
+            "engine": "exported GP-IT2PFL step_details, batch 1",
+            "samples": 1,
+            "samples_per_s": 1.0 / step["median_s"],
+            "timing": step,
+        },
     ]
     for row in rows:
         row["ratio_vs_pyit2fls"] = row["samples_per_s"] / rows[0]["samples_per_s"]
@@ -176,17 +214,36 @@ def tsk_rows(model, x, dt, subset, repeats):
 def type_reduction_rows(model, lower, upper, regressors, subset, repeats):
     rules = torch.einsum("nd,lpd->npl", regressors, model.consequents())  # (N, p, l)
     y_l, y_r = karnik_mendel(rules, lower.unsqueeze(-2), upper.unsqueeze(-2))
-    ours = time_call(lambda: karnik_mendel(rules, lower.unsqueeze(-2), upper.unsqueeze(-2)),
-                     repeats=repeats)
+    ours = time_call(
+        lambda: karnik_mendel(rules, lower.unsqueeze(-2), upper.unsqueeze(-2)), repeats=repeats
+    )
     n_samples = rules.shape[0] * rules.shape[1]
-    rows = [{"method": "ours, karnik_mendel exact (batch)", "intervals": n_samples,
-             "intervals_per_s": n_samples / ours["median_s"], "max_abs_diff": 0.0,
-             "timing": ours}]
-    samples = [(np.stack([rules[t, k].numpy(), rules[t, k].numpy(), lower[t].numpy(),
-                          upper[t].numpy()], axis=-1), float(y_l[t, k]), float(y_r[t, k]))
-               for t in range(subset) for k in range(rules.shape[1])]
-    for name, algorithm in (("EIASC", EIASC_algorithm), ("KM", KM_algorithm),
-                            ("EKM", EKM_algorithm)):
+    rows = [
+        {
+            "method": "ours, karnik_mendel exact (batch)",
+            "intervals": n_samples,
+            "intervals_per_s": n_samples / ours["median_s"],
+            "max_abs_diff": 0.0,
+            "timing": ours,
+        }
+    ]
+    samples = [
+        (
+            np.stack(
+                [rules[t, k].numpy(), rules[t, k].numpy(), lower[t].numpy(), upper[t].numpy()],
+                axis=-1,
+            ),
+            float(y_l[t, k]),
+            float(y_r[t, k]),
+        )
+        for t in range(subset)
+        for k in range(rules.shape[1])
+    ]
+    for name, algorithm in (
+        ("EIASC", EIASC_algorithm),
+        ("KM", KM_algorithm),
+        ("EKM", EKM_algorithm),
+    ):
         out = np.zeros((len(samples), 2))
 
         def run(algorithm=algorithm, out=out):
@@ -195,9 +252,15 @@ def type_reduction_rows(model, lower, upper, regressors, subset, repeats):
 
         timing = time_call(run, repeats=repeats, warmup=0)
         reference = np.array([[left, right] for _, left, right in samples])
-        rows.append({"method": f"PyIT2FLS {name} (per interval)", "intervals": len(samples),
-                     "intervals_per_s": len(samples) / timing["median_s"],
-                     "max_abs_diff": float(np.abs(out - reference).max()), "timing": timing})
+        rows.append(
+            {
+                "method": f"PyIT2FLS {name} (per interval)",
+                "intervals": len(samples),
+                "intervals_per_s": len(samples) / timing["median_s"],
+                "max_abs_diff": float(np.abs(out - reference).max()),
+                "timing": timing,
+            }
+        )
     for row in rows:
         row["ours_over_this"] = rows[0]["intervals_per_s"] / row["intervals_per_s"]
     return rows
@@ -208,8 +271,13 @@ def gpytorch_model(gp):
     likelihood = gpytorch.likelihoods.GaussianLikelihood(batch_shape=torch.Size([l]))
     with torch.no_grad():
         train_y = gp.train_y
-    model = MembershipExactGP(gp.train_x.unsqueeze(0).expand(l, -1, -1), train_y, gp.centers,
-                              float(gp.chi.detach()), likelihood).double()
+    model = MembershipExactGP(
+        gp.train_x.unsqueeze(0).expand(l, -1, -1),
+        train_y,
+        gp.centers,
+        float(gp.chi.detach()),
+        likelihood,
+    ).double()
     model.covar_module.outputscale = gp.outputscale.detach()
     model.covar_module.base_kernel.lengthscale = gp.lengthscale.detach().reshape(l, 1, 1)
     likelihood.noise = gp.noise_std.detach().pow(2).reshape(l, 1)
@@ -236,27 +304,46 @@ def gp_rows(gp, z, query_counts, repeats):
             prior = gp.prior(q)
             mean, std = gp.posterior(q)
             lower, upper = cached(q, prior)
-            calls = {"GPyTorch exact GP, eval(), warm cache": gpytorch_call,
-                     "ours GPMembership.posterior, eager": lambda q=q: gp.posterior(q),
-                     "ours exported membership, scripted": lambda q=q, p=prior: cached(q, p)}
+            calls = {
+                "GPyTorch exact GP, eval(), warm cache": gpytorch_call,
+                "ours GPMembership.posterior, eager": lambda q=q: gp.posterior(q),
+                "ours exported membership, scripted": lambda q=q, p=prior: cached(q, p),
+            }
             ref_lower = (ref_mean.T - alpha * ref_std).clamp(0, 1)
-            diffs = {"mean": float((mean - ref_mean.T).abs().max()),
-                     "std": float((std - ref_std).abs().max()),
-                     "bounds": float(torch.maximum((lower - ref_lower).abs(), (
-                         upper - (ref_mean.T + alpha * ref_std).clamp(0, 1)).abs()).max())}
-            errors = {"GPyTorch exact GP, eval(), warm cache": {},
-                      "ours GPMembership.posterior, eager": {"max_abs_mean_diff": diffs["mean"],
-                                                             "max_abs_std_diff": diffs["std"]},
-                      "ours exported membership, scripted": {"max_abs_bound_diff":
-                                                             diffs["bounds"]}}
-            timings = {engine: time_call(call, repeats=repeats, warmup=3)
-                       for engine, call in calls.items()}
+            diffs = {
+                "mean": float((mean - ref_mean.T).abs().max()),
+                "std": float((std - ref_std).abs().max()),
+                "bounds": float(
+                    torch.maximum(
+                        (lower - ref_lower).abs(),
+                        (upper - (ref_mean.T + alpha * ref_std).clamp(0, 1)).abs(),
+                    ).max()
+                ),
+            }
+            errors = {
+                "GPyTorch exact GP, eval(), warm cache": {},
+                "ours GPMembership.posterior, eager": {
+                    "max_abs_mean_diff": diffs["mean"],
+                    "max_abs_std_diff": diffs["std"],
+                },
+                "ours exported membership, scripted": {"max_abs_bound_diff": diffs["bounds"]},
+            }
+            timings = {
+                engine: time_call(call, repeats=repeats, warmup=3) for engine, call in calls.items()
+            }
         base = timings["GPyTorch exact GP, eval(), warm cache"]["median_s"]
         for engine, timing in timings.items():
-            rows.append({"queries": count, "engine": engine, "median_us": 1e6 * timing["median_s"],
-                         "gpytorch_over_this": base / timing["median_s"],
-                         "max_abs_diff": max(errors[engine].values(), default=None),
-                         **errors[engine], "timing": timing})
+            rows.append(
+                {
+                    "queries": count,
+                    "engine": engine,
+                    "median_us": 1e6 * timing["median_s"],
+                    "gpytorch_over_this": base / timing["median_s"],
+                    "max_abs_diff": max(errors[engine].values(), default=None),
+                    **errors[engine],
+                    "timing": timing,
+                }
+            )
         rows[-3]["first_call_us"] = 1e6 * first["median_s"]
     return rows
 
@@ -264,43 +351,79 @@ def gp_rows(gp, z, query_counts, repeats):
 def main() -> None:
     args = parse_args(base_parser(__doc__.splitlines()[0]))
     if args.quick:
-        n_train, config, subset, repeats, queries = 1000, {"gp_observations": 64,
-                                                           "gp_iterations": 5}, 20, 2, (1, 50)
+        n_train, config, subset, repeats, queries = (
+            1000,
+            {"gp_observations": 64, "gp_iterations": 5},
+            20,
+            2,
+            (1, 50),
+        )
     else:
         n_train, config, subset, repeats, queries = 4000, {}, 200, 5, (1, 1000)
     load_start = os.getloadavg()[0]
     train, test = benchmark_data(n_train, 1)
-    model = GPIT2PFL(GPIT2PFLConfig(**config)).fit(train.x, train.y, train.dt,
-                                                   train.episode_index)
+    model = GPIT2PFL(GPIT2PFLConfig(**config)).fit(train.x, train.y, train.dt, train.episode_index)
     tsk, agreement, (lower, upper, regressors) = tsk_rows(model, test.x, test.dt, subset, repeats)
-    print(f"\nIT2 TSK evaluation, l = {model.n_rules} rules, n = 3 inputs, p = 3 outputs, "
-          f"D = {regressors.shape[1]} regressors, float64")
-    print_table(tsk, [("engine", "engine", "s"), ("samples", "samples", "d"),
-                      ("samples_per_s", "samples/s", ".3g"),
-                      ("ratio_vs_pyit2fls", "vs PyIT2FLS", ".3g")])
+    print(
+        f"\nIT2 TSK evaluation, l = {model.n_rules} rules, n = 3 inputs, p = 3 outputs, "
+        f"D = {regressors.shape[1]} regressors, float64"
+    )
+    print_table(
+        tsk,
+        [
+            ("engine", "engine", "s"),
+            ("samples", "samples", "d"),
+            ("samples_per_s", "samples/s", ".3g"),
+            ("ratio_vs_pyit2fls", "vs PyIT2FLS", ".3g"),
+        ],
+    )
     print("agreement: " + ", ".join(f"{k} {v:.2e}" for k, v in agreement.items()))
     reduction = type_reduction_rows(model, lower, upper, regressors, subset, repeats)
     print(f"\nType reduction of the model's own intervals (R = {model.n_rules}), float64")
-    print_table(reduction, [("method", "method", "s"), ("intervals", "intervals", "d"),
-                            ("intervals_per_s", "intervals/s", ".3g"),
-                            ("ours_over_this", "ours faster by", ".3g"),
-                            ("max_abs_diff", "max |diff| vs ours", ".2e")])
+    print_table(
+        reduction,
+        [
+            ("method", "method", "s"),
+            ("intervals", "intervals", "d"),
+            ("intervals_per_s", "intervals/s", ".3g"),
+            ("ours_over_this", "ours faster by", ".3g"),
+            ("max_abs_diff", "max |diff| vs ours", ".2e"),
+        ],
+    )
     with torch.no_grad():
         z = model.features(test.x, test.dt, causal=True).position
     gp = gp_rows(model.membership, z, queries, repeats)
-    print(f"\nGP membership posterior, l = {model.n_rules} GPs, "
-          f"m = {model.membership.train_x.shape[0]} observations")
-    print_table(gp, [("queries", "queries", "d"), ("engine", "engine", "s"),
-                     ("median_us", "median us", ".4g"),
-                     ("gpytorch_over_this", "GPyTorch time / this", ".3g"),
-                     ("max_abs_diff", "max |diff| vs GPyTorch", ".2e")])
+    print(
+        f"\nGP membership posterior, l = {model.n_rules} GPs, "
+        f"m = {model.membership.train_x.shape[0]} observations"
+    )
+    print_table(
+        gp,
+        [
+            ("queries", "queries", "d"),
+            ("engine", "engine", "s"),
+            ("median_us", "median us", ".4g"),
+            ("gpytorch_over_this", "GPyTorch time / this", ".3g"),
+            ("max_abs_diff", "max |diff| vs GPyTorch", ".2e"),
+        ],
+    )
     load = load_average_since(load_start)
     output = args.output or (None if args.quick else RESULTS_DIR / "peers.json")
     if output is not None:
-        path = write_json(output, {"quick": args.quick, "n_train": n_train, "config": config,
-                                   "pyit2fls_subset": subset, "load_average": load,
-                                   "it2_tsk": tsk, "agreement": agreement,
-                                   "type_reduction": reduction, "gp_posterior": gp})
+        path = write_json(
+            output,
+            {
+                "quick": args.quick,
+                "n_train": n_train,
+                "config": config,
+                "pyit2fls_subset": subset,
+                "load_average": load,
+                "it2_tsk": tsk,
+                "agreement": agreement,
+                "type_reduction": reduction,
+                "gp_posterior": gp,
+            },
+        )
         print(f"\nwrote {path}")
 
 

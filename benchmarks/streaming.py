@@ -69,8 +69,9 @@ def stepper(step, x: torch.Tensor, state):
     return one_step
 
 
-def interleaved(calls: dict, repeats: int, warmup: int, block: int = 20,
-                before: dict | None = None) -> dict[str, dict[str, float]]:
+def interleaved(
+    calls: dict, repeats: int, warmup: int, block: int = 20, before: dict | None = None
+) -> dict[str, dict[str, float]]:
     """Per-call timings of several calls measured in alternating blocks of ``block`` calls.
 
     On a shared machine the load drifts during a run; alternating keeps every variant under the
@@ -94,8 +95,13 @@ def interleaved(calls: dict, repeats: int, warmup: int, block: int = 20,
     for name, values in samples.items():
         ordered = sorted(values)
         rank = max(0, min(len(ordered) - 1, -(-99 * len(ordered) // 100) - 1))
-        out[name] = {"median_s": statistics.median(ordered), "p99_s": ordered[rank],
-                     "min_s": ordered[0], "max_s": ordered[-1], "repeats": len(ordered)}
+        out[name] = {
+            "median_s": statistics.median(ordered),
+            "p99_s": ordered[rank],
+            "min_s": ordered[0],
+            "max_s": ordered[-1],
+            "repeats": len(ordered),
+        }
     return out
 
 
@@ -117,10 +123,17 @@ def latency_rows(models, exported, frozen, x, repeats, warmup):
     return rows
 
 
-def _eager_way_firing(z: torch.Tensor, centers: torch.Tensor, chi: float, train_x: torch.Tensor,
-                      chol: torch.Tensor, weights: torch.Tensor, outputscale: torch.Tensor,
-                      lengthscale: torch.Tensor, alpha: float
-                      ) -> tuple[torch.Tensor, torch.Tensor]:
+def _eager_way_firing(
+    z: torch.Tensor,
+    centers: torch.Tensor,
+    chi: float,
+    train_x: torch.Tensor,
+    chol: torch.Tensor,
+    weights: torch.Tensor,
+    outputscale: torch.Tensor,
+    lengthscale: torch.Tensor,
+    alpha: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """LMF/UMF computed as ``GPMembership.forward`` does, scripted: the library kernel (which
     rescales the observations on every call), a weighted sum and a triangular solve
     (:func:`~torch_it2pf.membership.posterior.rbf_posterior` itself does not script: it calls
@@ -140,8 +153,9 @@ def low_rank_predictor(model, train, path: Path, freeze: bool = False):
     rank = low_rank_inference(predictor.core, probes, tolerance=1e-12)
     module = torch.jit.script(predictor)
     if freeze:
-        module = torch.jit.freeze(module.eval(), preserved_attrs=["step", "init_state",
-                                                                  "forward_details"])
+        module = torch.jit.freeze(
+            module.eval(), preserved_attrs=["step", "init_state", "forward_details"]
+        )
     module.save(str(path))
     return torch.jit.load(str(path)), rank
 
@@ -165,19 +179,31 @@ def side_by_side_rows(modules: dict, x, repeats, warmup):
     (:class:`ProgramStepper`) shares the TorchScript predictor's state layout."""
     calls = {}
     for name, module in modules.items():
-        state = (module.init_state(1) if not isinstance(module, ProgramStepper)
-                 else modules["gp_it2pfl script"].init_state(1))
+        state = (
+            module.init_state(1)
+            if not isinstance(module, ProgramStepper)
+            else modules["gp_it2pfl script"].init_state(1)
+        )
         calls[name] = stepper(module.step, x, state)
     with torch.inference_mode():
         timings = interleaved(calls, repeats, warmup)
-    return [{"module": name, "median_us": 1e6 * t["median_s"], "p99_us": 1e6 * t["p99_s"], **t}
-            for name, t in timings.items()]
+    return [
+        {"module": name, "median_us": 1e6 * t["median_s"], "p99_us": 1e6 * t["p99_s"], **t}
+        for name, t in timings.items()
+    ]
 
 
-def _eager_way_firing(z: torch.Tensor, centers: torch.Tensor, chi: float, train_x: torch.Tensor,
-                      chol: torch.Tensor, weights: torch.Tensor, outputscale: torch.Tensor,
-                      lengthscale: torch.Tensor, alpha: float
-                      ) -> tuple[torch.Tensor, torch.Tensor]:
+def _eager_way_firing(
+    z: torch.Tensor,
+    centers: torch.Tensor,
+    chi: float,
+    train_x: torch.Tensor,
+    chol: torch.Tensor,
+    weights: torch.Tensor,
+    outputscale: torch.Tensor,
+    lengthscale: torch.Tensor,
+    alpha: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """LMF/UMF computed as ``GPMembership.forward`` does, scripted: the library kernel (which
     rescales the observations on every call), a weighted sum and a triangular solve
     (:func:`~torch_it2pf.membership.posterior.rbf_posterior` itself does not script: it calls
@@ -219,19 +245,29 @@ def breakdown_rows(model, module, low_rank, x, repeats, warmup):
         "membership: GP bounds (eq 18-19), exact": lambda: core.gp(pos, prior),
         "membership: GP bounds, low-rank variance": lambda: low_rank.core.gp(pos, prior),
         "type reduction by vertices (eq 21-22)": lambda: vertices(
-            rules, lower.unsqueeze(-2), upper.unsqueeze(-2), core.vertices),
+            rules, lower.unsqueeze(-2), upper.unsqueeze(-2), core.vertices
+        ),
         "step, low-rank variance": lambda: low_rank.step(x_t, state),
     }
     gp = model.membership
     eager_way = torch.jit.script(_eager_way_firing)
     parts["membership as GPMembership computes it"] = lambda: eager_way(
-        pos, gp.centers, float(gp.chi), gp.train_x, gp.chol, gp.weights,
-        gp.outputscale.detach(), gp.lengthscale.detach(), float(gp.alpha))
+        pos,
+        gp.centers,
+        float(gp.chi),
+        gp.train_x,
+        gp.chol,
+        gp.weights,
+        gp.outputscale.detach(),
+        gp.lengthscale.detach(),
+        float(gp.alpha),
+    )
     library = build_predictor(model)
     library.core.vertex_reduction = False
     library_module = torch.jit.script(library)
     parts["step with the library's sort-based type reducer"] = lambda: library_module.step(
-        x_t, state)
+        x_t, state
+    )
     with torch.inference_mode():
         timings = interleaved(parts, repeats, warmup)
     return [{"part": label, "median_us": 1e6 * t["median_s"], **t} for label, t in timings.items()]
@@ -241,16 +277,19 @@ def low_rank_accuracy(model, exported, low_rank, x) -> dict[str, float]:
     """Largest difference of the low-rank export from the exact one on a held-out episode and
     on inputs three training standard deviations wide (outside the data)."""
     generator = torch.Generator().manual_seed(0)
-    wide = (3.0 * torch.randn(x.shape, generator=generator, dtype=x.dtype)
-            * model.input_scaler.std + model.input_scaler.mean)
+    wide = (
+        3.0 * torch.randn(x.shape, generator=generator, dtype=x.dtype) * model.input_scaler.std
+        + model.input_scaler.mean
+    )
     out = {}
     with torch.inference_mode():
         for label, inputs in (("held_out", x), ("wide", wide)):
             exact = exported.forward_details(inputs.unsqueeze(0))
             approx = low_rank.forward_details(inputs.unsqueeze(0))
             out[f"{label}_max_abs_y"] = float((exact[0] - approx[0]).abs().max())
-            out[f"{label}_max_abs_bounds"] = max(float((exact[k] - approx[k]).abs().max())
-                                                 for k in (3, 4))
+            out[f"{label}_max_abs_bounds"] = max(
+                float((exact[k] - approx[k]).abs().max()) for k in (3, 4)
+            )
     return out
 
 
@@ -261,8 +300,10 @@ def thread_rows(module, x, repeats, warmup):
     with torch.inference_mode():
         timings = interleaved(calls, repeats, warmup, before=setup)
     torch.set_num_threads(before)
-    return [{"threads": threads, "median_us": 1e6 * t["median_s"], "p99_us": 1e6 * t["p99_s"],
-             **t} for threads, t in timings.items()]
+    return [
+        {"threads": threads, "median_us": 1e6 * t["median_s"], "p99_us": 1e6 * t["p99_s"], **t}
+        for threads, t in timings.items()
+    ]
 
 
 def throughput_rows(exported, x, batches, max_steps, repeats, warmup):
@@ -274,38 +315,51 @@ def throughput_rows(exported, x, batches, max_steps, repeats, warmup):
             seqs = x[:steps].unsqueeze(0).expand(batch, -1, -1).contiguous()
             state = module.init_state(batch)
             with torch.inference_mode():
-                forward = time_call(lambda m=module, s=seqs: m(s), repeats=repeats,
-                                    warmup=min(warmup, 3))
-                call = stepper(lambda x_t, st, m=module, b=batch: m.step(x_t.expand(b, -1), st),
-                               x, state)
+                forward = time_call(
+                    lambda m=module, s=seqs: m(s), repeats=repeats, warmup=min(warmup, 3)
+                )
+                call = stepper(
+                    lambda x_t, st, m=module, b=batch: m.step(x_t.expand(b, -1), st), x, state
+                )
                 step = time_call(call, repeats=max(repeats, 20), warmup=warmup)
-            rows.append({"model": name, "batch": batch, "steps": steps,
-                         "forward_samples_per_s": batch * steps / forward["median_s"],
-                         "step_samples_per_s": batch / step["median_s"],
-                         "forward": forward, "step": step})
+            rows.append(
+                {
+                    "model": name,
+                    "batch": batch,
+                    "steps": steps,
+                    "forward_samples_per_s": batch * steps / forward["median_s"],
+                    "step_samples_per_s": batch / step["median_s"],
+                    "forward": forward,
+                    "step": step,
+                }
+            )
     return rows
 
 
 def main() -> None:
     args = parse_args(base_parser(__doc__.splitlines()[0]), default_threads=1)
-    n_train, repeats, warmup, batches, steps = ((1000, 20, 3, (1, 16), 10) if args.quick
-                                                else (4000, 2000, 50, (1, 16, 256, 4096), 50))
+    n_train, repeats, warmup, batches, steps = (
+        (1000, 20, 3, (1, 16), 10) if args.quick else (4000, 2000, 50, (1, 16, 256, 4096), 50)
+    )
     load_start = os.getloadavg()[0]
     train, test = benchmark_data(n_train, 1)
     x = test.x
     models, exported, frozen = {}, {}, {}
     with tempfile.TemporaryDirectory() as folder:
         for name in MODEL_NAMES:
-            models[name] = bench_model(name, args.quick).fit(train.x, train.y, train.dt,
-                                                             train.episode_index)
+            models[name] = bench_model(name, args.quick).fit(
+                train.x, train.y, train.dt, train.episode_index
+            )
             export_model(models[name], Path(folder) / f"{name}.pt")
             export_model(models[name], Path(folder) / f"{name}-frozen.pt", freeze=True)
             exported[name] = torch.jit.load(str(Path(folder) / f"{name}.pt"))
             frozen[name] = torch.jit.load(str(Path(folder) / f"{name}-frozen.pt"))
-        low_rank, rank = low_rank_predictor(models["gp_it2pfl"], train,
-                                            Path(folder) / "low-rank.pt")
-        low_rank_frozen, _ = low_rank_predictor(models["gp_it2pfl"], train,
-                                                Path(folder) / "low-rank-frozen.pt", freeze=True)
+        low_rank, rank = low_rank_predictor(
+            models["gp_it2pfl"], train, Path(folder) / "low-rank.pt"
+        )
+        low_rank_frozen, _ = low_rank_predictor(
+            models["gp_it2pfl"], train, Path(folder) / "low-rank-frozen.pt", freeze=True
+        )
         probes = models["gp_it2pfl"].features(train.x, train.dt, train.episode_index)[0]
         programs = {}
         low = {"low_rank": True, "probes": probes}
@@ -313,55 +367,101 @@ def main() -> None:
             path = Path(folder) / f"program{len(programs)}.pt2"
             program = export_program(models["gp_it2pfl"], path, **extra)
             programs[f"gp_it2pfl{label} torch.export"] = ProgramStepper(
-                torch.export.load(str(path)).module())
+                torch.export.load(str(path)).module()
+            )
             if not args.quick and shutil.which("c++"):  # AOTInductor: about a minute each
                 package = compile_package(program, Path(folder) / f"aoti{len(programs)}.pt2")
                 programs[f"gp_it2pfl{label} AOTInductor"] = ProgramStepper(load_package(package))
-    side = side_by_side_rows({
-        "neural_network script": exported["neural_network"],
-        "neural_network frozen": frozen["neural_network"],
-        "gp_it2pfl script": exported["gp_it2pfl"], "gp_it2pfl frozen": frozen["gp_it2pfl"],
-        f"gp_it2pfl low-rank (r={rank}) script": low_rank,
-        f"gp_it2pfl low-rank (r={rank}) frozen": low_rank_frozen, **programs}, x, repeats,
-        warmup)
-    print(f"\nBatch-1 step side by side in one process, {torch.get_num_threads()} thread(s), "
-          f"inference mode, {repeats} steps each (us)")
-    print_table(side, [("module", "module", "s"), ("median_us", "median", ".0f"),
-                       ("p99_us", "p99", ".0f")])
-    accuracy = {"rank": rank, "m": int(models["gp_it2pfl"].membership.chol.shape[-1]),
-                **low_rank_accuracy(models["gp_it2pfl"], exported["gp_it2pfl"], low_rank, x)}
-    print(f"\nlow-rank variance: rank {rank} of m = {accuracy['m']}; largest difference from "
-          f"the exact export: held-out y {accuracy['held_out_max_abs_y']:.1e}, bounds "
-          f"{accuracy['held_out_max_abs_bounds']:.1e}; wide inputs y "
-          f"{accuracy['wide_max_abs_y']:.1e}, bounds {accuracy['wide_max_abs_bounds']:.1e}")
+    side = side_by_side_rows(
+        {
+            "neural_network script": exported["neural_network"],
+            "neural_network frozen": frozen["neural_network"],
+            "gp_it2pfl script": exported["gp_it2pfl"],
+            "gp_it2pfl frozen": frozen["gp_it2pfl"],
+            f"gp_it2pfl low-rank (r={rank}) script": low_rank,
+            f"gp_it2pfl low-rank (r={rank}) frozen": low_rank_frozen,
+            **programs,
+        },
+        x,
+        repeats,
+        warmup,
+    )
+    print(
+        f"\nBatch-1 step side by side in one process, {torch.get_num_threads()} thread(s), "
+        f"inference mode, {repeats} steps each (us)"
+    )
+    print_table(
+        side, [("module", "module", "s"), ("median_us", "median", ".0f"), ("p99_us", "p99", ".0f")]
+    )
+    accuracy = {
+        "rank": rank,
+        "m": int(models["gp_it2pfl"].membership.chol.shape[-1]),
+        **low_rank_accuracy(models["gp_it2pfl"], exported["gp_it2pfl"], low_rank, x),
+    }
+    print(
+        f"\nlow-rank variance: rank {rank} of m = {accuracy['m']}; largest difference from "
+        f"the exact export: held-out y {accuracy['held_out_max_abs_y']:.1e}, bounds "
+        f"{accuracy['held_out_max_abs_bounds']:.1e}; wide inputs y "
+        f"{accuracy['wide_max_abs_y']:.1e}, bounds {accuracy['wide_max_abs_bounds']:.1e}"
+    )
     latency = latency_rows(models, exported, frozen, x, repeats, warmup)
-    print(f"\nStep latency at batch 1 (us), {torch.get_num_threads()} thread(s), "
-          f"{repeats} steps")
-    print_table(latency, [("model", "model", "s"),
-                          *[(f"{v}_{q}_us", f"{v} {q}", ".0f") for v in ("eager", "script",
-                                                                          "frozen")
-                            for q in ("median", "p99")],
-                          ("speedup", "eager/script", ".1f")])
-    breakdown = breakdown_rows(models["gp_it2pfl"], exported["gp_it2pfl"], low_rank, x, repeats,
-                               warmup)
+    print(f"\nStep latency at batch 1 (us), {torch.get_num_threads()} thread(s), {repeats} steps")
+    print_table(
+        latency,
+        [
+            ("model", "model", "s"),
+            *[
+                (f"{v}_{q}_us", f"{v} {q}", ".0f")
+                for v in ("eager", "script", "frozen")
+                for q in ("median", "p99")
+            ],
+            ("speedup", "eager/script", ".1f"),
+        ],
+    )
+    breakdown = breakdown_rows(
+        models["gp_it2pfl"], exported["gp_it2pfl"], low_rank, x, repeats, warmup
+    )
     print("\nExported GP-IT2PFL step at batch 1, by stage (median us)")
     print_table(breakdown, [("part", "part", "s"), ("median_us", "median us", ".0f")])
     threads = thread_rows(exported["gp_it2pfl"], x, repeats, warmup)
     print("\nExported GP-IT2PFL step at batch 1 against torch threads")
-    print_table(threads, [("threads", "threads", "d"), ("median_us", "median us", ".0f"),
-                          ("p99_us", "p99 us", ".0f")])
+    print_table(
+        threads,
+        [
+            ("threads", "threads", "d"),
+            ("median_us", "median us", ".0f"),
+            ("p99_us", "p99 us", ".0f"),
+        ],
+    )
     throughput = throughput_rows(exported, x, batches, steps, 3 if args.quick else 5, warmup)
     print("\nExported throughput (samples/s): forward on (B, T) sequences, step on B streams")
-    print_table(throughput, [("model", "model", "s"), ("batch", "B", "d"), ("steps", "T", "d"),
-                             ("forward_samples_per_s", "forward", ".3g"),
-                             ("step_samples_per_s", "step", ".3g")])
+    print_table(
+        throughput,
+        [
+            ("model", "model", "s"),
+            ("batch", "B", "d"),
+            ("steps", "T", "d"),
+            ("forward_samples_per_s", "forward", ".3g"),
+            ("step_samples_per_s", "step", ".3g"),
+        ],
+    )
     load = load_average_since(load_start)
     output = args.output or (None if args.quick else RESULTS_DIR / "streaming.json")
     if output is not None:
-        path = write_json(output, {"quick": args.quick, "n_train": n_train, "load_average": load,
-                                   "side_by_side": side, "low_rank": accuracy,
-                                   "latency": latency, "gp_it2pfl_breakdown": breakdown,
-                                   "threads": threads, "throughput": throughput})
+        path = write_json(
+            output,
+            {
+                "quick": args.quick,
+                "n_train": n_train,
+                "load_average": load,
+                "side_by_side": side,
+                "low_rank": accuracy,
+                "latency": latency,
+                "gp_it2pfl_breakdown": breakdown,
+                "threads": threads,
+                "throughput": throughput,
+            },
+        )
         print(f"\nwrote {path}")
 
 

@@ -69,8 +69,12 @@ def throughput_rows(sizes, rule_counts, dtypes, repeats, subset, py_repeats):
             for name, algorithm in (("km", KM_algorithm), ("ekm", EKM_algorithm)):
                 timing, outputs = time_pyit2fls(algorithm, y[:m], lower[:m], upper[:m], py_repeats)
                 max_error, wrong = disagreement(outputs, exact_l, exact_r)
-                py[name] = {"samples_per_s": m / timing["median_s"], "max_abs_error": max_error,
-                            "fraction_off_by_1e-6": wrong, "timing": timing}
+                py[name] = {
+                    "samples_per_s": m / timing["median_s"],
+                    "max_abs_error": max_error,
+                    "fraction_off_by_1e-6": wrong,
+                    "timing": timing,
+                }
             for dtype in dtypes:
                 args = [t.to(dtype) for t in (y, lower, upper)]
                 for method in METHODS:
@@ -78,19 +82,25 @@ def throughput_rows(sizes, rule_counts, dtypes, repeats, subset, py_repeats):
                     call = partial(karnik_mendel, *args, method=method, temperature=temperature)
                     timing = time_call(call, repeats=repeats if n < 1_000_000 else 3)
                     rate = n / timing["median_s"]
-                    rows.append({
-                        "dtype": str(dtype).removeprefix("torch."), "R": n_rules, "N": n,
-                        "method": method, "samples_per_s": rate, "timing": timing,
-                        "pyit2fls_subset": m,
-                        "pyit2fls_km_samples_per_s": py["km"]["samples_per_s"],
-                        "pyit2fls_ekm_samples_per_s": py["ekm"]["samples_per_s"],
-                        "ratio_vs_pyit2fls_km": rate / py["km"]["samples_per_s"],
-                        "ratio_vs_pyit2fls_ekm": rate / py["ekm"]["samples_per_s"],
-                        "pyit2fls_km_fraction_off": py["km"]["fraction_off_by_1e-6"],
-                        "pyit2fls_ekm_fraction_off": py["ekm"]["fraction_off_by_1e-6"],
-                        "pyit2fls_km_max_abs_error": py["km"]["max_abs_error"],
-                        "pyit2fls_ekm_max_abs_error": py["ekm"]["max_abs_error"],
-                    })
+                    rows.append(
+                        {
+                            "dtype": str(dtype).removeprefix("torch."),
+                            "R": n_rules,
+                            "N": n,
+                            "method": method,
+                            "samples_per_s": rate,
+                            "timing": timing,
+                            "pyit2fls_subset": m,
+                            "pyit2fls_km_samples_per_s": py["km"]["samples_per_s"],
+                            "pyit2fls_ekm_samples_per_s": py["ekm"]["samples_per_s"],
+                            "ratio_vs_pyit2fls_km": rate / py["km"]["samples_per_s"],
+                            "ratio_vs_pyit2fls_ekm": rate / py["ekm"]["samples_per_s"],
+                            "pyit2fls_km_fraction_off": py["km"]["fraction_off_by_1e-6"],
+                            "pyit2fls_ekm_fraction_off": py["ekm"]["fraction_off_by_1e-6"],
+                            "pyit2fls_km_max_abs_error": py["km"]["max_abs_error"],
+                            "pyit2fls_ekm_max_abs_error": py["ekm"]["max_abs_error"],
+                        }
+                    )
                 print(f"  done dtype={dtype} R={n_rules} N={n}", flush=True)
     return rows
 
@@ -102,8 +112,15 @@ def blocking_rows(n, rule_counts, repeats):
         for label, block in (("blocked (default)", 65536), ("one pass", 1 << 62)):
             call = partial(type_reduce, "exact", y, lower, upper, None, block_elements=block)
             timing = time_call(call, repeats=repeats)
-            rows.append({"R": n_rules, "N": n, "variant": label,
-                         "samples_per_s": n / timing["median_s"], "timing": timing})
+            rows.append(
+                {
+                    "R": n_rules,
+                    "N": n,
+                    "variant": label,
+                    "samples_per_s": n / timing["median_s"],
+                    "timing": timing,
+                }
+            )
     return rows
 
 
@@ -116,9 +133,16 @@ def latency_rows(calls):
         for mode, module in (("scripted", torch.jit.script(eager)), ("eager, validated", eager)):
             with torch.no_grad():
                 timing = time_call(partial(module, y, lower, upper), repeats=calls, warmup=50)
-            rows.append({"method": method, "mode": mode, "shape": "(3, 4)",
-                         "median_us": 1e6 * timing["median_s"], "p99_us": 1e6 * timing["p99_s"],
-                         "timing": timing})
+            rows.append(
+                {
+                    "method": method,
+                    "mode": mode,
+                    "shape": "(3, 4)",
+                    "median_us": 1e6 * timing["median_s"],
+                    "p99_us": 1e6 * timing["p99_s"],
+                    "timing": timing,
+                }
+            )
     return rows
 
 
@@ -126,44 +150,90 @@ def main() -> None:
     parser = base_parser(__doc__.splitlines()[0])
     args = parse_args(parser)
     if args.quick:
-        sizes, repeats, subset, py_repeats, dtypes, calls = (1000, 10_000), 2, 100, 1, \
-            (torch.float64,), 200
+        sizes, repeats, subset, py_repeats, dtypes, calls = (
+            (1000, 10_000),
+            2,
+            100,
+            1,
+            (torch.float64,),
+            200,
+        )
     else:
-        sizes, repeats, subset, py_repeats, dtypes, calls = (1000, 10_000, 100_000, 1_000_000), \
-            5, 2000, 3, (torch.float64, torch.float32), 2000
+        sizes, repeats, subset, py_repeats, dtypes, calls = (
+            (1000, 10_000, 100_000, 1_000_000),
+            5,
+            2000,
+            3,
+            (torch.float64, torch.float32),
+            2000,
+        )
     rule_counts = (4, 16)
     rows = throughput_rows(sizes, rule_counts, dtypes, repeats, subset, py_repeats)
-    print_table(rows, [("dtype", "dtype", "s"), ("R", "R", "d"), ("N", "N", "d"),
-                       ("method", "method", "s"), ("samples_per_s", "ours samples/s", ".3g"),
-                       ("pyit2fls_subset", "PyIT2FLS subset", "d"),
-                       ("pyit2fls_km_samples_per_s", "PyIT2FLS KM samples/s", ".3g"),
-                       ("pyit2fls_ekm_samples_per_s", "PyIT2FLS EKM samples/s", ".3g"),
-                       ("ratio_vs_pyit2fls_km", "ours/KM", ".1f"),
-                       ("ratio_vs_pyit2fls_ekm", "ours/EKM", ".1f")])
+    print_table(
+        rows,
+        [
+            ("dtype", "dtype", "s"),
+            ("R", "R", "d"),
+            ("N", "N", "d"),
+            ("method", "method", "s"),
+            ("samples_per_s", "ours samples/s", ".3g"),
+            ("pyit2fls_subset", "PyIT2FLS subset", "d"),
+            ("pyit2fls_km_samples_per_s", "PyIT2FLS KM samples/s", ".3g"),
+            ("pyit2fls_ekm_samples_per_s", "PyIT2FLS EKM samples/s", ".3g"),
+            ("ratio_vs_pyit2fls_km", "ours/KM", ".1f"),
+            ("ratio_vs_pyit2fls_ekm", "ours/EKM", ".1f"),
+        ],
+    )
     accuracy = [row for row in rows if row["method"] == "exact" and row["dtype"] == "float64"]
     print("\nPyIT2FLS agreement with our exact result (fraction of the subset off by > 1e-6):")
-    print_table(accuracy, [("R", "R", "d"), ("N", "N", "d"), ("pyit2fls_subset", "subset", "d"),
-                           ("pyit2fls_km_fraction_off", "KM off", ".3f"),
-                           ("pyit2fls_km_max_abs_error", "KM max err", ".2g"),
-                           ("pyit2fls_ekm_fraction_off", "EKM off", ".3f"),
-                           ("pyit2fls_ekm_max_abs_error", "EKM max err", ".2g")])
+    print_table(
+        accuracy,
+        [
+            ("R", "R", "d"),
+            ("N", "N", "d"),
+            ("pyit2fls_subset", "subset", "d"),
+            ("pyit2fls_km_fraction_off", "KM off", ".3f"),
+            ("pyit2fls_km_max_abs_error", "KM max err", ".2g"),
+            ("pyit2fls_ekm_fraction_off", "EKM off", ".3f"),
+            ("pyit2fls_ekm_max_abs_error", "EKM max err", ".2g"),
+        ],
+    )
     blocking = blocking_rows(sizes[-1], rule_counts, repeats)
     print(f"\nExact core, float64, N = {sizes[-1]}: blocked vs one pass")
-    print_table(blocking, [("R", "R", "d"), ("variant", "variant", "s"),
-                           ("samples_per_s", "samples/s", ".3g")])
+    print_table(
+        blocking,
+        [("R", "R", "d"), ("variant", "variant", "s"), ("samples_per_s", "samples/s", ".3g")],
+    )
     latency = latency_rows(calls)
     print(f"\nTypeReducer latency, one control-loop tick, float64, {calls} calls")
-    print_table(latency, [("method", "method", "s"), ("mode", "mode", "s"),
-                          ("shape", "y shape", "s"),
-                          ("median_us", "median us", ".1f"), ("p99_us", "p99 us", ".1f")])
+    print_table(
+        latency,
+        [
+            ("method", "method", "s"),
+            ("mode", "mode", "s"),
+            ("shape", "y shape", "s"),
+            ("median_us", "median us", ".1f"),
+            ("p99_us", "p99 us", ".1f"),
+        ],
+    )
     output = args.output or (None if args.quick else RESULTS_DIR / "type_reduction.json")
     if output is not None:
-        path = write_json(output, {
-            "benchmark": "type_reduction", "quick": args.quick, "soft_temperature": TEMPERATURE,
-            "pyit2fls_note": "PyIT2FLS times a Python loop over the first min(N, subset) samples "
-                             "of the float64 batch; its rate is per sample and is shared by the "
-                             "float32 rows of the same (R, N)",
-            "throughput": rows, "blocking": blocking, "latency": latency})
+        path = write_json(
+            output,
+            {
+                "benchmark": "type_reduction",
+                "quick": args.quick,
+                "soft_temperature": TEMPERATURE,
+                "pyit2fls_note": (
+                    "PyIT2FLS times a Python loop over the first min(N, subset) samples "
+                    "of the float64 batch; its rate is per sample and is shared by the "
+                    "float32 rows of the same (R, N)"
+                ),
+                "throughput": rows,
+                "blocking": blocking,
+                "latency": latency,
+            },
+        )
         print(f"\nwrote {path}")
 
 

@@ -30,10 +30,19 @@ def smooth_problem(n_episodes=6, length=150, seed=0):
     """Lissajous input trajectories in [-1, 1]^3, a smooth nonlinear map, 0.01 noise."""
     rng = np.random.default_rng(seed)
     t = np.arange(length)[:, None] * DT
-    x = np.concatenate([np.sin(2 * np.pi * rng.uniform(0.3, 0.8, 3) * t
-                               + rng.uniform(0, 2 * np.pi, 3)) for _ in range(n_episodes)])
-    y = np.column_stack([np.sin(x[:, 0]) + x[:, 1] * x[:, 2], np.tanh(2 * x[:, 1])
-                         - 0.5 * x[:, 0] ** 2, np.cos(x[:, 2]) * x[:, 0]])
+    x = np.concatenate(
+        [
+            np.sin(2 * np.pi * rng.uniform(0.3, 0.8, 3) * t + rng.uniform(0, 2 * np.pi, 3))
+            for _ in range(n_episodes)
+        ]
+    )
+    y = np.column_stack(
+        [
+            np.sin(x[:, 0]) + x[:, 1] * x[:, 2],
+            np.tanh(2 * x[:, 1]) - 0.5 * x[:, 0] ** 2,
+            np.cos(x[:, 2]) * x[:, 0],
+        ]
+    )
     y += 0.01 * rng.standard_normal(y.shape)
     episodes = torch.arange(n_episodes).repeat_interleave(length)
     return torch.from_numpy(x), torch.from_numpy(y), episodes
@@ -43,8 +52,14 @@ def smooth_problem(n_episodes=6, length=150, seed=0):
 def problem():
     x, y, ep = smooth_problem()
     train = ep < 5
-    return {"x": x[train], "y": y[train], "ep": ep[train], "x_test": x[~train],
-            "y_test": y[~train], "ep_test": ep[~train]}
+    return {
+        "x": x[train],
+        "y": y[train],
+        "ep": ep[train],
+        "x_test": x[~train],
+        "y_test": y[~train],
+        "ep_test": ep[~train],
+    }
 
 
 def _fit(cls, config, p):
@@ -55,14 +70,26 @@ def _fit(cls, config, p):
 def models(problem):
     return {
         "nn_adam": _fit(NeuralNetworkRegressor, NeuralNetworkConfig(**NN_FAST), problem),
-        "nn_lbfgs": _fit(NeuralNetworkRegressor, NeuralNetworkConfig(
-            progress=False, optimizer="lbfgs", learning_rate=1.0, max_epochs=30), problem),
+        "nn_lbfgs": _fit(
+            NeuralNetworkRegressor,
+            NeuralNetworkConfig(
+                progress=False, optimizer="lbfgs", learning_rate=1.0, max_epochs=30
+            ),
+            problem,
+        ),
         "gp": _fit(GPRegressor, GPRegressorConfig(**GP_FAST), problem),
-        "nn_kinematic": _fit(NeuralNetworkRegressor, NeuralNetworkConfig(
-            **{**NN_FAST, "max_epochs": 20}, features="kinematic"), problem),
-        "gp_kinematic": _fit(GPRegressor, GPRegressorConfig(
-            progress=False, max_train_points=150, training_iterations=20, features="kinematic"),
-            problem),
+        "nn_kinematic": _fit(
+            NeuralNetworkRegressor,
+            NeuralNetworkConfig(**{**NN_FAST, "max_epochs": 20}, features="kinematic"),
+            problem,
+        ),
+        "gp_kinematic": _fit(
+            GPRegressor,
+            GPRegressorConfig(
+                progress=False, max_train_points=150, training_iterations=20, features="kinematic"
+            ),
+            problem,
+        ),
     }
 
 
@@ -79,12 +106,16 @@ def test_learns_smooth_function_on_held_out_episode(models, problem, name, ratio
 
 
 def test_baselines_beat_mean_on_coupled_limb_benchmark():
-    train, test = make_coupled_limb_benchmark(n_episodes=4, samples_per_episode=400,
-                                              dt=0.025).split()
+    train, test = make_coupled_limb_benchmark(
+        n_episodes=4, samples_per_episode=400, dt=0.025
+    ).split()
     trivial = _rmse(test.y, train.y.mean(dim=0))
-    for model in (GPRegressor(GPRegressorConfig(**GP_FAST)), NeuralNetworkRegressor(
-            NeuralNetworkConfig(progress=False, optimizer="lbfgs", learning_rate=1.0,
-                                max_epochs=30))):
+    for model in (
+        GPRegressor(GPRegressorConfig(**GP_FAST)),
+        NeuralNetworkRegressor(
+            NeuralNetworkConfig(progress=False, optimizer="lbfgs", learning_rate=1.0, max_epochs=30)
+        ),
+    ):
         model.fit(train.x, train.y, train.dt, train.episode_index)
         assert _rmse(test.y, model.predict(test.x, test.dt, test.episode_index)) < 0.85 * trivial
 
@@ -125,8 +156,9 @@ def test_gp_posterior_mean_numpy_closed_form(models, problem):
         mean = c + cross @ np.linalg.solve(gram + float(gp.noise[k]) * np.eye(len(u)), y[k] - c)
         np.testing.assert_allclose(gp.alpha[k].numpy() @ cross.T, mean - c, rtol=1e-7, atol=1e-9)
         expected = float(gp.target_mean[k]) + float(gp.target_std[k]) * mean
-        np.testing.assert_allclose(gp.predict(problem["x_test"][:50], DT)[:, k].numpy(),
-                                   expected, rtol=1e-7, atol=1e-9)
+        np.testing.assert_allclose(
+            gp.predict(problem["x_test"][:50], DT)[:, k].numpy(), expected, rtol=1e-7, atol=1e-9
+        )
 
 
 def test_gp_posterior_mean_is_torchscript(models, problem):
@@ -138,8 +170,9 @@ def test_gp_posterior_mean_is_torchscript(models, problem):
 
 
 def test_gp_training_subset(problem):
-    gp = GPRegressor(GPRegressorConfig(progress=False, max_train_points=120,
-                                       training_iterations=5)).fit(problem["x"], problem["y"], DT)
+    gp = GPRegressor(
+        GPRegressorConfig(progress=False, max_train_points=120, training_iterations=5)
+    ).fit(problem["x"], problem["y"], DT)
     scaled = gp._scale(problem["x"])
     assert gp.train_inputs.shape == (120, 3) and gp.alpha.shape == (3, 120)
     distance = torch.cdist(gp.train_inputs, scaled, compute_mode="donot_use_mm_for_euclid_dist")
@@ -175,8 +208,9 @@ def test_nn_network_is_torchscript(models, problem):
 
 
 def test_nn_xavier_initialisation(problem):
-    cfg = NeuralNetworkConfig(progress=False, max_epochs=1, learning_rate=1e-12,
-                              validation_fraction=0.0)
+    cfg = NeuralNetworkConfig(
+        progress=False, max_epochs=1, learning_rate=1e-12, validation_fraction=0.0
+    )
     net = _fit(NeuralNetworkRegressor, cfg, problem).network  # 1e-12 steps: weights = init
     for layer in net[::2]:
         fan_in, fan_out = layer.in_features, layer.out_features
@@ -197,14 +231,16 @@ def test_nn_output_stays_in_logsig_range(models, problem):
 
 
 def test_nn_early_stopping_restores_best_weights(problem):
-    cfg = NeuralNetworkConfig(progress=False, max_epochs=400, patience=5, learning_rate=3e-2,
-                              batch_size=32)
+    cfg = NeuralNetworkConfig(
+        progress=False, max_epochs=400, patience=5, learning_rate=3e-2, batch_size=32
+    )
     model = _fit(NeuralNetworkRegressor, cfg, problem)
     history = model.history_
     assert len(history["val_loss"]) < 400  # stopped early
     assert len(history["val_loss"]) == history["best_epoch"] + 1 + cfg.patience
-    _, val = validation_split(problem["ep"], cfg.validation_fraction,
-                              torch.Generator().manual_seed(cfg.seed))
+    _, val = validation_split(
+        problem["ep"], cfg.validation_fraction, torch.Generator().manual_seed(cfg.seed)
+    )
     lo, hi = cfg.target_range
 
     def scaled(v):
@@ -239,8 +275,9 @@ def test_nn_float32_and_numpy_inputs(problem):
 def test_fit_seeded_deterministic_and_rng_neutral(problem, cls):
     def fit(seed):
         if cls is GPRegressor:
-            cfg = GPRegressorConfig(progress=False, max_train_points=100, training_iterations=10,
-                                    seed=seed)
+            cfg = GPRegressorConfig(
+                progress=False, max_train_points=100, training_iterations=10, seed=seed
+            )
         else:
             cfg = NeuralNetworkConfig(**{**NN_FAST, "max_epochs": 5}, seed=seed)
         return _fit(cls, cfg, problem).predict(problem["x_test"], DT)
@@ -274,13 +311,16 @@ def test_backward_difference_step_scripts_and_matches_batch():
     x = torch.randn(30, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(2))
     v_ref, a_ref = backward_difference(x, 0.01, torch.zeros(30, dtype=torch.int64))
     step = torch.jit.script(backward_difference_step)
-    x_prev, v_prev, count = torch.zeros(1, 3, dtype=x.dtype), torch.zeros(1, 3, dtype=x.dtype), \
-        torch.zeros(1, dtype=torch.int64)
+    x_prev, v_prev, count = (
+        torch.zeros(1, 3, dtype=x.dtype),
+        torch.zeros(1, 3, dtype=x.dtype),
+        torch.zeros(1, dtype=torch.int64),
+    )
     for t in range(30):
-        v, a, count = step(x[t:t + 1], x_prev, v_prev, count, 0.01)
+        v, a, count = step(x[t : t + 1], x_prev, v_prev, count, 0.01)
         torch.testing.assert_close(v[0], v_ref[t], rtol=1e-12, atol=1e-9)
         torch.testing.assert_close(a[0], a_ref[t], rtol=1e-12, atol=1e-6)
-        x_prev, v_prev = x[t:t + 1], v
+        x_prev, v_prev = x[t : t + 1], v
 
 
 @pytest.mark.parametrize("name", ["nn_adam", "gp", "nn_kinematic", "gp_kinematic"])
@@ -324,8 +364,9 @@ def test_save_load_round_trip(models, problem, tmp_path, name):
 
 def test_load_wrong_model_kind(models, tmp_path):
     path = models["nn_adam"].save(tmp_path / "nn")
-    with pytest.raises(CheckpointError, match="holds a 'neural_network' model, expected "
-                                              "'gp_regression'"):
+    with pytest.raises(
+        CheckpointError, match="holds a 'neural_network' model, expected 'gp_regression'"
+    ):
         GPRegressor.load(path)
 
 
@@ -370,30 +411,36 @@ def _bad(value, row, col):
     return out
 
 
-@pytest.mark.parametrize(("change", "message"), [
-    (lambda x, y, ep: (_bad(x, 3, 0), y, DT, ep), r"x contains NaN or inf in 1 entries"),
-    (lambda x, y, ep: (x, _bad(y, 5, 1), DT, ep), r"y contains NaN or inf .*index \(5, 1\)"),
-    (lambda x, y, ep: (x[:, 0], y, DT, ep), r"x must be 2-D \(N, n\), got shape \(750,\)"),
-    (lambda x, y, ep: (x, y[None], DT, ep), r"y must be 2-D"),
-    (lambda x, y, ep: (x[:0], y[:0], DT, None), r"x must have at least one row"),
-    (lambda x, y, ep: (x, y[:-1], DT, ep), r"same number of samples, got 750 and 749"),
-    (lambda x, y, ep: (x[:1], y[:1], DT, None), r"at least 2 samples"),
-    (lambda x, y, ep: (torch.cat([x, x[:, :1] * 0 + 2], 1), y, DT, ep),
-     r"x has constant column\(s\) \[3\]"),
-    (lambda x, y, ep: (np.array([["a", "b"]] * 3), y[:3], DT, None), r"x must be a numeric"),
-    (lambda x, y, ep: (x.to(torch.complex128), y, DT, ep), r"x must hold real numbers"),
-    (lambda x, y, ep: (x, y, 0.0, ep), r"dt must be a positive finite number"),
-    (lambda x, y, ep: (x, y, float("nan"), ep), r"dt must be a positive finite number"),
-    (lambda x, y, ep: (x, y, "fast", ep), r"dt must be a positive number"),
-    (lambda x, y, ep: (x, y, DT, ep[:-1]), r"episode_index must have shape \(750,\)"),
-    (lambda x, y, ep: (x, y, DT, ep.double()), r"episode_index must hold integers"),
-    (lambda x, y, ep: (x, y, DT, ep.flip(0).roll(75)), r"episode_index is not contiguous"),
-])
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda x, y, ep: (_bad(x, 3, 0), y, DT, ep), r"x contains NaN or inf in 1 entries"),
+        (lambda x, y, ep: (x, _bad(y, 5, 1), DT, ep), r"y contains NaN or inf .*index \(5, 1\)"),
+        (lambda x, y, ep: (x[:, 0], y, DT, ep), r"x must be 2-D \(N, n\), got shape \(750,\)"),
+        (lambda x, y, ep: (x, y[None], DT, ep), r"y must be 2-D"),
+        (lambda x, y, ep: (x[:0], y[:0], DT, None), r"x must have at least one row"),
+        (lambda x, y, ep: (x, y[:-1], DT, ep), r"same number of samples, got 750 and 749"),
+        (lambda x, y, ep: (x[:1], y[:1], DT, None), r"at least 2 samples"),
+        (
+            lambda x, y, ep: (torch.cat([x, x[:, :1] * 0 + 2], 1), y, DT, ep),
+            r"x has constant column\(s\) \[3\]",
+        ),
+        (lambda x, y, ep: (np.array([["a", "b"]] * 3), y[:3], DT, None), r"x must be a numeric"),
+        (lambda x, y, ep: (x.to(torch.complex128), y, DT, ep), r"x must hold real numbers"),
+        (lambda x, y, ep: (x, y, 0.0, ep), r"dt must be a positive finite number"),
+        (lambda x, y, ep: (x, y, float("nan"), ep), r"dt must be a positive finite number"),
+        (lambda x, y, ep: (x, y, "fast", ep), r"dt must be a positive number"),
+        (lambda x, y, ep: (x, y, DT, ep[:-1]), r"episode_index must have shape \(750,\)"),
+        (lambda x, y, ep: (x, y, DT, ep.double()), r"episode_index must hold integers"),
+        (lambda x, y, ep: (x, y, DT, ep.flip(0).roll(75)), r"episode_index is not contiguous"),
+    ],
+)
 @pytest.mark.parametrize("cls", [NeuralNetworkRegressor, GPRegressor])
 def test_fit_rejects_bad_input(problem, cls, change, message):
     with pytest.raises(ValueError, match=message):
-        cls(cls.config_class(progress=False)).fit(*change(problem["x"], problem["y"],
-                                                          problem["ep"]))
+        cls(cls.config_class(progress=False)).fit(
+            *change(problem["x"], problem["y"], problem["ep"])
+        )
 
 
 @pytest.mark.parametrize("name", ["nn_adam", "gp"])
@@ -431,23 +478,33 @@ def test_unfitted_model_refuses(cls):
         model.init_state(1)
 
 
-@pytest.mark.parametrize(("cls", "kwargs", "message"), [
-    (NeuralNetworkConfig, {"features": "velocity"},
-     r"features must be one of \['position', 'kinematic'\]"),
-    (GPRegressorConfig, {"dtype": "float16"}, r"dtype must be one of \['float32', 'float64'\]"),
-    (NeuralNetworkConfig, {"seed": -1}, "seed must be a non-negative int"),
-    (NeuralNetworkConfig, {"optimizer": "sgd"}, r"optimizer must be one of \['adam', 'lbfgs'\]"),
-    (NeuralNetworkConfig, {"target_range": (0.5, 0.5)}, "target_range must satisfy"),
-    (NeuralNetworkConfig, {"target_range": (-0.1, 0.9)}, "target_range must satisfy"),
-    (NeuralNetworkConfig, {"hidden_sizes": (40,)}, "hidden_sizes must be two positive ints"),
-    (NeuralNetworkConfig, {"validation_fraction": 0.5}, "validation_fraction must be in"),
-    (NeuralNetworkConfig, {"max_epochs": 0}, "max_epochs must be >= 1"),
-    (NeuralNetworkConfig, {"learning_rate": float("nan")}, "learning_rate must be positive"),
-    (NeuralNetworkConfig, {"weight_decay": -1.0}, "weight_decay must be >= 0"),
-    (GPRegressorConfig, {"max_train_points": 0}, "max_train_points must be >= 1"),
-    (GPRegressorConfig, {"learning_rate": 0.0}, "learning_rate must be positive"),
-    (GPRegressorConfig, {"min_noise": 0.0}, "min_noise must be positive"),
-])
+@pytest.mark.parametrize(
+    ("cls", "kwargs", "message"),
+    [
+        (
+            NeuralNetworkConfig,
+            {"features": "velocity"},
+            r"features must be one of \['position', 'kinematic'\]",
+        ),
+        (GPRegressorConfig, {"dtype": "float16"}, r"dtype must be one of \['float32', 'float64'\]"),
+        (NeuralNetworkConfig, {"seed": -1}, "seed must be a non-negative int"),
+        (
+            NeuralNetworkConfig,
+            {"optimizer": "sgd"},
+            r"optimizer must be one of \['adam', 'lbfgs'\]",
+        ),
+        (NeuralNetworkConfig, {"target_range": (0.5, 0.5)}, "target_range must satisfy"),
+        (NeuralNetworkConfig, {"target_range": (-0.1, 0.9)}, "target_range must satisfy"),
+        (NeuralNetworkConfig, {"hidden_sizes": (40,)}, "hidden_sizes must be two positive ints"),
+        (NeuralNetworkConfig, {"validation_fraction": 0.5}, "validation_fraction must be in"),
+        (NeuralNetworkConfig, {"max_epochs": 0}, "max_epochs must be >= 1"),
+        (NeuralNetworkConfig, {"learning_rate": float("nan")}, "learning_rate must be positive"),
+        (NeuralNetworkConfig, {"weight_decay": -1.0}, "weight_decay must be >= 0"),
+        (GPRegressorConfig, {"max_train_points": 0}, "max_train_points must be >= 1"),
+        (GPRegressorConfig, {"learning_rate": 0.0}, "learning_rate must be positive"),
+        (GPRegressorConfig, {"min_noise": 0.0}, "min_noise must be positive"),
+    ],
+)
 def test_config_validation(cls, kwargs, message):
     with pytest.raises(ValueError, match=message):
         cls(**kwargs)
@@ -463,36 +520,49 @@ def test_sparse_gp_with_every_point_inducing_is_the_exact_gp():
     the exact one (closed form, same hyperparameters)."""
     from torch_it2pf.baselines._sparse_gp import _factors
     from torch_it2pf.constraints import inverse_softplus
+
     generator = torch.Generator().manual_seed(3)
     u = torch.randn(60, 2, generator=generator, dtype=torch.float64)
     y = torch.stack([torch.sin(u[:, 0]), u[:, 1] ** 2], 1)
     y = y + 0.05 * torch.randn(y.shape, generator=generator, dtype=torch.float64)
-    raw = {"lengthscale": inverse_softplus(torch.tensor([[0.8, 1.3], [1.1, 0.6]],
-                                                         dtype=torch.float64)),
-           "outputscale": inverse_softplus(torch.tensor([1.2, 0.7], dtype=torch.float64)),
-           "noise": inverse_softplus(torch.tensor([0.01, 0.02], dtype=torch.float64)),
-           "constant": torch.tensor([0.1, -0.2], dtype=torch.float64)}
+    raw = {
+        "lengthscale": inverse_softplus(
+            torch.tensor([[0.8, 1.3], [1.1, 0.6]], dtype=torch.float64)
+        ),
+        "outputscale": inverse_softplus(torch.tensor([1.2, 0.7], dtype=torch.float64)),
+        "noise": inverse_softplus(torch.tensor([0.01, 0.02], dtype=torch.float64)),
+        "constant": torch.tensor([0.1, -0.2], dtype=torch.float64),
+    }
     loss, weights = _factors(u, y, u, raw, 1e-4, jitter=0.0)
     noise = weights["noise"]
     gram = rbf_kernel(u, u, weights["lengthscale"], weights["outputscale"]) + torch.diag_embed(
-        noise.unsqueeze(-1).expand(-1, 60))
+        noise.unsqueeze(-1).expand(-1, 60)
+    )
     residual = y.T - raw["constant"].unsqueeze(-1)
     alpha = torch.linalg.solve(gram, residual.unsqueeze(-1)).squeeze(-1)
-    exact = (-0.5 * (residual * alpha).sum(-1) - 0.5 * torch.logdet(gram)
-             - 30 * math.log(2 * math.pi)) / 60
+    exact = (
+        -0.5 * (residual * alpha).sum(-1) - 0.5 * torch.logdet(gram) - 30 * math.log(2 * math.pi)
+    ) / 60
     torch.testing.assert_close(loss, -exact.sum(), rtol=1e-9, atol=1e-9)
     # K_ZZ alone is ill-conditioned here: compare the posterior means, not the weights
     query = torch.randn(20, 2, generator=generator, dtype=torch.float64)
-    ours = rbf_posterior_mean(query, u, weights["lengthscale"], weights["outputscale"],
-                              raw["constant"], weights["alpha"])
-    reference = rbf_posterior_mean(query, u, weights["lengthscale"], weights["outputscale"],
-                                   raw["constant"], alpha)
+    ours = rbf_posterior_mean(
+        query, u, weights["lengthscale"], weights["outputscale"], raw["constant"], weights["alpha"]
+    )
+    reference = rbf_posterior_mean(
+        query, u, weights["lengthscale"], weights["outputscale"], raw["constant"], alpha
+    )
     torch.testing.assert_close(ours, reference, rtol=0, atol=1e-7)
 
 
 def test_sparse_gp_regression_fits_saves_and_predicts(problem, tmp_path):
-    config = GPRegressorConfig(progress=False, method="sparse", inducing_points=40,
-                               max_train_points=200, training_iterations=30)
+    config = GPRegressorConfig(
+        progress=False,
+        method="sparse",
+        inducing_points=40,
+        max_train_points=200,
+        training_iterations=30,
+    )
     gp = GPRegressor(config).fit(problem["x"], problem["y"], DT, problem["ep"])
     assert gp.train_inputs.shape == (40, 3) and gp.alpha.shape == (3, 40)
     pred = gp.predict(problem["x_test"], DT, problem["ep_test"])
@@ -500,7 +570,8 @@ def test_sparse_gp_regression_fits_saves_and_predicts(problem, tmp_path):
     assert _rmse(pred, problem["y_test"]) < 0.3 * baseline
     gp.save(tmp_path / "sparse")
     loaded = GPRegressor.load(tmp_path / "sparse")
-    torch.testing.assert_close(loaded.predict(problem["x_test"], DT, problem["ep_test"]), pred,
-                               rtol=0, atol=0)
+    torch.testing.assert_close(
+        loaded.predict(problem["x_test"], DT, problem["ep_test"]), pred, rtol=0, atol=0
+    )
     with pytest.raises(ValueError, match="unknown GP regression method 'svgp'; valid: exact"):
         GPRegressorConfig(method="svgp")

@@ -32,8 +32,7 @@ def test_every_benchmark_is_covered():
 @pytest.mark.parametrize("script", SCRIPTS)
 def test_benchmark_quick_run_writes_json(script, tmp_path, monkeypatch, capsys, benchmark_env):
     output = tmp_path / f"{Path(script).stem}.json"
-    monkeypatch.setattr(sys, "argv", [script, "--quick", "--threads", "1", "--output",
-                                      str(output)])
+    monkeypatch.setattr(sys, "argv", [script, "--quick", "--threads", "1", "--output", str(output)])
     runpy.run_path(str(BENCHMARKS / script), run_name="__main__")
     assert f"wrote {output}" in capsys.readouterr().out
     payload = json.loads(output.read_text())

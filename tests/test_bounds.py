@@ -57,8 +57,9 @@ def test_outputs_stay_bounded_on_inputs_ten_times_outside_the_training_range(dat
     for y in (out.y, out.y_lower, out.y_upper):
         assert bool((y <= train.y.amax(0) + 0.1 * span + 1e-9).all())
         assert bool((y >= train.y.amin(0) - 0.1 * span - 1e-9).all())
-    unbounded = GPIT2PFL(GPIT2PFLConfig(gp_observations=64, gp_iterations=20,
-                                        input_margin=None, output_margin=None))
+    unbounded = GPIT2PFL(
+        GPIT2PFLConfig(gp_observations=64, gp_iterations=20, input_margin=None, output_margin=None)
+    )
     unbounded.fit(train.x, train.y, data.dt, train.episode_index)
     wild = unbounded.predict(far, data.dt, test.episode_index)
     # without the guards the same inputs leave the training range by several spans
@@ -69,9 +70,12 @@ def test_guards_leave_training_predictions_unchanged(data, model):
     train, _ = data.split(test_episodes=[3])
     config = GPIT2PFLConfig(gp_observations=64, gp_iterations=20, input_margin=None)
     plain = GPIT2PFL(config).fit(train.x, train.y, data.dt, train.episode_index)
-    torch.testing.assert_close(model.predict(train.x, data.dt, train.episode_index),
-                               plain.predict(train.x, data.dt, train.episode_index),
-                               rtol=0, atol=1e-12)
+    torch.testing.assert_close(
+        model.predict(train.x, data.dt, train.episode_index),
+        plain.predict(train.x, data.dt, train.episode_index),
+        rtol=0,
+        atol=1e-12,
+    )
 
 
 def test_paper_config_reproduces_the_predictions_before_the_guards():
@@ -79,15 +83,19 @@ def test_paper_config_reproduces_the_predictions_before_the_guards():
     golden = np.load(GOLDEN)
     data = make_coupled_limb_benchmark(seed=0)
     train = data.episode_index < 6
-    configs = {"paper": GPIT2PFLConfig.paper(),
-               "type1": GPIT2PFLConfig.paper(membership="type1"),
-               "soft": GPIT2PFLConfig.paper(type_reducer="soft", temperature=0.05)}
+    configs = {
+        "paper": GPIT2PFLConfig.paper(),
+        "type1": GPIT2PFLConfig.paper(membership="type1"),
+        "soft": GPIT2PFLConfig.paper(type_reducer="soft", temperature=0.05),
+    }
     for name, config in configs.items():
-        fitted = GPIT2PFL(config).fit(data.x[train], data.y[train], data.dt,
-                                      data.episode_index[train])
+        fitted = GPIT2PFL(config).fit(
+            data.x[train], data.y[train], data.dt, data.episode_index[train]
+        )
         rows = slice(0, golden[name].shape[1])
-        out = fitted.predict(data.x[~train][rows], data.dt, data.episode_index[~train][rows],
-                             details=True)
+        out = fitted.predict(
+            data.x[~train][rows], data.dt, data.episode_index[~train][rows], details=True
+        )
         got = torch.stack([out.y, out.y_lower, out.y_upper]).numpy()
         np.testing.assert_allclose(got, golden[name], rtol=0, atol=1e-9, err_msg=name)
 
@@ -117,7 +125,7 @@ def test_step_details_equal_batch_details(data, model):
     batch = model.predict(test.x[:40], data.dt, causal=True, details=True)
     state = model.init_state(1)
     for t in range(40):
-        step, state = model.step_details(test.x[t:t + 1], state)
+        step, state = model.step_details(test.x[t : t + 1], state)
         for a, b in zip(step, batch, strict=True):
             torch.testing.assert_close(a[0], b[t], rtol=0, atol=1e-12)
 
@@ -136,7 +144,8 @@ def test_tuning_substitutes_every_fitted_buffer_of_the_inference_module(model):
     # constants of the structure (vertex codes, the regressor's affine map, the filter) and the
     # opt-in low-rank variance basis of deployed copies
     structural = {"vertices", "regressor_map", "gp.basis"} | {
-        name for name, _ in core.named_buffers() if name.startswith("derivative_filter.")}
+        name for name, _ in core.named_buffers() if name.startswith("derivative_filter.")
+    }
     given = set(inference_tensors(model))
     assert {name for name, _ in core.named_buffers()} - structural <= given
     assert given <= {name for name, _ in core.named_buffers()}

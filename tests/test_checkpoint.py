@@ -15,14 +15,17 @@ from torch_it2pf._checkpoint import (
     save_checkpoint,
 )
 
-TENSORS = {"weight": torch.arange(12, dtype=torch.float64).reshape(3, 4),
-           "count": torch.tensor([1, 2, 3], dtype=torch.int64)}
+TENSORS = {
+    "weight": torch.arange(12, dtype=torch.float64).reshape(3, 4),
+    "count": torch.tensor([1, 2, 3], dtype=torch.int64),
+}
 
 
 @pytest.fixture()
 def checkpoint(tmp_path):
-    return save_checkpoint(tmp_path / "ckpt", "toy", {"a": 1, "b": [0.5, 2.0]}, TENSORS,
-                           {"n_inputs": 3})
+    return save_checkpoint(
+        tmp_path / "ckpt", "toy", {"a": 1, "b": [0.5, 2.0]}, TENSORS, {"n_inputs": 3}
+    )
 
 
 def _edit_header(path, **changes):

@@ -19,8 +19,11 @@ def test_train_help_lists_every_model_and_field(module, capsys):
     for name in MODEL_NAMES:
         for f in dataclasses.fields(config_class(name)):
             default = f.default_factory() if f.default is dataclasses.MISSING else f.default
-            rows = [row for row in text.splitlines() if f"--model.{f.name} " in row
-                    and f"default {default!r}" in row and name in row]
+            rows = [
+                row
+                for row in text.splitlines()
+                if f"--model.{f.name} " in row and f"default {default!r}" in row and name in row
+            ]
             assert rows, f"--model.{f.name} of {name}"
 
 

@@ -13,10 +13,30 @@ from torch_it2pf.cli import record as record_cli
 def test_record_options_and_quiet_console(tmp_path):
     root, image = tmp_path / "rec", tmp_path / "scene.png"
     proc = subprocess.run(
-        [sys.executable, "-m", "torch_it2pf.cli.record", "--task", "ball", "--episodes", "1",
-         "--evaluate", "2", "--max-frames", "40", "--root", str(root), "--repo-id", "test/rec",
-         "--render-image", str(image)],
-        capture_output=True, text=True, timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1"})
+        [
+            sys.executable,
+            "-m",
+            "torch_it2pf.cli.record",
+            "--task",
+            "ball",
+            "--episodes",
+            "1",
+            "--evaluate",
+            "2",
+            "--max-frames",
+            "40",
+            "--root",
+            str(root),
+            "--repo-id",
+            "test/rec",
+            "--render-image",
+            str(image),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
     assert proc.returncode == 0, proc.stderr
     for noise in ("Traceback", "torchcodec", "FFmpeg", "Map:"):
         assert noise not in proc.stderr, proc.stderr
@@ -28,10 +48,13 @@ def test_record_options_and_quiet_console(tmp_path):
     assert image.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.mark.parametrize(("argv", "message"), [
-    (["--threads", "0"], "error: --threads must be >= 1, got 0"),
-    (["--evaluate", "1", "--episodes", "2"], "error: --evaluate (1) must be >= --episodes (2)"),
-])
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--threads", "0"], "error: --threads must be >= 1, got 0"),
+        (["--evaluate", "1", "--episodes", "2"], "error: --evaluate (1) must be >= --episodes (2)"),
+    ],
+)
 def test_record_argument_errors_are_one_line(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit) as exit_:
         record_cli.main(["--task", "ball", "--root", str(tmp_path / "r"), *argv])

@@ -20,18 +20,23 @@ PEG = ROOT / "datasets" / "peg_transfer"
 
 
 def test_folds_equal_independent_leave_one_episode_out_fits(tmp_path):
-    recipe = {"experiment": "tiny", "output_dir": str(tmp_path / "cv"),
-              "input": "observation.leader_ee[x,y,z]", "output": "observation.follower_ee[z]",
-              "tasks": {"Peg": {"root": str(PEG)}, "Missing": {"root": str(tmp_path / "no")}},
-              "models": {"TSK2": {"name": "linear_tsk", "n_rules": 2}}}
+    recipe = {
+        "experiment": "tiny",
+        "output_dir": str(tmp_path / "cv"),
+        "input": "observation.leader_ee[x,y,z]",
+        "output": "observation.follower_ee[z]",
+        "tasks": {"Peg": {"root": str(PEG)}, "Missing": {"root": str(tmp_path / "no")}},
+        "models": {"TSK2": {"name": "linear_tsk", "n_rules": 2}},
+    }
     path = tmp_path / "recipe.json"
     path.write_text(json.dumps(recipe))
     messages = []
     tasks = run_cross_validation(path, log=messages.append)
     assert list(tasks) == ["Peg"] and any("[Missing] skipped" in m for m in messages)
     folds = tasks["Peg"]["candidates"]["TSK2"]["folds"]
-    cols = parquet_columns(PEG, ["observation.leader_ee", "observation.follower_ee",
-                                 "episode_index"])
+    cols = parquet_columns(
+        PEG, ["observation.leader_ee", "observation.follower_ee", "episode_index"]
+    )
     episode = cols["episode_index"][:, 0].astype(np.int64)
     x, y = cols["observation.leader_ee"][:, :3], cols["observation.follower_ee"][:, 2:3]
     assert [f["episode"] for f in folds] == sorted(np.unique(episode).tolist())

@@ -42,20 +42,29 @@ def _recorded():
         return train.x, train.y, train.episode_index, test.x, meta
     import pyarrow.parquet as pq
 
-    table = pq.read_table(parquet, columns=["observation.leader_ee", "observation.follower_ee",
-                                            "episode_index"])
+    table = pq.read_table(
+        parquet, columns=["observation.leader_ee", "observation.follower_ee", "episode_index"]
+    )
     x = np.stack(table.column("observation.leader_ee").to_numpy(zero_copy_only=False))
     y = np.stack(table.column("observation.follower_ee").to_numpy(zero_copy_only=False))
     episode = table.column("episode_index").to_numpy()
     info = json.loads((DATASET / "meta" / "info.json").read_text())["features"]
     train = episode <= 1
-    meta = {"input_features": "observation.leader_ee", "output_features": "observation.follower_ee",
-            "input_names": info["observation.leader_ee"]["names"],
-            "output_names": info["observation.follower_ee"]["names"], "fps": 100,
-            "workspace_bounds": {"lower": y[train].min(0).tolist(),
-                                 "upper": y[train].max(0).tolist()}}
-    return (_f64(x[train]), _f64(y[train]), torch.as_tensor(episode[train]),
-            _f64(x[episode == 2]), meta)
+    meta = {
+        "input_features": "observation.leader_ee",
+        "output_features": "observation.follower_ee",
+        "input_names": info["observation.leader_ee"]["names"],
+        "output_names": info["observation.follower_ee"]["names"],
+        "fps": 100,
+        "workspace_bounds": {"lower": y[train].min(0).tolist(), "upper": y[train].max(0).tolist()},
+    }
+    return (
+        _f64(x[train]),
+        _f64(y[train]),
+        torch.as_tensor(episode[train]),
+        _f64(x[episode == 2]),
+        meta,
+    )
 
 
 def _f64(array: np.ndarray) -> torch.Tensor:
@@ -139,8 +148,19 @@ FRESH_PROCESS = textwrap.dedent("""
 
 def test_exports_reproduce_eager_predictions_in_a_torch_only_process(exported):
     result = subprocess.run(
-        [sys.executable, "-c", FRESH_PROCESS, str(exported), ",".join(MODEL_NAMES),
-         ",".join(FUZZY)], capture_output=True, text=True, cwd=exported, timeout=300)
+        [
+            sys.executable,
+            "-c",
+            FRESH_PROCESS,
+            str(exported),
+            ",".join(MODEL_NAMES),
+            ",".join(FUZZY),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=exported,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     deviations = json.loads(result.stdout)
     assert deviations.pop("guard") == "torch_it2pf must not be needed to run an export"
@@ -184,15 +204,18 @@ def test_bounds_fall_back_to_what_the_model_knows(models):
     assert fuzzy_pred.input_names == ["x0", "x1", "x2"] and fuzzy_pred.fps == pytest.approx(100)
 
 
-@pytest.mark.parametrize(("metadata", "message"), [
-    ({"input_names": ["x", "y"]}, "has 2 names but the model has 3"),
-    ({"fps": 50}, "disagrees with the model's fitted dt"),
-    ({"workspace_bounds": {"lower": [0, 0, 0], "upper": [1, -1, 1]}}, "lower <= upper"),
-    ({"workspace_bounds": [[0, 0], [1, 1]]}, "must give 3 lower and upper bounds"),
-    ({"workspace_bounds": [0, 1]}, "must be {'lower'"),
-    ({"input_bounds": {"min": [0, 0, "a"], "max": [1, 1, 1]}}, "must hold numbers"),
-    ({"input_features": 3}, "must be a string or a list of strings"),
-])
+@pytest.mark.parametrize(
+    ("metadata", "message"),
+    [
+        ({"input_names": ["x", "y"]}, "has 2 names but the model has 3"),
+        ({"fps": 50}, "disagrees with the model's fitted dt"),
+        ({"workspace_bounds": {"lower": [0, 0, 0], "upper": [1, -1, 1]}}, "lower <= upper"),
+        ({"workspace_bounds": [[0, 0], [1, 1]]}, "must give 3 lower and upper bounds"),
+        ({"workspace_bounds": [0, 1]}, "must be {'lower'"),
+        ({"input_bounds": {"min": [0, 0, "a"], "max": [1, 1, 1]}}, "must hold numbers"),
+        ({"input_features": 3}, "must be a string or a list of strings"),
+    ],
+)
 def test_malformed_metadata_is_rejected(models, metadata, message):
     model = models["linear_tsk"]
     saved = model.metadata
@@ -220,8 +243,10 @@ BAD_CALLS = {
     "batch": (lambda m, s: m.step(torch.zeros(3, 3, dtype=torch.float64), s), "init_state(3)"),
     "1-D x_t": (lambda m, s: m.step(torch.zeros(3, dtype=torch.float64), s), "must be 2-D"),
     "x_t n": (lambda m, s: m.step(torch.zeros(2, 2, dtype=torch.float64), s), "takes n = 3"),
-    "x_t inf": (lambda m, s: m.step(torch.full((2, 3), float("inf"), dtype=torch.float64), s),
-                "NaN or inf"),
+    "x_t inf": (
+        lambda m, s: m.step(torch.full((2, 3), float("inf"), dtype=torch.float64), s),
+        "NaN or inf",
+    ),
     "batch 0": (lambda m, s: m.init_state(0), "batch >= 1"),
 }
 
@@ -245,7 +270,7 @@ def test_streams_started_at_different_times_match_eager(models, recorded):
     state = module.init_state(1)
     first = []
     for t in range(20):  # stream a alone, then b joins with a fresh state
-        y_t, state = module.step(a[t:t + 1], state)
+        y_t, state = module.step(a[t : t + 1], state)
         first.append(y_t)
     fresh = module.init_state(1)
     state = tuple(torch.cat([s, f]) for s, f in zip(state, fresh, strict=True))
@@ -284,8 +309,12 @@ def test_frozen_export_keeps_interface_and_numbers(models, tmp_path):
 def test_cached_gp_posterior_matches_the_membership_module(models):
     gp = models["gp_it2pfl"].membership
     generator = torch.Generator().manual_seed(0)
-    z = torch.cat([torch.randn(200, 3, generator=generator, dtype=torch.float64),
-                   8.0 * torch.randn(20, 3, generator=generator, dtype=torch.float64)])
+    z = torch.cat(
+        [
+            torch.randn(200, 3, generator=generator, dtype=torch.float64),
+            8.0 * torch.randn(20, 3, generator=generator, dtype=torch.float64),
+        ]
+    )
     with torch.no_grad():
         lower, upper = CachedGPPosterior(gp)(z, gp.prior(z))
         ref_lower, ref_upper = gp(z)
@@ -329,12 +358,21 @@ def test_cli_exports_and_verifies(models, tmp_path, capsys):
     assert capsys.readouterr().err.startswith("error: ")
 
 
-@pytest.mark.parametrize("config", [
-    {"dtype": "float32", "type_reducer": "soft", "temperature": 0.01},
-    # > 8 rules: the library's reducer instead of vertex enumeration
-    {"type_reducer": "km", "rls_mode": "global", "n_rules": 10, "derivatives": "offline",
-     "scale_outputs": False, "bias": False},
-])
+@pytest.mark.parametrize(
+    "config",
+    [
+        {"dtype": "float32", "type_reducer": "soft", "temperature": 0.01},
+        # > 8 rules: the library's reducer instead of vertex enumeration
+        {
+            "type_reducer": "km",
+            "rls_mode": "global",
+            "n_rules": 10,
+            "derivatives": "offline",
+            "scale_outputs": False,
+            "bias": False,
+        },
+    ],
+)
 def test_config_variants_export_with_parity(config):
     data = make_coupled_limb_benchmark(n_episodes=2, samples_per_episode=200, seed=5)
     model = make_model("gp_it2pfl", gp_observations=32, gp_iterations=5, **config)
@@ -352,8 +390,10 @@ def test_config_variants_export_with_parity(config):
     torch.testing.assert_close(torch.stack(steps, 1), reference, rtol=0, atol=tolerance)
 
 
-@pytest.mark.parametrize(("degree", "terms"), [(2, ["za", "zv", "zz"]), (3, ["zz"]),
-                                               (1, ["zv", "za"]), (4, ["zz", "za"])])
+@pytest.mark.parametrize(
+    ("degree", "terms"),
+    [(2, ["za", "zv", "zz"]), (3, ["zz"]), (1, ["zv", "za"]), (4, ["zz", "za"])],
+)
 @pytest.mark.parametrize("bias", [True, False])
 def test_fused_regressor_equals_the_blockwise_operator(degree, terms, bias):
     """The one-product regressor against eq 9-10 evaluated block by block."""
@@ -363,5 +403,9 @@ def test_fused_regressor_equals_the_blockwise_operator(degree, terms, bias):
     blocks = [polynomial_operator_core(z, alphas[t], degree) for t in terms]
     if bias:
         blocks.append(torch.ones_like(z[:, :1]))
-    torch.testing.assert_close(polynomial_regressor_core(z, v, a, degree, bias, terms),
-                               torch.cat(blocks, -1), rtol=1e-13, atol=1e-13)
+    torch.testing.assert_close(
+        polynomial_regressor_core(z, v, a, degree, bias, terms),
+        torch.cat(blocks, -1),
+        rtol=1e-13,
+        atol=1e-13,
+    )

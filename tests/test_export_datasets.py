@@ -45,23 +45,33 @@ TORCH_ONLY = textwrap.dedent("""
 
 def test_exports_of_models_fitted_on_each_shipped_dataset_match_eager(tmp_path):
     for name, (inputs, outputs) in SELECTIONS.items():
-        data = prepare_data(DataConfig(
-            dataset=DatasetConfig(str(DATASETS / name), f"torch-it2pf/{name}"), input=[inputs],
-            output=[outputs], split=SplitConfig(train_episodes=[0, 1], test_episodes=[4])))
+        data = prepare_data(
+            DataConfig(
+                dataset=DatasetConfig(str(DATASETS / name), f"torch-it2pf/{name}"),
+                input=[inputs],
+                output=[outputs],
+                split=SplitConfig(train_episodes=[0, 1], test_episodes=[4]),
+            )
+        )
         train, test = data.part("train"), data.part("test")
         model = make_model("gp_it2pfl", gp_observations=64, gp_iterations=10)
         model.fit(train.x, train.y, data.dt, train.episode_index)
         model.metadata = data.metadata("gp_it2pfl")
         x = torch.as_tensor(test.x[:STEPS])
-        torch.save({"x": x, "y": model.predict(x, data.dt, causal=True)},
-                   tmp_path / f"{name}_eager.pt")
+        torch.save(
+            {"x": x, "y": model.predict(x, data.dt, causal=True)}, tmp_path / f"{name}_eager.pt"
+        )
         export_model(model, tmp_path / f"{name}.pt")
-    result = subprocess.run([sys.executable, "-c", TORCH_ONLY, ",".join(SELECTIONS)],
-                            capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    result = subprocess.run(
+        [sys.executable, "-c", TORCH_ONLY, ",".join(SELECTIONS)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     deviations = json.loads(result.stdout)
     for name, (_, outputs) in SELECTIONS.items():
         assert deviations[name]["batch"] <= 1e-5, (name, deviations[name])
         assert deviations[name]["stream"] <= 1e-5, (name, deviations[name])
         assert deviations[name]["names"] == outputs.split("[")[1].rstrip("]").split(",")
-

@@ -34,8 +34,11 @@ def _inputs(seed: int, batch: tuple[int, ...], n: int, l: int):
 def _layer(n: int, p: int, l: int, seed: int, **kwargs) -> PolynomialOperatorLayer:
     layer = PolynomialOperatorLayer(n, p, l, **kwargs)
     with torch.no_grad():
-        layer.consequents.copy_(torch.randn(layer.consequents.shape, dtype=F64,
-                                            generator=torch.Generator().manual_seed(seed)))
+        layer.consequents.copy_(
+            torch.randn(
+                layer.consequents.shape, dtype=F64, generator=torch.Generator().manual_seed(seed)
+            )
+        )
     return layer
 
 
@@ -64,10 +67,8 @@ def test_rule_outputs_and_reduction_match_brute_force(method):
     h = layer.consequents.detach()
     for j in range(l):  # y^j = H^j Z_i, rule by rule
         expected = (h[j] @ regressors.unsqueeze(-1)).squeeze(-1)
-        torch.testing.assert_close(out.rule_outputs[..., j].detach(), expected, rtol=0,
-                                   atol=1e-12)
-    y_l, y_r = _vertex_interval(out.rule_outputs.detach(), lower.unsqueeze(-2),
-                                upper.unsqueeze(-2))
+        torch.testing.assert_close(out.rule_outputs[..., j].detach(), expected, rtol=0, atol=1e-12)
+    y_l, y_r = _vertex_interval(out.rule_outputs.detach(), lower.unsqueeze(-2), upper.unsqueeze(-2))
     if method == "soft":  # inside the exact interval, within tau log(R + 1) of its ends
         slack = 0.01 * torch.log(torch.tensor(l + 1.0, dtype=F64))
         assert bool((out.y_lower >= y_l - 1e-12).all() and (out.y_lower <= y_l + slack).all())
@@ -136,8 +137,9 @@ class CustomIT2(nn.Module):
     def __init__(self, centers: Tensor, n_outputs: int) -> None:
         super().__init__()
         self.membership = GaussianIT2Membership(centers, 1.0, 0.3)
-        self.rules = PolynomialOperatorLayer(centers.shape[1], n_outputs, centers.shape[0],
-                                             reducer="soft", temperature=0.05)
+        self.rules = PolynomialOperatorLayer(
+            centers.shape[1], n_outputs, centers.shape[0], reducer="soft", temperature=0.05
+        )
 
     def forward(self, z: Tensor, v: Tensor, a: Tensor) -> Tensor:
         lower, upper = self.membership(z)
@@ -170,12 +172,12 @@ def test_linear_regressor_is_first_order_tsk_and_scripts():
     for bias in (True, False):
         layer = _layer(3, 2, 2, 13, regressor="linear", bias=bias)
         assert layer.n_features == 3 + int(bias)
-        torch.testing.assert_close(layer.regressor(z), linear_regressor(z, bias=bias), rtol=0,
-                                   atol=0)
+        torch.testing.assert_close(
+            layer.regressor(z), linear_regressor(z, bias=bias), rtol=0, atol=0
+        )
         out = layer(z, None, None, lower, upper)
         scripted = torch.jit.script(layer)
-        torch.testing.assert_close(scripted(z, None, None, lower, upper).y, out.y, rtol=0,
-                                   atol=0)
+        torch.testing.assert_close(scripted(z, None, None, lower, upper).y, out.y, rtol=0, atol=0)
 
 
 def test_float32_model_fits_and_predicts_like_float64():
@@ -196,8 +198,9 @@ def test_float32_model_fits_and_predicts_like_float64():
             outputs[dtype] = layer(zd, vd, ad, lower, upper).y
     assert outputs[torch.float32].dtype == torch.float32
     # float32 rounding through 400 RLS steps: about 1e-6 here
-    torch.testing.assert_close(outputs[torch.float32].double(), outputs[torch.float64],
-                               rtol=0, atol=1e-4)
+    torch.testing.assert_close(
+        outputs[torch.float32].double(), outputs[torch.float64], rtol=0, atol=1e-4
+    )
 
 
 @pytest.mark.parametrize("method", TYPE_REDUCTION_METHODS)
@@ -205,8 +208,9 @@ def test_layer_scripts_for_every_reducer(method):
     z, v, a, lower, upper = _inputs(9, (7,), 2, 3)
     layer = _layer(2, 2, 3, 10, reducer=method, temperature=0.1 if method == "soft" else None)
     scripted = torch.jit.script(layer)
-    for got, want in zip(scripted(z, v, a, lower, upper), layer(z, v, a, lower, upper),
-                         strict=True):
+    for got, want in zip(
+        scripted(z, v, a, lower, upper), layer(z, v, a, lower, upper), strict=True
+    ):
         torch.testing.assert_close(got, want, rtol=0, atol=1e-12)
     torch.testing.assert_close(scripted.regressor(z, v, a), layer.regressor(z, v, a))
 
@@ -225,9 +229,15 @@ def test_the_public_blocks_rebuild_gp_it2pfl(gp_model):
     membership reproduces predict()."""
     model, train, test = gp_model
     cfg = model.config
-    layer = PolynomialOperatorLayer(model.n_inputs, model.n_outputs, model.n_rules,
-                                    degree=cfg.degree, bias=cfg.bias, terms=cfg.terms,
-                                    reducer=cfg.type_reducer)
+    layer = PolynomialOperatorLayer(
+        model.n_inputs,
+        model.n_outputs,
+        model.n_rules,
+        degree=cfg.degree,
+        bias=cfg.bias,
+        terms=cfg.terms,
+        reducer=cfg.type_reducer,
+    )
     kin = model.features(train.x, DT, train.episode_index)
     regressors = layer.regressor(kin.position, kin.velocity, kin.acceleration)
     torch.testing.assert_close(regressors, model.regressor(kin), rtol=0, atol=0)
@@ -235,9 +245,13 @@ def test_the_public_blocks_rebuild_gp_it2pfl(gp_model):
     weights, _ = fcm(kin.position)
     targets = (torch.as_tensor(train.y, dtype=F64) - model.output_mean) / model.output_std
     rls = model.rls
-    optimizer = RLSDFFOptimizer([layer.consequents], beta0=rls.beta0.detach(),
-                                beta_star=rls.beta_star.detach(), delta=rls.delta.detach(),
-                                max_trace_ratio=rls.max_trace_ratio)
+    optimizer = RLSDFFOptimizer(
+        [layer.consequents],
+        beta0=rls.beta0.detach(),
+        beta_star=rls.beta_star.detach(),
+        delta=rls.delta.detach(),
+        max_trace_ratio=rls.max_trace_ratio,
+    )
     optimizer.step(regressors, targets, weights)
     torch.testing.assert_close(layer.consequents.data, model.consequents(), rtol=0, atol=1e-9)
 
@@ -250,28 +264,44 @@ def test_the_public_blocks_rebuild_gp_it2pfl(gp_model):
     torch.testing.assert_close(y, pred.y, rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize("overrides", [
-    {"membership": "type1"},                            # type1_pfl
-    {"terms": ("zz",), "bias": False},                  # it2pfl_no_cross, without the bias
-    {"regressor": "linear", "membership": "type1"},     # linear_tsk
-    {"rls_mode": "global", "membership": "type1"},
-], ids=["type1", "no_cross", "linear", "global"])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"membership": "type1"},  # type1_pfl
+        {"terms": ("zz",), "bias": False},  # it2pfl_no_cross, without the bias
+        {"regressor": "linear", "membership": "type1"},  # linear_tsk
+        {"rls_mode": "global", "membership": "type1"},
+    ],
+    ids=["type1", "no_cross", "linear", "global"],
+)
 def test_the_blocks_rebuild_the_ablations(overrides):
     data = make_coupled_limb_benchmark(n_episodes=3, samples_per_episode=250, seed=3)
     train, test = data.split(test_episodes=[2])
     config = GPIT2PFLConfig.paper(n_rules=3, gp_observations=32, gp_iterations=5, **overrides)
     model = GPIT2PFL(config).fit(train.x, train.y, DT, train.episode_index)
-    layer = PolynomialOperatorLayer(model.n_inputs, model.n_outputs, model.n_rules,
-                                    degree=config.degree, bias=config.bias, terms=config.terms,
-                                    regressor=config.regressor, reducer=config.type_reducer)
+    layer = PolynomialOperatorLayer(
+        model.n_inputs,
+        model.n_outputs,
+        model.n_rules,
+        degree=config.degree,
+        bias=config.bias,
+        terms=config.terms,
+        regressor=config.regressor,
+        reducer=config.type_reducer,
+    )
     fcm = FCMMembership(model.membership.centers, config.chi)
     kin = model.features(train.x, DT, train.episode_index)
     weights, _ = fcm(kin.position)
     targets = (torch.as_tensor(train.y, dtype=F64) - model.output_mean) / model.output_std
     rls = model.rls
-    optimizer = RLSDFFOptimizer([layer.consequents], beta0=rls.beta0.detach(),
-                                beta_star=rls.beta_star.detach(), delta=rls.delta.detach(),
-                                max_trace_ratio=rls.max_trace_ratio, mode=config.rls_mode)
+    optimizer = RLSDFFOptimizer(
+        [layer.consequents],
+        beta0=rls.beta0.detach(),
+        beta_star=rls.beta_star.detach(),
+        delta=rls.delta.detach(),
+        max_trace_ratio=rls.max_trace_ratio,
+        mode=config.rls_mode,
+    )
     optimizer.step(layer.regressor(*kin), targets, weights)
     torch.testing.assert_close(layer.consequents.data, model.consequents(), rtol=0, atol=1e-9)
 
@@ -329,7 +359,12 @@ def test_readme_block_table_names_public_exports():
     for package, name in listed:
         module = importlib.import_module(f"torch_it2pf.{package}")
         assert name in module.__all__, f"{package}.{name} is not exported"
-    blocks = {("membership", "GaussianIT2Membership"), ("membership", "FCMMembership"),
-              ("membership", "MembershipLayer"), ("membership", "normalized_firing"),
-              ("polynomial", "PolynomialOperatorLayer"), ("optim", "RLSDFFOptimizer")}
+    blocks = {
+        ("membership", "GaussianIT2Membership"),
+        ("membership", "FCMMembership"),
+        ("membership", "MembershipLayer"),
+        ("membership", "normalized_firing"),
+        ("polynomial", "PolynomialOperatorLayer"),
+        ("optim", "RLSDFFOptimizer"),
+    }
     assert blocks <= set(listed)

@@ -41,15 +41,24 @@ def checkpoint(tmp_path_factory):
     """GP-IT2PFL from the leader's joints to the follower's plate position (FK of its joints),
     fitted on episode 0; the checkpoint directory and its TorchScript export."""
     out = tmp_path_factory.mktemp("plugins")
-    result = train(TrainConfig(
-        dataset=DatasetConfig(str(BALL)), input=["observation.state[0:7]"],
-        output=["follower_ee"],
-        derived={"follower_ee": ForwardKinematicsConfig(SCENE, "observation.state[7:14]",
-                                                        "left_ee")},
-        split=SplitConfig(train_episodes=[0], test_episodes=[1]),
-        model=ModelConfig("gp_it2pfl", {"n_rules": 3, "gp_observations": 48,
-                                        "gp_iterations": 10}),
-        output_dir=str(out / "run"), plots=False, progress=False), log=lambda _: None)
+    result = train(
+        TrainConfig(
+            dataset=DatasetConfig(str(BALL)),
+            input=["observation.state[0:7]"],
+            output=["follower_ee"],
+            derived={
+                "follower_ee": ForwardKinematicsConfig(SCENE, "observation.state[7:14]", "left_ee")
+            },
+            split=SplitConfig(train_episodes=[0], test_episodes=[1]),
+            model=ModelConfig(
+                "gp_it2pfl", {"n_rules": 3, "gp_observations": 48, "gp_iterations": 10}
+            ),
+            output_dir=str(out / "run"),
+            plots=False,
+            progress=False,
+        ),
+        log=lambda _: None,
+    )
     export_model(load_model(result.checkpoint), out / "model.pt")
     return result.checkpoint, out / "model.pt"
 
@@ -70,8 +79,7 @@ def test_lerobot_discovers_the_plugins():
     from lerobot.utils.import_utils import register_third_party_plugins
 
     register_third_party_plugins()
-    assert {"it2pf_assisted", "it2pf_replay_leader"} <= set(
-        TeleoperatorConfig.get_known_choices())
+    assert {"it2pf_assisted", "it2pf_replay_leader"} <= set(TeleoperatorConfig.get_known_choices())
     assert "it2pf_sim" in RobotConfig.get_known_choices()
 
 
@@ -80,22 +88,39 @@ def test_lerobot_record_with_assisted_teleoperator_on_sim_robot(checkpoint, tmp_
 
     ckpt, exported = checkpoint
     start = _start_joints()
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY",
-                                                             "MUJOCO_GL")}
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")
+    }
     env.update(HF_LEROBOT_HOME=str(tmp_path / "home"), OMP_NUM_THREADS="1")
     record = Path(sys.executable).with_name("lerobot-record")
-    cmd = [str(record), "--robot.type=it2pf_sim", "--robot.task=ball", "--robot.seed=0",
-           "--robot.camera_names=[overview]", "--robot.camera_width=64",
-           "--robot.camera_height=48",
-           "--teleop.type=it2pf_assisted", f"--teleop.checkpoint={exported}",
-           "--teleop.leader.type=it2pf_replay_leader", f"--teleop.leader.dataset={BALL}",
-           "--teleop.leader.joints=observation.state[0:7]", "--teleop.leader.episode=1",
-           "--teleop.leader.strip_prefix=leader_", "--teleop.leader_prefix=leader_",
-           "--teleop.assisted_prefix=follower_", f"--teleop.start_joints={start}",
-           "--dataset.repo_id=local/assisted", f"--dataset.root={tmp_path / 'rec'}",
-           "--dataset.fps=100", "--dataset.episode_time_s=2", "--dataset.num_episodes=1",
-           "--dataset.push_to_hub=false", "--dataset.video=false",
-           "--dataset.single_task=squeeze the ball", "--play_sounds=false"]
+    cmd = [
+        str(record),
+        "--robot.type=it2pf_sim",
+        "--robot.task=ball",
+        "--robot.seed=0",
+        "--robot.camera_names=[overview]",
+        "--robot.camera_width=64",
+        "--robot.camera_height=48",
+        "--teleop.type=it2pf_assisted",
+        f"--teleop.checkpoint={exported}",
+        "--teleop.leader.type=it2pf_replay_leader",
+        f"--teleop.leader.dataset={BALL}",
+        "--teleop.leader.joints=observation.state[0:7]",
+        "--teleop.leader.episode=1",
+        "--teleop.leader.strip_prefix=leader_",
+        "--teleop.leader_prefix=leader_",
+        "--teleop.assisted_prefix=follower_",
+        f"--teleop.start_joints={start}",
+        "--dataset.repo_id=local/assisted",
+        f"--dataset.root={tmp_path / 'rec'}",
+        "--dataset.fps=100",
+        "--dataset.episode_time_s=2",
+        "--dataset.num_episodes=1",
+        "--dataset.push_to_hub=false",
+        "--dataset.video=false",
+        "--dataset.single_task=squeeze the ball",
+        "--play_sounds=false",
+    ]
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
 
@@ -108,8 +133,15 @@ def test_lerobot_record_with_assisted_teleoperator_on_sim_robot(checkpoint, tmp_
     assert ds.num_episodes == 1 and n >= 20, n  # 200 at full rate
 
     leader = load_columns(BALL, "observation.state[0:7]", [1])[0][:n]
-    assist = BimanualAssist(StreamingPredictor(load_model(ckpt)), JOINTS, JOINTS, "leader_",
-                            "follower_", start, SafetyConfig())
+    assist = BimanualAssist(
+        StreamingPredictor(load_model(ckpt)),
+        JOINTS,
+        JOINTS,
+        "leader_",
+        "follower_",
+        start,
+        SafetyConfig(),
+    )
     assist.reset()
     expected, predicted = [], []
     for row in leader:
@@ -130,15 +162,21 @@ def test_assisted_teleoperator_names_what_the_robot_cannot_give(checkpoint):
     ckpt, _ = checkpoint
     predictor = StreamingPredictor(load_model(ckpt))
     with pytest.raises(ValueError, match="derived feature 'follower_ee'.*cannot be computed"):
-        BimanualAssist(predictor, ["a", "b"], ["a", "b"], "left_", "right_", [0.0, 0.0],
-                       SafetyConfig())
+        BimanualAssist(
+            predictor, ["a", "b"], ["a", "b"], "left_", "right_", [0.0, 0.0], SafetyConfig()
+        )
     with pytest.raises(ValueError, match="start_joints must be 7 finite values"):
-        BimanualAssist(predictor, JOINTS, JOINTS, "leader_", "follower_", [0.0] * 6,
-                       SafetyConfig())
+        BimanualAssist(predictor, JOINTS, JOINTS, "leader_", "follower_", [0.0] * 6, SafetyConfig())
 
 
-SO101 = ("shoulder_pan.pos", "shoulder_lift.pos", "elbow_flex.pos", "wrist_flex.pos",
-         "wrist_roll.pos", "gripper.pos")
+SO101 = (
+    "shoulder_pan.pos",
+    "shoulder_lift.pos",
+    "elbow_flex.pos",
+    "wrist_flex.pos",
+    "wrist_roll.pos",
+    "gripper.pos",
+)
 
 
 @pytest.fixture(scope="module")
@@ -149,10 +187,17 @@ def so101_checkpoint(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("so101") / "demos"
     names = [f"{side}_{k}" for side in ("left", "right") for k in SO101]
-    ds = LeRobotDataset.create(repo_id="test/so101", fps=30, features={
-        "observation.state": {"dtype": "float32", "shape": (12,), "names": names},
-        "action": {"dtype": "float32", "shape": (12,), "names": names}},
-        root=root, robot_type="bi_so_follower", use_videos=False)
+    ds = LeRobotDataset.create(
+        repo_id="test/so101",
+        fps=30,
+        features={
+            "observation.state": {"dtype": "float32", "shape": (12,), "names": names},
+            "action": {"dtype": "float32", "shape": (12,), "names": names},
+        },
+        root=root,
+        robot_type="bi_so_follower",
+        use_videos=False,
+    )
     t = np.arange(300) / 30
     rng = np.random.default_rng(5)
     amplitude, phase = rng.uniform(10, 30, 6), rng.uniform(0, 2 * np.pi, 6)
@@ -164,30 +209,46 @@ def so101_checkpoint(tmp_path_factory):
             ds.add_frame({"observation.state": row, "action": row, "task": "mirror"})
         ds.save_episode()
     ds.finalize()
-    result = train(TrainConfig(dataset=DatasetConfig(str(root)), input=["action[0:6]"],
-                               output=["action[6:12]"],
-                               split=SplitConfig(train_episodes=[0], test_episodes=[1]),
-                               model=ModelConfig("linear_tsk", {"n_rules": 3}),
-                               output_dir=str(root.parent / "run"), plots=False,
-                               progress=False), log=lambda _: None)
+    result = train(
+        TrainConfig(
+            dataset=DatasetConfig(str(root)),
+            input=["action[0:6]"],
+            output=["action[6:12]"],
+            split=SplitConfig(train_episodes=[0], test_episodes=[1]),
+            model=ModelConfig("linear_tsk", {"n_rules": 3}),
+            output_dir=str(root.parent / "run"),
+            plots=False,
+            progress=False,
+        ),
+        log=lambda _: None,
+    )
     return result.checkpoint, load_columns(root, "action[0:6]", [1])[0]
 
 
 def test_joint_space_model_commands_the_assisted_arm_directly(so101_checkpoint):
     ckpt, leader = so101_checkpoint
     model = load_model(ckpt)
-    assist = BimanualAssist(StreamingPredictor(model), SO101, SO101, "left_", "right_",
-                            [0.0] * 6, None, dt=1 / 30)
+    assist = BimanualAssist(
+        StreamingPredictor(model), SO101, SO101, "left_", "right_", [0.0] * 6, None, dt=1 / 30
+    )
     assist.reset()
     actions = [assist(dict(zip(SO101, row, strict=True))) for row in leader]
     right = np.array([[a[f"right_{k}"] for k in SO101] for a in actions])
-    np.testing.assert_allclose(right, model.predict(leader, 1 / 30, causal=True).numpy(),
-                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        right, model.predict(leader, 1 / 30, causal=True).numpy(), rtol=0, atol=1e-9
+    )
     assert [actions[-1][f"left_{k}"] for k in SO101] == leader[-1].tolist()
     # with the safety layer, a lost leader joint holds the arm: it decelerates, never speeds up
-    safe = BimanualAssist(StreamingPredictor(model), SO101, SO101, "left_", "right_",
-                          right[0], SafetyConfig(max_angular_speed=180, max_angular_accel=3000),
-                          dt=1 / 30)
+    safe = BimanualAssist(
+        StreamingPredictor(model),
+        SO101,
+        SO101,
+        "left_",
+        "right_",
+        right[0],
+        SafetyConfig(max_angular_speed=180, max_angular_accel=3000),
+        dt=1 / 30,
+    )
     safe.reset()
     for row in leader[:9]:
         safe(dict(zip(SO101, row, strict=True)))
@@ -200,8 +261,9 @@ def test_joint_space_model_commands_the_assisted_arm_directly(so101_checkpoint):
     assert after["left_shoulder_pan.pos"] == leader[9, 0]  # the last reading is repeated
     assert (np.abs(safe.command - before) <= np.abs(before - earlier) + 1e-12).all()
     with pytest.raises(ValueError, match="fitted at dt = 0.0333.*loop runs at 0.01"):
-        BimanualAssist(StreamingPredictor(model), SO101, SO101, "left_", "right_", [0.0] * 6,
-                       None, dt=0.01)
+        BimanualAssist(
+            StreamingPredictor(model), SO101, SO101, "left_", "right_", [0.0] * 6, None, dt=0.01
+        )
 
 
 def test_failed_leader_reads_hold_then_raise(checkpoint):
@@ -212,16 +274,25 @@ def test_failed_leader_reads_hold_then_raise(checkpoint):
     )
 
     ckpt, _ = checkpoint
-    leader = It2pfReplayLeaderConfig(dataset=str(BALL), joints="observation.state[0:7]",
-                                     episode=1, strip_prefix="leader_")
-    teleop = It2pfAssisted(It2pfAssistedConfig(
-        leader=leader, checkpoint=str(ckpt), start_joints=_start_joints(),
-        leader_prefix="leader_", assisted_prefix="follower_", max_missed_reads=3))
+    leader = It2pfReplayLeaderConfig(
+        dataset=str(BALL), joints="observation.state[0:7]", episode=1, strip_prefix="leader_"
+    )
+    teleop = It2pfAssisted(
+        It2pfAssistedConfig(
+            leader=leader,
+            checkpoint=str(ckpt),
+            start_joints=_start_joints(),
+            leader_prefix="leader_",
+            assisted_prefix="follower_",
+            max_missed_reads=3,
+        )
+    )
     teleop.connect()
     read = teleop.leader.get_action
 
     def broken():
         raise ConnectionError("no status packet")
+
     teleop.leader.get_action = broken
     with pytest.raises(ConnectionError):  # no reading yet that could be repeated
         teleop.get_action()
@@ -234,8 +305,9 @@ def test_failed_leader_reads_hold_then_raise(checkpoint):
         held.append(teleop.get_action())
         active.append(teleop.assist.safety.active)
     assert [a[0] for a in active] == ["nonfinite_hold"] * 2
-    assert [h[f"leader_{j}"] for h in held for j in JOINTS] == 2 * [last[f"leader_{j}"]
-                                                                    for j in JOINTS]
+    assert [h[f"leader_{j}"] for h in held for j in JOINTS] == 2 * [
+        last[f"leader_{j}"] for j in JOINTS
+    ]
     with pytest.raises(ConnectionError, match="no status packet"):
         teleop.get_action()
     teleop.leader.get_action = read

@@ -15,8 +15,9 @@ from torch_it2pf.membership._gpytorch_model import MembershipExactGP
 def _blobs(seed: int, n_per: int = 60):
     gen = torch.Generator().manual_seed(seed)
     centers = torch.tensor([[-1.5, 0.0], [1.5, 0.5], [0.0, 1.8]], dtype=torch.float64)
-    clean = torch.cat([c + 0.4 * torch.randn(n_per, 2, generator=gen, dtype=torch.float64)
-                       for c in centers])
+    clean = torch.cat(
+        [c + 0.4 * torch.randn(n_per, 2, generator=gen, dtype=torch.float64) for c in centers]
+    )
     measured = clean + 0.15 * torch.randn(clean.shape, generator=gen, dtype=torch.float64)
     return centers, clean, measured
 
@@ -85,8 +86,9 @@ def test_posterior_matches_gpytorch():
 
 def test_bounds_are_ordered_and_clamped():
     gp = _fitted(seed=2)
-    query = 4.0 * torch.randn(2000, 2, dtype=torch.float64,
-                              generator=torch.Generator().manual_seed(5))
+    query = 4.0 * torch.randn(
+        2000, 2, dtype=torch.float64, generator=torch.Generator().manual_seed(5)
+    )
     lower, upper = gp(query)
     assert bool((lower >= 0).all()) and bool((upper <= 1).all()) and bool((lower <= upper).all())
     # The footprint widens away from the data: far queries have a wider interval than near ones.
@@ -97,8 +99,9 @@ def test_bounds_are_ordered_and_clamped():
 
 def test_prior_mean_is_fcm_grade_and_observations_are_measured_grades():
     centers, clean, measured = _blobs(0)
-    gp = GPMembership(centers, chi=2.0).fit(clean, measured, n_observations=500,
-                                            learn_hyperparameters=False)
+    gp = GPMembership(centers, chi=2.0).fit(
+        clean, measured, n_observations=500, learn_hyperparameters=False
+    )
     assert gp.train_x.shape == clean.shape  # m >= N uses every sample
     torch.testing.assert_close(gp.train_x, clean)
     torch.testing.assert_close(gp.train_y.T, fcm_membership(measured, centers, 2.0))
@@ -131,8 +134,14 @@ def test_posterior_functions_script():
     gp = _fitted(seed=4)
     scripted = torch.jit.script(rbf_posterior)
     query = torch.randn(7, 2, dtype=torch.float64, generator=torch.Generator().manual_seed(7))
-    args = (query, gp.train_x, gp.chol, gp.weights, gp.outputscale.detach(),
-            gp.lengthscale.detach())
+    args = (
+        query,
+        gp.train_x,
+        gp.chol,
+        gp.weights,
+        gp.outputscale.detach(),
+        gp.lengthscale.detach(),
+    )
     for got, want in zip(scripted(*args), rbf_posterior(*args), strict=True):
         torch.testing.assert_close(got, want, rtol=0, atol=0)
     torch.jit.script(interval_bounds)
@@ -145,8 +154,9 @@ def _gpytorch_reference(gp: GPMembership, learn_noise: bool):
     train_x = gp.train_x.unsqueeze(0).expand(l, -1, -1)
     with torch.no_grad():
         train_y = gp.train_y
-    model = MembershipExactGP(train_x, train_y, gp.centers, float(gp.chi.detach()),
-                              likelihood).double()
+    model = MembershipExactGP(
+        train_x, train_y, gp.centers, float(gp.chi.detach()), likelihood
+    ).double()
     with torch.no_grad():
         model.covar_module.outputscale = gp.outputscale.detach().clone()
         model.covar_module.base_kernel.lengthscale = gp.lengthscale.detach().reshape(l, 1, 1)
@@ -159,6 +169,7 @@ def _gpytorch_reference(gp: GPMembership, learn_noise: bool):
 
 def test_closed_form_mll_and_gradient_equal_gpytorch_autograd():
     from torch_it2pf.membership.gp_membership import _negative_mll
+
     centers, clean, measured = _blobs(4)
     gp = GPMembership(centers, chi=2.0, outputscale=0.05, lengthscale=0.7, noise_std=0.2)
     gp.fit(clean, measured, n_observations=90, learn_hyperparameters=False)
@@ -169,14 +180,18 @@ def test_closed_form_mll_and_gradient_equal_gpytorch_autograd():
     loss.sum().backward()
     residual = (gp.train_y - gp.prior(gp.train_x).T).detach()
     sqdist = torch.cdist(gp.train_x, gp.train_x).square()
-    raws = [model.covar_module.raw_outputscale.detach(),
-            model.covar_module.base_kernel.raw_lengthscale.detach().reshape(-1),
-            likelihood.noise_covar.raw_noise.detach().reshape(-1)]
+    raws = [
+        model.covar_module.raw_outputscale.detach(),
+        model.covar_module.base_kernel.raw_lengthscale.detach().reshape(-1),
+        likelihood.noise_covar.raw_noise.detach().reshape(-1),
+    ]
     ours, grads = _negative_mll(sqdist, residual, *raws)
     torch.testing.assert_close(ours, loss.detach(), rtol=1e-9, atol=0)
-    references = [model.covar_module.raw_outputscale.grad,
-                  model.covar_module.base_kernel.raw_lengthscale.grad.reshape(-1),
-                  likelihood.noise_covar.raw_noise.grad.reshape(-1)]
+    references = [
+        model.covar_module.raw_outputscale.grad,
+        model.covar_module.base_kernel.raw_lengthscale.grad.reshape(-1),
+        likelihood.noise_covar.raw_noise.grad.reshape(-1),
+    ]
     for grad, reference in zip(grads, references, strict=True):
         torch.testing.assert_close(grad, reference, rtol=1e-9, atol=1e-12)
 
@@ -197,20 +212,26 @@ def test_adam_fit_follows_the_gpytorch_trajectory(learn_noise):
         optimizer.step()
     gp.fit(clean, measured, n_observations=80, n_iter=30, learn_noise=learn_noise)
     with torch.no_grad():
-        torch.testing.assert_close(gp.outputscale, model.covar_module.outputscale,
-                                   rtol=1e-9, atol=0)
-        torch.testing.assert_close(gp.lengthscale,
-                                   model.covar_module.base_kernel.lengthscale.reshape(-1),
-                                   rtol=1e-9, atol=0)
-        torch.testing.assert_close(gp.noise_std.square(), likelihood.noise.reshape(-1),
-                                   rtol=1e-9, atol=0)
+        torch.testing.assert_close(
+            gp.outputscale, model.covar_module.outputscale, rtol=1e-9, atol=0
+        )
+        torch.testing.assert_close(
+            gp.lengthscale,
+            model.covar_module.base_kernel.lengthscale.reshape(-1),
+            rtol=1e-9,
+            atol=0,
+        )
+        torch.testing.assert_close(
+            gp.noise_std.square(), likelihood.noise.reshape(-1), rtol=1e-9, atol=0
+        )
 
 
 def test_lbfgs_reaches_at_least_the_adam_likelihood():
     centers, clean, measured = _blobs(6)
     adam = GPMembership(centers, chi=2.0).fit(clean, measured, n_observations=80, n_iter=100)
-    lbfgs = GPMembership(centers, chi=2.0).fit(clean, measured, n_observations=80, n_iter=100,
-                                               optimizer="lbfgs")
+    lbfgs = GPMembership(centers, chi=2.0).fit(
+        clean, measured, n_observations=80, n_iter=100, optimizer="lbfgs"
+    )
     assert bool((lbfgs.marginal_log_likelihood() >= adam.marginal_log_likelihood() - 1e-6).all())
     with pytest.raises(ValueError, match="unknown GP optimizer 'sgd'; valid: adam, lbfgs"):
         GPMembership(centers, chi=2.0).fit(clean, measured, optimizer="sgd")
@@ -218,9 +239,11 @@ def test_lbfgs_reaches_at_least_the_adam_likelihood():
 
 def test_low_rank_variance_is_within_its_tolerance_at_the_probes():
     from torch_it2pf.membership.cached_posterior import CachedGPPosterior, low_rank_variance
+
     centers, clean, measured = _blobs(7)
     gp = GPMembership(centers, chi=2.0, lengthscale=1.5).fit(
-        clean, measured, n_observations=120, learn_hyperparameters=False)
+        clean, measured, n_observations=120, learn_hyperparameters=False
+    )
     exact = CachedGPPosterior(gp)
     compressed = CachedGPPosterior(gp)
     rank = low_rank_variance(compressed, clean, tolerance=1e-12)
@@ -237,13 +260,16 @@ def test_low_rank_variance_is_within_its_tolerance_at_the_probes():
 def test_low_rank_inference_defaults_to_the_observation_inputs():
     from torch_it2pf.membership.cached_posterior import CachedGPPosterior, low_rank_variance
     from torch_it2pf.models.inference import low_rank_inference
+
     centers, clean, measured = _blobs(8)
     gp = GPMembership(centers, chi=2.0, lengthscale=1.5).fit(
-        clean, measured, n_observations=120, learn_hyperparameters=False)
+        clean, measured, n_observations=120, learn_hyperparameters=False
+    )
     core = SimpleNamespace(use_gp=True, gp=CachedGPPosterior(gp))
     reference = CachedGPPosterior(gp)
     assert low_rank_inference(core, tolerance=1e-10) == low_rank_variance(
-        reference, gp.train_x, tolerance=1e-10)
+        reference, gp.train_x, tolerance=1e-10
+    )
     torch.testing.assert_close(core.gp.basis, reference.basis, rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="needs a GP membership"):
         low_rank_inference(SimpleNamespace(use_gp=False))

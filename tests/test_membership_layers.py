@@ -17,8 +17,9 @@ from torch_it2pf.membership import (
 F64 = torch.float64
 
 
-def _envelope(z: np.ndarray, centers: np.ndarray, sigma: np.ndarray, spread: np.ndarray,
-              uncertainty: str) -> tuple[np.ndarray, np.ndarray]:
+def _envelope(
+    z: np.ndarray, centers: np.ndarray, sigma: np.ndarray, spread: np.ndarray, uncertainty: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Lower / upper firing as inf / sup over the primary Gaussians on a fine grid of the uncertain
     parameter (per input), then the product over inputs (independent of the closed form)."""
     grid = np.linspace(0.0, 1.0, 4001)
@@ -52,8 +53,9 @@ def test_gaussian_it2_matches_its_envelope_definition(uncertainty):
     with torch.no_grad():
         lower, upper = layer(z)
     assert lower.shape == upper.shape == (200, 3)
-    ref_lower, ref_upper = _envelope(z.numpy(), centers.numpy(), width.numpy(), spread.numpy(),
-                                     uncertainty)
+    ref_lower, ref_upper = _envelope(
+        z.numpy(), centers.numpy(), width.numpy(), spread.numpy(), uncertainty
+    )
     # the infimum is attained at an end of the parameter interval, which the grid holds; the
     # supremum's maximiser is within half a grid step (1/8000 of the interval) of a grid point
     np.testing.assert_allclose(lower.numpy(), ref_lower, rtol=0, atol=1e-12)
@@ -69,8 +71,10 @@ def test_gaussian_it2_gradcheck():
     z = torch.randn(5, 3, generator=gen, dtype=F64).requires_grad_(True)
     for uncertainty in ("std", "mean"):
         layer = GaussianIT2Membership(centers, 0.8, 0.2, uncertainty=uncertainty)
-        params = tuple(p.detach().clone().requires_grad_(True) for p in
-                       (layer.centers, layer.raw_width, layer.raw_spread))
+        params = tuple(
+            p.detach().clone().requires_grad_(True)
+            for p in (layer.centers, layer.raw_width, layer.raw_spread)
+        )
 
         def f(c, raw_width, raw_spread, z, layer=layer):
             values = {"centers": c, "raw_width": raw_width, "raw_spread": raw_spread}
@@ -99,11 +103,11 @@ def test_fcm_layer_is_the_fcm_grade_twice_and_scripts():
 
 def test_fcm_layer_gradcheck_in_centres_and_chi():
     gen = torch.Generator().manual_seed(5)
-    layer = FCMMembership(torch.randn(3, 2, generator=gen, dtype=F64), chi=1.8,
-                          learn_centers=True, learn_chi=True)
+    layer = FCMMembership(
+        torch.randn(3, 2, generator=gen, dtype=F64), chi=1.8, learn_centers=True, learn_chi=True
+    )
     z = torch.randn(6, 2, generator=gen, dtype=F64).requires_grad_(True)
-    params = tuple(p.detach().clone().requires_grad_(True) for p in
-                   (layer.centers, layer.raw_chi))
+    params = tuple(p.detach().clone().requires_grad_(True) for p in (layer.centers, layer.raw_chi))
 
     def f(centers, raw_chi, z):
         values = {"centers": centers, "raw_chi": raw_chi}
@@ -116,8 +120,9 @@ def test_gaussian_layer_scripts():
     gen = torch.Generator().manual_seed(3)
     z = torch.randn(6, 2, generator=gen, dtype=F64)
     for uncertainty in ("std", "mean"):
-        layer = GaussianIT2Membership(torch.randn(3, 2, generator=gen, dtype=F64),
-                                      uncertainty=uncertainty)
+        layer = GaussianIT2Membership(
+            torch.randn(3, 2, generator=gen, dtype=F64), uncertainty=uncertainty
+        )
         scripted = torch.jit.script(layer)
         for got, want in zip(scripted(z), layer(z), strict=True):
             torch.testing.assert_close(got, want, rtol=0, atol=0)
@@ -127,9 +132,12 @@ def test_gp_membership_has_the_common_interface():
     gen = torch.Generator().manual_seed(4)
     centers = torch.randn(3, 2, generator=gen, dtype=F64)
     z = torch.randn(120, 2, generator=gen, dtype=F64)
-    gp = GPMembership(centers, chi=2.0).fit(z, z + 0.05 * torch.randn(120, 2, generator=gen,
-                                                                     dtype=F64),
-                                            n_observations=40, learn_hyperparameters=False)
+    gp = GPMembership(centers, chi=2.0).fit(
+        z,
+        z + 0.05 * torch.randn(120, 2, generator=gen, dtype=F64),
+        n_observations=40,
+        learn_hyperparameters=False,
+    )
     assert isinstance(gp, MembershipLayer)
     assert isinstance(GaussianIT2Membership(centers), MembershipLayer)
     assert isinstance(FCMMembership(centers), MembershipLayer)
@@ -145,8 +153,9 @@ def test_normalized_firing():
     lower = torch.tensor([[0.1, 0.3, 0.0], [0.0, 0.0, 0.0]], dtype=F64)
     upper = torch.tensor([[0.3, 0.5, 0.2], [0.0, 0.0, 0.0]], dtype=F64)
     w = normalized_firing(lower, upper)
-    torch.testing.assert_close(w[0], torch.tensor([0.2, 0.4, 0.1], dtype=F64) / 0.7, rtol=0,
-                               atol=1e-15)
+    torch.testing.assert_close(
+        w[0], torch.tensor([0.2, 0.4, 0.1], dtype=F64) / 0.7, rtol=0, atol=1e-15
+    )
     assert torch.equal(w[1], torch.zeros(3, dtype=F64))  # nothing fires: no rule is updated
     grade = fcm_membership(torch.randn(5, 2, dtype=F64), torch.randn(3, 2, dtype=F64))
     torch.testing.assert_close(normalized_firing(grade, grade), grade, rtol=0, atol=1e-15)

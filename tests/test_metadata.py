@@ -10,15 +10,23 @@ from torch_it2pf.metadata import (
     write_metadata,
 )
 
-TRAINER = {"model_name": "gp_it2pfl", "input_features": ["observation.leader_ee"],
-           "output_features": ["observation.follower_ee"],
-           "input_spec": ["observation.leader_ee[x,y,z]"],
-           "output_spec": ["observation.follower_ee[x,y,z]"], "input_names": ["x", "y", "z"],
-           "output_names": ["x", "y", "z"], "fps": 100.0, "dt": 0.01,
-           "dataset": {"root": "/data/ball", "repo_id": "local/ball"},
-           "split": {"train": [[0, 0, 100]]}, "train_episodes": [0, 1], "test_episodes": [2],
-           "workspace_bounds": {"lower": [0.0, -1.0, 0.0], "upper": [1.0, 1.0, 0.5]},
-           "input_bounds": {"lower": [0.0, 0.0, 0.0], "upper": [1.0, 1.0, 1.0]}}
+TRAINER = {
+    "model_name": "gp_it2pfl",
+    "input_features": ["observation.leader_ee"],
+    "output_features": ["observation.follower_ee"],
+    "input_spec": ["observation.leader_ee[x,y,z]"],
+    "output_spec": ["observation.follower_ee[x,y,z]"],
+    "input_names": ["x", "y", "z"],
+    "output_names": ["x", "y", "z"],
+    "fps": 100.0,
+    "dt": 0.01,
+    "dataset": {"root": "/data/ball", "repo_id": "local/ball"},
+    "split": {"train": [[0, 0, 100]]},
+    "train_episodes": [0, 1],
+    "test_episodes": [2],
+    "workspace_bounds": {"lower": [0.0, -1.0, 0.0], "upper": [1.0, 1.0, 0.5]},
+    "input_bounds": {"lower": [0.0, 0.0, 0.0], "upper": [1.0, 1.0, 1.0]},
+}
 
 
 def test_a_trainer_record_round_trips():
@@ -34,16 +42,19 @@ def test_the_assistance_experiments_old_workspace_key_is_read():
     assert read_metadata(old).workspace_bounds == Bounds((0.0, 0.0), (1.0, 2.0))
 
 
-@pytest.mark.parametrize(("data", "message"), [
-    ({"version": METADATA_VERSION + 1}, "upgrade torch-it2pf"),
-    ({"version": True}, "version must be an int"),
-    ({"colour": "red"}, "unknown metadata keys \\['colour'\\]"),
-    ({"fps": "100"}, "positive number"),
-    ({"test_episodes": [1.5]}, "list of ints"),
-    ({"input_names": [1, 2]}, "list of strings"),
-    ({"workspace_bounds": {"lower": [1.0], "upper": [0.0]}}, "lower <= upper"),
-    ({"dataset": "ball"}, "must be a dict"),
-])
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        ({"version": METADATA_VERSION + 1}, "upgrade torch-it2pf"),
+        ({"version": True}, "version must be an int"),
+        ({"colour": "red"}, "unknown metadata keys \\['colour'\\]"),
+        ({"fps": "100"}, "positive number"),
+        ({"test_episodes": [1.5]}, "list of ints"),
+        ({"input_names": [1, 2]}, "list of strings"),
+        ({"workspace_bounds": {"lower": [1.0], "upper": [0.0]}}, "lower <= upper"),
+        ({"dataset": "ball"}, "must be a dict"),
+    ],
+)
 def test_malformed_records_name_the_problem(data, message):
     with pytest.raises(ValueError, match=message):
         read_metadata(data)

@@ -28,8 +28,9 @@ def data():
 
 def test_rmse_per_axis_closed_form(data):
     y, y_hat = data
-    expected = np.array([np.sqrt(np.mean([(y[i, k] - y_hat[i, k]) ** 2 for i in range(200)]))
-                         for k in range(3)])
+    expected = np.array(
+        [np.sqrt(np.mean([(y[i, k] - y_hat[i, k]) ** 2 for i in range(200)])) for k in range(3)]
+    )
     np.testing.assert_allclose(rmse_per_axis(y, y_hat).numpy(), expected, rtol=1e-12)
     np.testing.assert_allclose(rmse(y, y_hat, "per_axis").numpy(), expected, rtol=1e-12)
 
@@ -68,8 +69,11 @@ def test_rmse_input_errors(data):
         rmse_eq24(y[:, 0], y_hat[:, 0])
     bad = y_hat.copy()
     bad[5, 1] = np.nan
-    with pytest.raises(ValueError, match=r"y_pred contains NaN or inf in 1 entries \(first at "
-                                         r"index \(5, 1\)\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"y_pred contains NaN or inf in 1 entries \(first at "
+        r"index \(5, 1\)\)",
+    ):
         rmse_per_axis(y, bad)
 
 
@@ -98,20 +102,33 @@ def test_regression_metrics(data):
 
 
 def test_results_json_splits_vectors_and_serialises():
-    rows = {"NN": {"rmse": torch.tensor([0.1, 0.2, 0.3]), "mean_axis_rmse": 0.2},
-            "GP": {"rmse": np.array([0.4, 0.5, 0.6]), "fou": torch.tensor(0.25)}}
+    rows = {
+        "NN": {"rmse": torch.tensor([0.1, 0.2, 0.3]), "mean_axis_rmse": 0.2},
+        "GP": {"rmse": np.array([0.4, 0.5, 0.6]), "fou": torch.tensor(0.25)},
+    }
     out = results_json(rows)
-    assert out == {"NN": {"rmse_x": pytest.approx(0.1), "rmse_y": pytest.approx(0.2),
-                          "rmse_z": pytest.approx(0.3), "mean_axis_rmse": 0.2},
-                   "GP": {"rmse_x": 0.4, "rmse_y": 0.5, "rmse_z": 0.6, "fou": 0.25}}
+    assert out == {
+        "NN": {
+            "rmse_x": pytest.approx(0.1),
+            "rmse_y": pytest.approx(0.2),
+            "rmse_z": pytest.approx(0.3),
+            "mean_axis_rmse": 0.2,
+        },
+        "GP": {"rmse_x": 0.4, "rmse_y": 0.5, "rmse_z": 0.6, "fou": 0.25},
+    }
     assert json.loads(json.dumps(out)) == out
     with pytest.raises(ValueError, match="metric 'rmse' of 'NN' has 2 values"):
         results_json({"NN": {"rmse": [0.1, 0.2]}})
 
 
 def test_results_table_markdown():
-    table = results_table({"NN": {"mean_axis_rmse": 0.58081234, "rmse_eq24": 1.0},
-                           "GP-IT2PFL": {"mean_axis_rmse": 0.074}}, precision=3)
+    table = results_table(
+        {
+            "NN": {"mean_axis_rmse": 0.58081234, "rmse_eq24": 1.0},
+            "GP-IT2PFL": {"mean_axis_rmse": 0.074},
+        },
+        precision=3,
+    )
     assert table.splitlines() == [
         "| model | mean_axis_rmse | rmse_eq24 |",
         "|---|---|---|",

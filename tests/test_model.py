@@ -64,7 +64,7 @@ def test_streams_in_a_batch_are_independent(data, model):
     for t in range(50):
         pair = torch.stack([x[t], x[49 - t]])
         y_pair, state = model.step(pair, state)
-        y_one, single = model.step(x[t:t + 1], single)
+        y_one, single = model.step(x[t : t + 1], single)
         torch.testing.assert_close(y_pair[:1], y_one, rtol=0, atol=1e-12)
 
 
@@ -81,8 +81,9 @@ def test_save_load_round_trip(tmp_path, data, model):
     model.save(tmp_path / "ckpt")
     loaded = GPIT2PFL.load(tmp_path / "ckpt")
     assert loaded.metadata == model.metadata
-    torch.testing.assert_close(loaded.predict(data.x, DT), model.predict(data.x, DT), rtol=0,
-                               atol=0)
+    torch.testing.assert_close(
+        loaded.predict(data.x, DT), model.predict(data.x, DT), rtol=0, atol=0
+    )
     assert loaded.config == model.config
 
 
@@ -121,12 +122,21 @@ def test_config_validation():
 
 def test_paper_preset_and_overrides():
     paper = GPIT2PFLConfig.paper(degree=3)
-    assert (paper.n_rules, paper.chi, paper.alpha, paper.sigma_eps, paper.degree) == \
-        (4, 2.0, 1.96, 0.1, 3)
-    assert GPIT2PFLConfig.paper().to_dict() == {**GPIT2PFLConfig().to_dict(), "n_rules": 4,
-                                                "chi": 2.0, "input_margin": None,
-                                                "output_margin": None,
-                                                "innovation_gate": None}
+    assert (paper.n_rules, paper.chi, paper.alpha, paper.sigma_eps, paper.degree) == (
+        4,
+        2.0,
+        1.96,
+        0.1,
+        3,
+    )
+    assert GPIT2PFLConfig.paper().to_dict() == {
+        **GPIT2PFLConfig().to_dict(),
+        "n_rules": 4,
+        "chi": 2.0,
+        "input_margin": None,
+        "output_margin": None,
+        "innovation_gate": None,
+    }
     with pytest.raises(ValueError, match="chi must be > 1"):
         GPIT2PFLConfig.paper(chi=0.5)
 
@@ -144,8 +154,10 @@ def _poke(t, value):
         (lambda x, y: (x, _poke(y, float("inf"))), "y contains NaN or inf"),
         (lambda x, y: (x[:, 0], y), r"x must be 2-D"),
         (lambda x, y: (x, y[:-3]), "same number of samples"),
-        (lambda x, y: (torch.cat([x, torch.ones(len(x), 1, dtype=x.dtype)], 1), y),
-         "constant column"),
+        (
+            lambda x, y: (torch.cat([x, torch.ones(len(x), 1, dtype=x.dtype)], 1), y),
+            "constant column",
+        ),
         (lambda x, y: (x[:10], y[:10]), "too few samples for the regressor"),
     ],
 )
@@ -169,12 +181,14 @@ def test_predict_and_step_reject_bad_input(model):
 def test_type1_ablation_stores_no_gp_observations(tmp_path, data):
     train, _ = data.split(test_episodes=[3])
     model = GPIT2PFL(GPIT2PFLConfig(membership="type1", n_rules=3)).fit(
-        train.x, train.y, DT, train.episode_index)
+        train.x, train.y, DT, train.episode_index
+    )
     assert model.membership.train_x.shape[0] == 0 and model.membership.chol.numel() == 0
     loaded = GPIT2PFL.load(model.save(tmp_path / "type1"))
     assert (tmp_path / "type1" / "model.safetensors").stat().st_size < 50_000
-    torch.testing.assert_close(loaded.predict(train.x[:200], DT),
-                               model.predict(train.x[:200], DT), rtol=0, atol=0)
+    torch.testing.assert_close(
+        loaded.predict(train.x[:200], DT), model.predict(train.x[:200], DT), rtol=0, atol=0
+    )
 
 
 @pytest.mark.parametrize("batch", [0, -1, 1.5, True])
@@ -186,8 +200,11 @@ def test_init_state_rejects_a_bad_batch_size(model, batch):
 def test_step_rejects_a_state_of_the_wrong_kind_or_dtype(data, model):
     state = model.init_state(1)
     x_t = data.x[:1]
-    for bad, match in [(state._replace(mean=state.mean.float()), "dtype"),
-                       ({"mean": state.mean}, "StreamState"), ((state.mean,), "StreamState")]:
+    for bad, match in [
+        (state._replace(mean=state.mean.float()), "dtype"),
+        ({"mean": state.mean}, "StreamState"),
+        ((state.mean,), "StreamState"),
+    ]:
         with pytest.raises(ValueError, match=match):
             model.step(x_t, bad)
 
@@ -200,8 +217,10 @@ def test_lbfgs_membership_fit_is_a_config_choice(data):
         m.fit(train.x, train.y, DT, train.episode_index)
     assert not torch.equal(adam.membership.raw_lengthscale, lbfgs.membership.raw_lengthscale)
     # L-BFGS reaches at least the likelihood of 20 Adam steps
-    assert float(lbfgs.membership.marginal_log_likelihood().sum()) >= float(
-        adam.membership.marginal_log_likelihood().sum()) - 1e-9
+    assert (
+        float(lbfgs.membership.marginal_log_likelihood().sum())
+        >= float(adam.membership.marginal_log_likelihood().sum()) - 1e-9
+    )
     with pytest.raises(ValueError, match="gp_optimizer"):
         GPIT2PFLConfig(gp_optimizer="sgd")
 

@@ -16,6 +16,7 @@ PEG = ROOT / "datasets" / "peg_transfer"
 
 def _square_and_threads(value: int) -> tuple[int, int]:
     import torch
+
     return value * value, torch.get_num_threads()
 
 
@@ -41,26 +42,37 @@ def test_ray_arguments_and_config():
 
 def test_serial_map_keeps_order_and_runs_one_thread():
     assert parallel_map(_square_and_threads, [3, 1, 2], RayConfig(off=True)) == [
-        (9, 1), (1, 1), (4, 1)]
+        (9, 1),
+        (1, 1),
+        (4, 1),
+    ]
 
 
 def test_ray_map_equals_serial(local_ray):
     items = list(range(6))
     assert parallel_map(_square_and_threads, items, local_ray) == parallel_map(
-        _square_and_threads, items, RayConfig(off=True))
+        _square_and_threads, items, RayConfig(off=True)
+    )
 
 
 def test_cross_validation_on_ray_equals_serial(local_ray, tmp_path):
     from torch_it2pf.training.cross_validation import run_cross_validation
-    recipe = {"experiment": "tiny", "input": "observation.leader_ee[x,y,z]",
-              "output": "observation.follower_ee[z]", "tasks": {"Peg": {"root": str(PEG)}},
-              "models": {"TSK2": {"name": "linear_tsk", "n_rules": 2},
-                         "GP": {"name": "gp_it2pfl", "n_rules": 2, "gp_observations": 32,
-                                "gp_iterations": 5}}}
+
+    recipe = {
+        "experiment": "tiny",
+        "input": "observation.leader_ee[x,y,z]",
+        "output": "observation.follower_ee[z]",
+        "tasks": {"Peg": {"root": str(PEG)}},
+        "models": {
+            "TSK2": {"name": "linear_tsk", "n_rules": 2},
+            "GP": {"name": "gp_it2pfl", "n_rules": 2, "gp_observations": 32, "gp_iterations": 5},
+        },
+    }
     path = tmp_path / "recipe.json"
     path.write_text(json.dumps(recipe))
-    serial = run_cross_validation(path, tmp_path / "serial", log=lambda _: None,
-                                  ray=RayConfig(off=True))
+    serial = run_cross_validation(
+        path, tmp_path / "serial", log=lambda _: None, ray=RayConfig(off=True)
+    )
     remote = run_cross_validation(path, tmp_path / "ray", log=lambda _: None, ray=local_ray)
     assert remote == serial
     assert len(serial["Peg"]["candidates"]["GP"]["folds"]) >= 2
@@ -70,14 +82,16 @@ def test_closed_loop_seeds_on_ray_equal_serial(local_ray):
     from torch_it2pf.assist.experiment import closed_loop
     from torch_it2pf.assist.experiment_config import ExperimentConfig, TaskData
     from torch_it2pf.assist.fitting import fit_task_model, load_task_episodes, task_columns
-    cfg = ExperimentConfig(tasks={"ball": TaskData(str(ROOT / "datasets" / "hand_foot_ball"), 0,
-                                                   (0, 1), (2,))},
-                           seeds=(1000, 1001),
-                           models={"gp_it2pfl": {"n_rules": 2, "gp_observations": 32,
-                                                 "gp_iterations": 5}})
+
+    cfg = ExperimentConfig(
+        tasks={"ball": TaskData(str(ROOT / "datasets" / "hand_foot_ball"), 0, (0, 1), (2,))},
+        seeds=(1000, 1001),
+        models={"gp_it2pfl": {"n_rules": 2, "gp_observations": 32, "gp_iterations": 5}},
+    )
     episodes = load_task_episodes(cfg, "ball")
-    model = fit_task_model("gp_it2pfl", cfg.models["gp_it2pfl"], cfg.tasks["ball"],
-                           task_columns(cfg, "ball"), episodes)
+    model = fit_task_model(
+        "gp_it2pfl", cfg.models["gp_it2pfl"], cfg.tasks["ball"], task_columns(cfg, "ball"), episodes
+    )
     serial = closed_loop(cfg, "ball", model, safety=True, ray=RayConfig(off=True))
     remote = closed_loop(cfg, "ball", model, safety=True, ray=local_ray)
     # a failed episode's completion time is NaN: compare the JSON the experiment writes
@@ -87,15 +101,29 @@ def test_closed_loop_seeds_on_ray_equal_serial(local_ray):
 
 def test_cross_operator_splits_on_ray_equal_serial(local_ray, tmp_path):
     from torch_it2pf.training.cross_operator import run_cross_operator
+
     part = {"episodes": 1, "samples": 200}
-    recipe = {"experiment": "tiny", "output_dir": str(tmp_path / "out"),
-              "splits": {f"nominal -> brisk {seed}": {
-                  "kind": "synthetic", "train": {"profile": "nominal", "seed": seed, **part},
-                  "test": {"profile": "brisk", "seed": seed + 10, **part}} for seed in (1, 2)},
-              "models": {"Neural network": {"name": "neural_network", "max_epochs": 3,
-                                            "progress": False},
-                         "GP-IT2PFL": {"name": "gp_it2pfl", "n_rules": 2,
-                                       "gp_observations": 32, "gp_iterations": 5}}}
+    recipe = {
+        "experiment": "tiny",
+        "output_dir": str(tmp_path / "out"),
+        "splits": {
+            f"nominal -> brisk {seed}": {
+                "kind": "synthetic",
+                "train": {"profile": "nominal", "seed": seed, **part},
+                "test": {"profile": "brisk", "seed": seed + 10, **part},
+            }
+            for seed in (1, 2)
+        },
+        "models": {
+            "Neural network": {"name": "neural_network", "max_epochs": 3, "progress": False},
+            "GP-IT2PFL": {
+                "name": "gp_it2pfl",
+                "n_rules": 2,
+                "gp_observations": 32,
+                "gp_iterations": 5,
+            },
+        },
+    }
     path = tmp_path / "recipe.json"
     path.write_text(json.dumps(recipe))
     one = RayConfig(off=True, threads=1)

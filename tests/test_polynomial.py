@@ -23,8 +23,11 @@ F64 = torch.float64
 def loop_operator(z, alpha, degree):
     """Plain-Python transcription of eq 9: col_p <z, alpha_p>, entry g of block p."""
     n = len(z)
-    return [sum(z[g] ** (degree - q) * alpha[p] ** (q - 1) for q in range(1, degree + 1))
-            for p in range(n) for g in range(n)]
+    return [
+        sum(z[g] ** (degree - q) * alpha[p] ** (q - 1) for q in range(1, degree + 1))
+        for p in range(n)
+        for g in range(n)
+    ]
 
 
 def sample(n, batch=7, seed=0, dtype=F64):
@@ -43,8 +46,9 @@ def test_operator_matches_loop_transcription(n, degree):
         zi, ai = z[i].tolist(), alpha[i].tolist()
         expected = torch.tensor(loop_operator(zi, ai, degree), dtype=F64)
         torch.testing.assert_close(out[i], expected, rtol=1e-13, atol=1e-13)
-        torch.testing.assert_close(solo[i], torch.tensor(loop_operator(zi, zi, degree), dtype=F64),
-                                   rtol=1e-13, atol=1e-13)
+        torch.testing.assert_close(
+            solo[i], torch.tensor(loop_operator(zi, zi, degree), dtype=F64), rtol=1e-13, atol=1e-13
+        )
 
 
 @pytest.mark.parametrize("degree", [1, 2, 3, 4])
@@ -57,7 +61,7 @@ def test_solo_operator_closed_forms(degree):
     # geometric sum: (z_g^d - alpha_p^d) / (z_g - alpha_p) off the diagonal z_g == alpha_p
     cross = polynomial_operator(z, alpha, degree).reshape(7, 4, 4)
     zg, ap = z.unsqueeze(-2), alpha.unsqueeze(-1)
-    torch.testing.assert_close(cross, (zg ** degree - ap ** degree) / (zg - ap))
+    torch.testing.assert_close(cross, (zg**degree - ap**degree) / (zg - ap))
 
 
 def test_regressor_layout_bias_and_terms():
@@ -71,8 +75,9 @@ def test_regressor_layout_bias_and_terms():
     solo = polynomial_regressor(z, None, None, 2, terms=("zz",))  # ablation without cross terms
     torch.testing.assert_close(solo, full[:, 18:27], rtol=0, atol=0)
     reordered = polynomial_regressor(z, v, None, 3, terms=("zz", "zv"))
-    torch.testing.assert_close(reordered, torch.cat([polynomial_operator(z, z, 3),
-                                                     polynomial_operator(z, v, 3)], -1))
+    torch.testing.assert_close(
+        reordered, torch.cat([polynomial_operator(z, z, 3), polynomial_operator(z, v, 3)], -1)
+    )
     module = PolynomialRegressor(2, bias=True)
     assert module.n_features(3) == 28 == module(z, v, a).shape[-1]
     assert PolynomialRegressor(3, terms=("zz",)).n_features(4) == 16
@@ -93,7 +98,8 @@ def test_gradcheck_float64(degree):
     z, v, a = (t[:3].requires_grad_() for t in sample(3, seed=degree))
     assert torch.autograd.gradcheck(lambda z, a: polynomial_operator(z, a, degree), (z, a))
     assert torch.autograd.gradcheck(
-        lambda z, v, a: polynomial_regressor(z, v, a, degree, bias=True), (z, v, a))
+        lambda z, v, a: polynomial_regressor(z, v, a, degree, bias=True), (z, v, a)
+    )
 
 
 def test_gradient_finite_at_zero():
@@ -114,54 +120,68 @@ def test_torchscript_equals_eager(terms, bias):
     core = torch.jit.script(polynomial_operator_core)
     torch.testing.assert_close(core(z, a, 3), polynomial_operator(z, a, 3), rtol=0, atol=0)
     regressor_core = torch.jit.script(polynomial_regressor_core)
-    torch.testing.assert_close(regressor_core(z, v, a, 3, bias, list(terms)),
-                               module(z, v, a), rtol=0, atol=0)
+    torch.testing.assert_close(
+        regressor_core(z, v, a, 3, bias, list(terms)), module(z, v, a), rtol=0, atol=0
+    )
 
 
 @settings(max_examples=30, deadline=None)
-@given(batch=st.lists(st.integers(1, 3), max_size=3), n=st.integers(1, 5),
-       degree=st.integers(1, 4), dtype=st.sampled_from([torch.float32, torch.float64]),
-       seed=st.integers(0, 2**31 - 1))
+@given(
+    batch=st.lists(st.integers(1, 3), max_size=3),
+    n=st.integers(1, 5),
+    degree=st.integers(1, 4),
+    dtype=st.sampled_from([torch.float32, torch.float64]),
+    seed=st.integers(0, 2**31 - 1),
+)
 def test_operator_shapes_and_dtypes(batch, n, degree, dtype, seed):
     generator = torch.Generator().manual_seed(seed)
     z, alpha = (torch.randn(*batch, n, generator=generator, dtype=dtype) for _ in range(2))
     out = polynomial_operator(z, alpha, degree)
     assert out.shape == (*batch, n * n) and out.dtype == dtype
     flat_z, flat_a = z.reshape(-1, n).double(), alpha.reshape(-1, n).double()
-    expected = torch.tensor([loop_operator(zi, ai, degree) for zi, ai in
-                             zip(flat_z.tolist(), flat_a.tolist(), strict=True)], dtype=F64)
+    expected = torch.tensor(
+        [
+            loop_operator(zi, ai, degree)
+            for zi, ai in zip(flat_z.tolist(), flat_a.tolist(), strict=True)
+        ],
+        dtype=F64,
+    )
     tolerance = 1e-5 if dtype == torch.float32 else 1e-12
-    torch.testing.assert_close(out.double().reshape(-1, n * n), expected.reshape(-1, n * n),
-                               rtol=tolerance, atol=tolerance)
+    torch.testing.assert_close(
+        out.double().reshape(-1, n * n), expected.reshape(-1, n * n), rtol=tolerance, atol=tolerance
+    )
 
 
 def _vectors():
     return torch.zeros(2, 3), torch.zeros(2, 3), torch.zeros(2, 3)
 
 
-@pytest.mark.parametrize(("call", "message"), [
-    (lambda z, v, a: polynomial_operator(z, a, 0), "degree must be >= 1"),
-    (lambda z, v, a: polynomial_operator(z, a, 2.0), "degree must be an integer"),
-    (lambda z, v, a: polynomial_operator(z, a, True), "degree must be an integer"),
-    (lambda z, v, a: polynomial_operator(z, a[:, :2], 2), "share one shape"),
-    (lambda z, v, a: polynomial_operator(z, a.double(), 2), "share one dtype"),
-    (lambda z, v, a: polynomial_operator(z[:, :0], a[:, :0], 2), r"n >= 1"),
-    (lambda z, v, a: polynomial_operator(z[0, 0], a[0, 0], 2), r"n >= 1"),
-    (lambda z, v, a: polynomial_operator(z.long(), a.long(), 2), "floating dtype"),
-    (lambda z, v, a: polynomial_operator(z.fill_(math.nan), a, 2), "z contains NaN or inf"),
-    (lambda z, v, a: polynomial_regressor(z, v, a.fill_(math.inf), 2), "a contains NaN or inf"),
-    (lambda z, v, a: polynomial_regressor(z, None, a, 2), "'zv' but v is None"),
-    (lambda z, v, a: polynomial_regressor(z, v, None, 2), "'za' but a is None"),
-    (lambda z, v, a: polynomial_regressor(z, v, a, 2, terms=("zz", "zx")), "valid terms"),
-    (lambda z, v, a: polynomial_regressor(z, v, a, 2, terms=("zz", "zz")), "not repeat"),
-    (lambda z, v, a: polynomial_regressor(z, v, a, 2, terms=()), "at least one block"),
-    (lambda z, v, a: polynomial_regressor(z, v, a, 2, terms="zz"), "tuple of block names"),
-    (lambda z, v, a: PolynomialRegressor(0), "degree must be >= 1"),
-    (lambda z, v, a: PolynomialRegressor(2, terms=("xx",)), "valid terms"),
-    (lambda z, v, a: PolynomialRegressor(2)(z, v[:1], a), "share one shape"),
-    (lambda z, v, a: PolynomialRegressor(2)(z, None, a), "'zv' but v is None"),
-    (lambda z, v, a: linear_regressor(z.fill_(math.nan)), "z contains NaN or inf"),
-])
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda z, v, a: polynomial_operator(z, a, 0), "degree must be >= 1"),
+        (lambda z, v, a: polynomial_operator(z, a, 2.0), "degree must be an integer"),
+        (lambda z, v, a: polynomial_operator(z, a, True), "degree must be an integer"),
+        (lambda z, v, a: polynomial_operator(z, a[:, :2], 2), "share one shape"),
+        (lambda z, v, a: polynomial_operator(z, a.double(), 2), "share one dtype"),
+        (lambda z, v, a: polynomial_operator(z[:, :0], a[:, :0], 2), r"n >= 1"),
+        (lambda z, v, a: polynomial_operator(z[0, 0], a[0, 0], 2), r"n >= 1"),
+        (lambda z, v, a: polynomial_operator(z.long(), a.long(), 2), "floating dtype"),
+        (lambda z, v, a: polynomial_operator(z.fill_(math.nan), a, 2), "z contains NaN or inf"),
+        (lambda z, v, a: polynomial_regressor(z, v, a.fill_(math.inf), 2), "a contains NaN or inf"),
+        (lambda z, v, a: polynomial_regressor(z, None, a, 2), "'zv' but v is None"),
+        (lambda z, v, a: polynomial_regressor(z, v, None, 2), "'za' but a is None"),
+        (lambda z, v, a: polynomial_regressor(z, v, a, 2, terms=("zz", "zx")), "valid terms"),
+        (lambda z, v, a: polynomial_regressor(z, v, a, 2, terms=("zz", "zz")), "not repeat"),
+        (lambda z, v, a: polynomial_regressor(z, v, a, 2, terms=()), "at least one block"),
+        (lambda z, v, a: polynomial_regressor(z, v, a, 2, terms="zz"), "tuple of block names"),
+        (lambda z, v, a: PolynomialRegressor(0), "degree must be >= 1"),
+        (lambda z, v, a: PolynomialRegressor(2, terms=("xx",)), "valid terms"),
+        (lambda z, v, a: PolynomialRegressor(2)(z, v[:1], a), "share one shape"),
+        (lambda z, v, a: PolynomialRegressor(2)(z, None, a), "'zv' but v is None"),
+        (lambda z, v, a: linear_regressor(z.fill_(math.nan)), "z contains NaN or inf"),
+    ],
+)
 def test_invalid_input_raises_value_error(call, message):
     with pytest.raises(ValueError, match=message):
         call(*_vectors())

@@ -6,8 +6,10 @@ import torch
 from torch_it2pf import MODEL_NAMES, Prediction, Regressor, make_model
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
 
-FAST = {"neural_network": {"max_epochs": 5, "progress": False},
-        "gp_regression": {"max_train_points": 100, "training_iterations": 5, "progress": False}}
+FAST = {
+    "neural_network": {"max_epochs": 5, "progress": False},
+    "gp_regression": {"max_train_points": 100, "training_iterations": 5, "progress": False},
+}
 GP_FAST = {"gp_observations": 32, "gp_iterations": 5}
 
 
@@ -31,6 +33,6 @@ def test_every_model_has_the_same_calls(data, name):
     state = model.init_state(1)
     steps = []
     for t in range(20):
-        details, state = model.step_details(data.x[t:t + 1], state)
+        details, state = model.step_details(data.x[t : t + 1], state)
         steps.append(details.y)
     torch.testing.assert_close(torch.cat(steps), y[:20], rtol=0, atol=1e-12)

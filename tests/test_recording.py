@@ -11,8 +11,12 @@ from torch_it2pf.sim import make_env
 from torch_it2pf.sim.handles import JawKeys, handle_target, heading
 
 DATASETS = Path(__file__).resolve().parents[1] / "datasets"
-SHIPPED = {"hand_foot_ball": "ball", "hand_foot_block": "block",
-           "hand_foot_conveyor": "conveyor", "peg_transfer": "peg_transfer"}
+SHIPPED = {
+    "hand_foot_ball": "ball",
+    "hand_foot_block": "block",
+    "hand_foot_conveyor": "conveyor",
+    "peg_transfer": "peg_transfer",
+}
 
 
 def _load(root, repo_id):
@@ -33,8 +37,9 @@ def test_make_frame_types_and_validation():
     for key, ft in features.items():
         assert frame[key].shape == tuple(ft["shape"]) and len(ft["names"]) == ft["shape"][0]
         assert frame[key].dtype == (np.bool_ if key == "next.success" else np.float32)
-    assert features["action"]["names"][:5] == [f"leader_{n}" for n in
-                                               ("x", "y", "z", "roll", "theta")]
+    assert features["action"]["names"][:5] == [
+        f"leader_{n}" for n in ("x", "y", "z", "roll", "theta")
+    ]
     bad = dict(obs, joint_pos=np.full_like(obs["joint_pos"], np.inf))
     with pytest.raises(ValueError, match="observation.state contains NaN or inf"):
         make_frame(bad, obs["leader_pose"], obs["follower_pose"], False, "task text")
@@ -43,8 +48,23 @@ def test_make_frame_types_and_validation():
 def test_recording_is_deterministic_and_loads_offline(tmp_path, capsys):
     roots = [tmp_path / "a", tmp_path / "b", tmp_path / "c"]
     for root, seed in zip(roots, (4, 4, 5), strict=True):
-        assert record_main(["--task", "block", "--episodes", "2", "--seed", str(seed),
-                            "--root", str(root), "--max-frames", "30"]) == 0
+        assert (
+            record_main(
+                [
+                    "--task",
+                    "block",
+                    "--episodes",
+                    "2",
+                    "--seed",
+                    str(seed),
+                    "--root",
+                    str(root),
+                    "--max-frames",
+                    "30",
+                ]
+            )
+            == 0
+        )
     assert "2 episodes, 60 frames, success 0/2" in capsys.readouterr().out
     a, b, c = (_load(r, "torch-it2pf/block") for r in roots)
     assert a.fps == 100 and a.num_episodes == 2 and a.num_frames == 60
@@ -89,9 +109,11 @@ def test_shipped_dataset(name):
     rows = np.random.default_rng(0).choice(ds.num_frames, 200, replace=False)
     state = cols["observation.state"][rows].astype(np.float64)
     n_lead = len(env.leader.state_names)
-    for limb, key, offset in ((env.leader, "observation.leader_ee", 0),
-                              (env.follower, "observation.follower_ee", n_lead)):
-        pos, _ = limb.kin.forward(state[:, offset: offset + limb.kin.dof])
+    for limb, key, offset in (
+        (env.leader, "observation.leader_ee", 0),
+        (env.follower, "observation.follower_ee", n_lead),
+    ):
+        pos, _ = limb.kin.forward(state[:, offset : offset + limb.kin.dof])
         np.testing.assert_allclose(cols[key][rows, :3], pos, atol=1e-5)
     dim = env.leader.target_dim
     for role, part in (("leader", cols["action"][:, :dim]), ("follower", cols["action"][:, dim:])):
@@ -124,8 +146,10 @@ def test_interactive_handles_to_targets():
     np.testing.assert_allclose(handle_target(env, "follower", keys), [0.51, -0.05, 0.07, 0.2, 0.2])
     arm = make_env("ball", 0)
     arm.reset()
-    np.testing.assert_allclose(handle_target(arm, "leader", keys),
-                               arm.data.mocap_pos[int(arm.model.body("leader_handle").mocapid[0])])
+    np.testing.assert_allclose(
+        handle_target(arm, "leader", keys),
+        arm.data.mocap_pos[int(arm.model.body("leader_handle").mocapid[0])],
+    )
     with pytest.raises(ValueError, match="role"):
         handle_target(arm, "third", keys)
 
@@ -164,11 +188,16 @@ class _FakeViewer:
 def test_interactive_recording_loop_without_a_display(tmp_path, monkeypatch):
     import mujoco.viewer
 
-    monkeypatch.setattr(mujoco.viewer, "launch_passive",
-                        lambda model, data, key_callback: _FakeViewer(model, data, key_callback))
+    monkeypatch.setattr(
+        mujoco.viewer,
+        "launch_passive",
+        lambda model, data, key_callback: _FakeViewer(model, data, key_callback),
+    )
     root = tmp_path / "interactive"
-    assert record_main(["--task", "ball", "--episodes", "1", "--root", str(root),
-                        "--interactive"]) == 0
+    assert (
+        record_main(["--task", "ball", "--episodes", "1", "--root", str(root), "--interactive"])
+        == 0
+    )
     cols = _columns(_load(root, "torch-it2pf/ball"))
     lead_x = cols["action"][:, 0]
     assert lead_x.shape == (25,)

@@ -31,8 +31,11 @@ NEW = ({"tag": "new"}, {"w": torch.full((200_000,), 2.0, dtype=torch.float64)})
 
 def _is_exactly(path, state):
     _, config, tensors, _ = load_checkpoint(path)
-    return config == state[0] and tensors.keys() == state[1].keys() and all(
-        torch.equal(tensors[k], v) for k, v in state[1].items())
+    return (
+        config == state[0]
+        and tensors.keys() == state[1].keys()
+        and all(torch.equal(tensors[k], v) for k, v in state[1].items())
+    )
 
 
 def _edit(path, change):
@@ -91,8 +94,12 @@ def test_a_checkpoint_moved_aside_by_a_killed_fallback_save_is_put_back(tmp_path
     checkpoint at ``.NAME.tmp-PID-XXXXXXXX-old``; the next save restores it first."""
     target = tmp_path / "ckpt"
     save_checkpoint(target, "toy", *OLD)
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True, check=True)
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     temp = tmp_path / f".ckpt.tmp-{int(dead.stdout)}-0badcafe"
     target.rename(temp.with_name(temp.name + "-old"))
     temp.mkdir()
@@ -170,17 +177,20 @@ def test_version_1_checkpoints_without_checksum_still_load(tmp_path):
         load_checkpoint(target)
 
 
-@pytest.mark.parametrize(("change", "message"), [
-    (lambda h: h.update(format_version=True), r"format_version is True \(bool\)"),
-    (lambda h: h.update(format_version="2"), r"format_version is '2' \(str\)"),
-    (lambda h: h.update(format_version=7), r"format version 7, .* reads versions \[1, 2\]"),
-    (lambda h: h.update(tensors=[["w", [200000]]]), "'tensors' is a list, expected a dict"),
-    (lambda h: h.update(config="x"), "'config' is a str, expected a dict"),
-    (lambda h: h.update(kind=3), "'kind' is a int, expected a str"),
-    (lambda h: h["extra"].update(metadata=[1]), "extra.metadata is not a dict"),
-    (lambda h: h.update(tensors={"w": [-200000]}), "list of non-negative integers"),
-    (lambda h: h.update(tensors={"w": [2e5]}), "list of non-negative integers"),
-])
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda h: h.update(format_version=True), r"format_version is True \(bool\)"),
+        (lambda h: h.update(format_version="2"), r"format_version is '2' \(str\)"),
+        (lambda h: h.update(format_version=7), r"format version 7, .* reads versions \[1, 2\]"),
+        (lambda h: h.update(tensors=[["w", [200000]]]), "'tensors' is a list, expected a dict"),
+        (lambda h: h.update(config="x"), "'config' is a str, expected a dict"),
+        (lambda h: h.update(kind=3), "'kind' is a int, expected a str"),
+        (lambda h: h["extra"].update(metadata=[1]), "extra.metadata is not a dict"),
+        (lambda h: h.update(tensors={"w": [-200000]}), "list of non-negative integers"),
+        (lambda h: h.update(tensors={"w": [2e5]}), "list of non-negative integers"),
+    ],
+)
 def test_edited_headers_raise_checkpoint_error(tmp_path, change, message):
     target = save_checkpoint(tmp_path / "c", "toy", *OLD)
     _edit(target, change)
@@ -221,14 +231,21 @@ def test_non_finite_tensors_are_refused_unless_named(tmp_path):
 SMALL_GP = {"n_rules": 3, "gp_observations": 16, "gp_iterations": 2}
 
 
-@pytest.mark.parametrize(("name", "config"), [
-    ("gp_it2pfl", {}), ("gp_it2pfl", {"type_reducer": "soft", "temperature": 0.05}),
-    ("gp_it2pfl", {"dtype": "float32"}), ("gp_it2pfl", {"rls_mode": "global"}),
-    ("gp_it2pfl", {"derivatives": "offline", "type_reducer": "ekm"}),
-    ("type1_pfl", {}), ("it2pfl_no_cross", {}), ("linear_tsk", {}),
-    ("neural_network", {"max_epochs": 3, "progress": False}),
-    ("gp_regression", {"max_train_points": 50, "training_iterations": 2, "progress": False}),
-])
+@pytest.mark.parametrize(
+    ("name", "config"),
+    [
+        ("gp_it2pfl", {}),
+        ("gp_it2pfl", {"type_reducer": "soft", "temperature": 0.05}),
+        ("gp_it2pfl", {"dtype": "float32"}),
+        ("gp_it2pfl", {"rls_mode": "global"}),
+        ("gp_it2pfl", {"derivatives": "offline", "type_reducer": "ekm"}),
+        ("type1_pfl", {}),
+        ("it2pfl_no_cross", {}),
+        ("linear_tsk", {}),
+        ("neural_network", {"max_epochs": 3, "progress": False}),
+        ("gp_regression", {"max_train_points": 50, "training_iterations": 2, "progress": False}),
+    ],
+)
 def test_every_model_kind_and_variant_round_trips(tmp_path, name, config):
     """The header check builds each model without data; that build must work for all of them."""
     torch.manual_seed(0)
@@ -240,8 +257,9 @@ def test_every_model_kind_and_variant_round_trips(tmp_path, name, config):
     assert type(loaded) is type(model)
     for key, value in model.state_dict().items():
         assert torch.equal(loaded.state_dict()[key], value), key
-    torch.testing.assert_close(loaded.predict(data.x[:50], data.dt),
-                               model.predict(data.x[:50], data.dt), rtol=0, atol=0)
+    torch.testing.assert_close(
+        loaded.predict(data.x[:50], data.dt), model.predict(data.x[:50], data.dt), rtol=0, atol=0
+    )
 
 
 @pytest.fixture(scope="module")
@@ -249,25 +267,39 @@ def fitted(tmp_path_factory):
     torch.manual_seed(0)
     data = make_coupled_limb_benchmark(seed=0)
     n = 800
-    models = {"gp_it2pfl": GPIT2PFL(GPIT2PFLConfig(n_rules=3)),
-              "neural_network": make_model("neural_network", max_epochs=5)}
+    models = {
+        "gp_it2pfl": GPIT2PFL(GPIT2PFLConfig(n_rules=3)),
+        "neural_network": make_model("neural_network", max_epochs=5),
+    }
     root = tmp_path_factory.mktemp("fitted")
-    return {name: model.fit(data.x[:n], data.y[:n], data.dt, data.episode_index[:n]).save(
-        root / name) for name, model in models.items()}
+    return {
+        name: model.fit(data.x[:n], data.y[:n], data.dt, data.episode_index[:n]).save(root / name)
+        for name, model in models.items()
+    }
 
 
-@pytest.mark.parametrize(("name", "section", "key", "value", "message"), [
-    ("gp_it2pfl", "extra", "n_rules", -1, "negative dimension"),
-    ("gp_it2pfl", "extra", "n_observations", 10**6, r"'membership.train_x' has shape"),
-    ("gp_it2pfl", "extra", "n_observations", 4000, r"'membership.train_x' has shape"),
-    ("gp_it2pfl", "extra", "n_inputs", "three", "invalid literal"),
-    ("gp_it2pfl", "extra", "dt", None, "invalid config"),
-    ("neural_network", "config", "hidden_sizes", [10**7, 10**7], r"'network.0.weight' has shape"),
-    ("neural_network", "config", "hidden_sizes", [-1, 3], "invalid config"),
-    ("neural_network", "extra", "n_outputs", 10**9, "has shape"),
-])
-def test_edited_dimensions_raise_before_allocating(fitted, tmp_path, name, section, key, value,
-                                                   message):
+@pytest.mark.parametrize(
+    ("name", "section", "key", "value", "message"),
+    [
+        ("gp_it2pfl", "extra", "n_rules", -1, "negative dimension"),
+        ("gp_it2pfl", "extra", "n_observations", 10**6, r"'membership.train_x' has shape"),
+        ("gp_it2pfl", "extra", "n_observations", 4000, r"'membership.train_x' has shape"),
+        ("gp_it2pfl", "extra", "n_inputs", "three", "invalid literal"),
+        ("gp_it2pfl", "extra", "dt", None, "invalid config"),
+        (
+            "neural_network",
+            "config",
+            "hidden_sizes",
+            [10**7, 10**7],
+            r"'network.0.weight' has shape",
+        ),
+        ("neural_network", "config", "hidden_sizes", [-1, 3], "invalid config"),
+        ("neural_network", "extra", "n_outputs", 10**9, "has shape"),
+    ],
+)
+def test_edited_dimensions_raise_before_allocating(
+    fitted, tmp_path, name, section, key, value, message
+):
     """A claimed dimension is checked against the tensor file's header; nothing is allocated."""
     target = tmp_path / "c"
     target.mkdir()
@@ -278,15 +310,21 @@ def test_edited_dimensions_raise_before_allocating(fitted, tmp_path, name, secti
         load_model(target)
 
 
-@pytest.mark.parametrize(("key", "value", "message"), [
-    ("alpha", -1.0, r"invalid config: ValueError\('alpha must be > 0, got -1.0'\)"),
-    ("type_reducer", "bogus", r"invalid config: ValueError\(\"type_reducer must be one of"),
-    ("temperature", -1, r"invalid config: ValueError\(\"temperature is only used by "
-                        r"method='soft'"),
-    ("n_rules", "8", r"invalid config: TypeError"),
-])
-def test_edited_config_values_report_the_configs_own_error(fitted, tmp_path, key, value,
-                                                           message):
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("alpha", -1.0, r"invalid config: ValueError\('alpha must be > 0, got -1.0'\)"),
+        ("type_reducer", "bogus", r"invalid config: ValueError\(\"type_reducer must be one of"),
+        (
+            "temperature",
+            -1,
+            r"invalid config: ValueError\(\"temperature is only used by "
+            r"method='soft'",
+        ),
+        ("n_rules", "8", r"invalid config: TypeError"),
+    ],
+)
+def test_edited_config_values_report_the_configs_own_error(fitted, tmp_path, key, value, message):
     """Not a limit of the data-free build (``.item()`` on meta tensors) but what is wrong."""
     target = tmp_path / "c"
     target.mkdir()

@@ -28,6 +28,7 @@ def _header_edit(change):
         header = json.loads((target / CONFIG_FILE).read_text())
         change(header)
         (target / CONFIG_FILE).write_text(json.dumps(header))
+
     return edit
 
 
@@ -44,18 +45,25 @@ EDITS = {
     "format_version '1'": _header_edit(lambda h: h.update(format_version="1")),
     "nested JSON": lambda t: (t / CONFIG_FILE).write_text("[" * 50_000 + "]" * 50_000),
     "truncated tensors": lambda t: (t / TENSORS_FILE).write_bytes(
-        (t / TENSORS_FILE).read_bytes()[:100]),
+        (t / TENSORS_FILE).read_bytes()[:100]
+    ),
     "NaN consequent": _nan_consequent,
 }
 
 
 def _run(cli, path, tmp_path):
-    argv = {"eval": ["--checkpoints", str(path), "--output_dir", str(tmp_path / "eval")],
-            "tune": ["--checkpoint", str(path), "--output_dir", str(tmp_path / "tune")],
-            "export": [str(path), str(tmp_path / "m.pt")],
-            "assist": ["--task", "ball", "--checkpoint", str(path), "--episodes", "1"]}[cli]
-    main = {"eval": eval_cli.main, "tune": tune_cli.main, "export": export_cli.main,
-            "assist": assist_cli.main}[cli]
+    argv = {
+        "eval": ["--checkpoints", str(path), "--output_dir", str(tmp_path / "eval")],
+        "tune": ["--checkpoint", str(path), "--output_dir", str(tmp_path / "tune")],
+        "export": [str(path), str(tmp_path / "m.pt")],
+        "assist": ["--task", "ball", "--checkpoint", str(path), "--episodes", "1"],
+    }[cli]
+    main = {
+        "eval": eval_cli.main,
+        "tune": tune_cli.main,
+        "export": export_cli.main,
+        "assist": assist_cli.main,
+    }[cli]
     try:
         return main(argv)
     except SystemExit as exit_:

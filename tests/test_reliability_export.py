@@ -47,12 +47,16 @@ def test_cli_nan_checkpoint_is_one_error_line_and_no_file(checkpoint, tmp_path, 
     assert _files(tmp_path) == ["bad"]
 
 
-@pytest.mark.parametrize(("section", "key", "value"), [
-    ("extra", "n_rules", -1), ("extra", "n_observations", 10**6), ("root", "tensors", [1]),
-    ("root", "format_version", True),
-])
-def test_cli_edited_checkpoint_is_one_error_line(checkpoint, tmp_path, capsys, section, key,
-                                                 value):
+@pytest.mark.parametrize(
+    ("section", "key", "value"),
+    [
+        ("extra", "n_rules", -1),
+        ("extra", "n_observations", 10**6),
+        ("root", "tensors", [1]),
+        ("root", "format_version", True),
+    ],
+)
+def test_cli_edited_checkpoint_is_one_error_line(checkpoint, tmp_path, capsys, section, key, value):
     _, path = checkpoint
     target = tmp_path / "c"
     target.mkdir()
@@ -101,8 +105,10 @@ def test_exported_steps_do_not_require_grad(tmp_path):
     from torch_it2pf.synthetic import make_coupled_limb_benchmark
 
     data = make_coupled_limb_benchmark(n_episodes=2, samples_per_episode=200, seed=4)
-    for name, options in [("neural_network", {"max_epochs": 3, "progress": False}),
-                          ("linear_tsk", {})]:
+    for name, options in [
+        ("neural_network", {"max_epochs": 3, "progress": False}),
+        ("linear_tsk", {}),
+    ]:
         model = make_model(name, **options).fit(data.x, data.y, data.dt, data.episode_index)
         module = export_model(model, tmp_path / f"{name}.pt")
         y_t, _ = module.step(data.x[:1], module.init_state(1))
@@ -121,8 +127,9 @@ def test_low_rank_export_matches_the_exact_model(tmp_path):
     model = GPIT2PFL(GPIT2PFLConfig(gp_iterations=20))
     model.fit(data.x, data.y, data.dt, data.episode_index)
     path = model.save(tmp_path / "ckpt")
-    assert export_main([str(path), str(tmp_path / "low.pt"), "--low-rank",
-                        "--tolerance", "1e-8"]) == 0
+    assert (
+        export_main([str(path), str(tmp_path / "low.pt"), "--low-rank", "--tolerance", "1e-8"]) == 0
+    )
     module = torch.jit.load(str(tmp_path / "low.pt"))
     x = probe_inputs(model, batch=2, steps=50)
     torch.testing.assert_close(module(x), eager_forward(model, x), rtol=0, atol=1e-8)

@@ -52,8 +52,12 @@ def fitted():
     with torch.no_grad():
         membership.raw_outputscale.copy_(torch.log(torch.expm1(torch.tensor(OUTPUTSCALE))))
         membership.raw_lengthscale.copy_(torch.log(torch.expm1(torch.tensor(LENGTHSCALE))))
-    membership.fit(torch.tensor(train_x), torch.tensor(observed_x), n_observations=40,
-                   learn_hyperparameters=False)
+    membership.fit(
+        torch.tensor(train_x),
+        torch.tensor(observed_x),
+        n_observations=40,
+        learn_hyperparameters=False,
+    )
     query = np.concatenate([rng.normal(size=(300, 2)), 3.0 * rng.normal(size=(100, 2))])
     return membership, centers, train_x, observed_x, query
 

@@ -17,10 +17,24 @@ from torch_it2pf.cli import train as train_cli
 from torch_it2pf.training import trainer
 
 BALL = Path(__file__).resolve().parents[1] / "datasets" / "hand_foot_ball"
-FAST = ["--input", "observation.leader_ee", "--output", "observation.follower_ee",
-        "--split.train_episodes", "[0,1]", "--split.test_episodes", "[3]",
-        "--model.name", "linear_tsk", "--model.n_rules", "2", "--plots", "false",
-        "--progress", "false"]
+FAST = [
+    "--input",
+    "observation.leader_ee",
+    "--output",
+    "observation.follower_ee",
+    "--split.train_episodes",
+    "[0,1]",
+    "--split.test_episodes",
+    "[3]",
+    "--model.name",
+    "linear_tsk",
+    "--model.n_rules",
+    "2",
+    "--plots",
+    "false",
+    "--progress",
+    "false",
+]
 
 
 def _argv(root, out, *extra):
@@ -36,14 +50,16 @@ def _error(capsys, pattern):
 @pytest.fixture()
 def no_fit(monkeypatch):
     """Fails the test if a fit starts: the checks must come first."""
+
     def fit(*args, **kwargs):
         raise AssertionError("the model was fitted before the error was found")
 
     monkeypatch.setattr(trainer, "fit_model", fit)
 
 
-def test_existing_run_is_refused_unless_overwrite_and_a_failed_rerun_keeps_it(tmp_path, capsys,
-                                                                             monkeypatch):
+def test_existing_run_is_refused_unless_overwrite_and_a_failed_rerun_keeps_it(
+    tmp_path, capsys, monkeypatch
+):
     out = tmp_path / "run"
     assert train_cli.main(_argv(BALL, out)) == 0
     capsys.readouterr()
@@ -108,12 +124,15 @@ def _with_nan(tmp_path, episode, frame):
     shutil.copytree(BALL, root)
     path = next((root / "data").glob("**/*.parquet"))
     table = pq.read_table(path)
-    rows = np.flatnonzero((table.column("episode_index").to_numpy() == episode)
-                          & (table.column("frame_index").to_numpy() == frame))
+    rows = np.flatnonzero(
+        (table.column("episode_index").to_numpy() == episode)
+        & (table.column("frame_index").to_numpy() == frame)
+    )
     values = np.stack(table.column("observation.leader_ee").to_numpy(zero_copy_only=False))
     values[rows[0], 1] = np.nan
-    column = pa.array(list(values.astype(np.float32)), type=table.schema.field(
-        "observation.leader_ee").type)
+    column = pa.array(
+        list(values.astype(np.float32)), type=table.schema.field("observation.leader_ee").type
+    )
     index = table.schema.get_field_index("observation.leader_ee")
     pq.write_table(table.set_column(index, table.schema.field(index), column), path)
     return root
@@ -130,8 +149,12 @@ def test_concurrent_runs_do_not_both_succeed(tmp_path):
     out = tmp_path / "run"
     command = [sys.executable, "-m", "torch_it2pf.cli.train", *_argv(BALL, out)]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    runs = [subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                             env=env) for _ in range(2)]
+    runs = [
+        subprocess.Popen(
+            command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+        )
+        for _ in range(2)
+    ]
     results = [(run.wait(timeout=300), run.stderr.read()) for run in runs]
     for run in runs:
         run.stdout.close()

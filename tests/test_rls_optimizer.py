@@ -20,8 +20,9 @@ def _problem(seed: int, n: int, l: int, p: int, d: int):
     w = torch.rand(n, l, generator=gen, dtype=F64)
     w[torch.rand(n, l, generator=gen, dtype=F64) < 0.2] = 0.0
     lam = w / w.sum(1, keepdim=True).clamp_min(1e-12)
-    y = torch.einsum("nj,jpd,nd->np", lam, truth, z) + 0.1 * torch.randn(n, p, generator=gen,
-                                                                         dtype=F64)
+    y = torch.einsum("nj,jpd,nd->np", lam, truth, z) + 0.1 * torch.randn(
+        n, p, generator=gen, dtype=F64
+    )
     return z, y, w
 
 
@@ -32,9 +33,14 @@ def _reference(module: RLSDFF, z, y, w):
 
 def _optimizer(module: RLSDFF, param: torch.Tensor, **kwargs) -> RLSDFFOptimizer:
     """The optimizer with exactly the module's mapped hyperparameters."""
-    return RLSDFFOptimizer([param], beta0=module.beta0.detach(),
-                           beta_star=module.beta_star.detach(), delta=module.delta.detach(),
-                           max_trace_ratio=module.max_trace_ratio, **kwargs)
+    return RLSDFFOptimizer(
+        [param],
+        beta0=module.beta0.detach(),
+        beta_star=module.beta_star.detach(),
+        delta=module.delta.detach(),
+        max_trace_ratio=module.max_trace_ratio,
+        **kwargs,
+    )
 
 
 @pytest.mark.parametrize("weighted", [True, False])
@@ -49,8 +55,9 @@ def test_steps_over_a_sequence_equal_fit_with_the_trace_bound_binding(weighted):
     cap = module.max_trace_ratio * d * float(module.delta.detach())
     traces = torch.diagonal(ref.P, dim1=1, dim2=2).sum(-1)
     assert float(traces.max()) == pytest.approx(cap, rel=1e-12)  # the bound binds
-    unbounded = _reference(RLSDFF(l, d, p, beta0=0.8, beta_star=50.0, delta=10.0,
-                                  max_trace_ratio=1e300), z, y, w)
+    unbounded = _reference(
+        RLSDFF(l, d, p, beta0=0.8, beta_star=50.0, delta=10.0, max_trace_ratio=1e300), z, y, w
+    )
     assert float((unbounded.H - ref.H).abs().max()) > 1e-3  # and changes the estimate
 
     param = nn.Parameter(torch.zeros(l, p, d, dtype=F64))
@@ -104,16 +111,18 @@ def test_global_mode_equals_fit_on_the_global_regressor():
 
 def test_a_linear_layer_weight_is_one_rule():
     z, y, _ = _problem(2, 80, 1, 2, 3)
-    ref = _reference(RLSDFF(1, 3, 2, beta0=0.95, beta_star=1.0, delta=20.0), z, y,
-                     torch.ones(80, 1, dtype=F64))
+    ref = _reference(
+        RLSDFF(1, 3, 2, beta0=0.95, beta_star=1.0, delta=20.0), z, y, torch.ones(80, 1, dtype=F64)
+    )
     linear = nn.Linear(3, 2, bias=False, dtype=F64)
     with torch.no_grad():
         linear.weight.zero_()
     opt = RLSDFFOptimizer(linear.parameters(), beta0=0.95, beta_star=1.0, delta=20.0)
     opt.step(z, y)
     torch.testing.assert_close(linear.weight.data, ref.H[0], rtol=0, atol=1e-12)
-    torch.testing.assert_close(linear(z), torch.einsum("pd,nd->np", ref.H[0], z), rtol=0,
-                               atol=1e-12)
+    torch.testing.assert_close(
+        linear(z), torch.einsum("pd,nd->np", ref.H[0], z), rtol=0, atol=1e-12
+    )
 
 
 def test_state_dict_round_trip_mid_stream_continues_bit_for_bit():
@@ -146,8 +155,9 @@ def test_state_dict_round_trip_mid_stream_continues_bit_for_bit():
     assert torch.equal(resumed.data, whole.data)
     assert torch.equal(opt2.state[resumed]["P"], whole_opt.state[whole]["P"])
     assert not torch.equal(resumed.data, first.data)  # the second half did move the estimate
-    other = RLSDFFOptimizer([nn.Parameter(torch.zeros(l, p, d + 1, dtype=F64))], mode="global",
-                            **kwargs)
+    other = RLSDFFOptimizer(
+        [nn.Parameter(torch.zeros(l, p, d + 1, dtype=F64))], mode="global", **kwargs
+    )
     with pytest.raises(ValueError, match=r"state P must have shape \(2, 5, 5\)"):
         other.load_state_dict(saved["optim"])  # another layer's state
     assert other.param_groups[0]["mode"] == "global" and not other.state  # left as it was
@@ -182,8 +192,7 @@ def test_gradients_through_unrolled_steps_match_central_differences():
     upper = lower + 0.5 * torch.rand(n, l, generator=gen, dtype=F64)
     layer = PolynomialOperatorLayer(n_in, p, l, degree=1, reducer="soft", temperature=0.1)
     regressors = layer.regressor(z, v, a)
-    y = (regressors[:, :3].sum(-1, keepdim=True) + 0.1 * torch.randn(n, p, generator=gen,
-                                                                      dtype=F64))
+    y = regressors[:, :3].sum(-1, keepdim=True) + 0.1 * torch.randn(n, p, generator=gen, dtype=F64)
     weights = 0.5 * (lower + upper) / (lower + upper).sum(-1, keepdim=True)
     beta0 = torch.tensor(0.9, dtype=F64, requires_grad=True)
     beta_star = torch.tensor(0.7, dtype=F64, requires_grad=True)
@@ -192,10 +201,13 @@ def test_gradients_through_unrolled_steps_match_central_differences():
     def loss(b0, bs, dl) -> torch.Tensor:
         with torch.no_grad():
             layer.consequents.zero_()
-        opt = RLSDFFOptimizer([layer.consequents], beta0=b0, beta_star=bs, delta=dl,
-                              differentiable=True)
+        opt = RLSDFFOptimizer(
+            [layer.consequents], beta0=b0, beta_star=bs, delta=dl, differentiable=True
+        )
         for start in range(0, 20, 5):
-            opt.step(regressors[start:start + 5], y[start:start + 5], weights[start:start + 5])
+            opt.step(
+                regressors[start : start + 5], y[start : start + 5], weights[start : start + 5]
+            )
         h = opt.rls_state().H
         out = layer(z[20:], v[20:], a[20:], lower[20:], upper[20:], consequents=h)
         return (out.y - y[20:]).square().mean()
@@ -226,19 +238,27 @@ def test_gradients_equal_those_of_rlsdff_fit_for_its_raw_parameters(mode):
     n, l, p, d = 25, 2, 2, 3
     z, y, w = _problem(7, n, l, p, d)
     local = mode == "local"
-    module = RLSDFF(l if local else 1, d if local else l * d, p, beta0=0.9, beta_star=0.8,
-                    delta=4.0)
+    module = RLSDFF(
+        l if local else 1, d if local else l * d, p, beta0=0.9, beta_star=0.8, delta=4.0
+    )
     probe = torch.randn(l, p, d, dtype=F64, generator=torch.Generator().manual_seed(1))
     raw = [module.raw_beta0, module.raw_beta_star, module.raw_delta]
     if local:
         h_fit = module.fit(z, y, w).H
     else:
-        h_fit = split_global(module.fit(global_regressor(z, w), y, torch.ones(n, 1,
-                                                                              dtype=F64)).H, l)
+        h_fit = split_global(
+            module.fit(global_regressor(z, w), y, torch.ones(n, 1, dtype=F64)).H, l
+        )
     expected = torch.autograd.grad((h_fit * probe).sum(), raw)
-    opt = RLSDFFOptimizer([nn.Parameter(torch.zeros(l, p, d, dtype=F64))], beta0=module.beta0,
-                          beta_star=module.beta_star, delta=module.delta,
-                          max_trace_ratio=module.max_trace_ratio, differentiable=True, mode=mode)
+    opt = RLSDFFOptimizer(
+        [nn.Parameter(torch.zeros(l, p, d, dtype=F64))],
+        beta0=module.beta0,
+        beta_star=module.beta_star,
+        delta=module.delta,
+        max_trace_ratio=module.max_trace_ratio,
+        differentiable=True,
+        mode=mode,
+    )
     opt.step(z[:10], y[:10], w[:10])
     opt.step(z[10:], y[10:], w[10:])
     got = torch.autograd.grad((opt.rls_state().H * probe).sum(), raw)

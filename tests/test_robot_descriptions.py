@@ -43,25 +43,38 @@ def _mujoco_positions(states: np.ndarray, frame: str, site: bool = False) -> np.
 def test_aloha_left_gripper_fk_matches_mujoco():
     states = np.random.default_rng(0).uniform(LIMITS[:, 0], LIMITS[:, 1], size=(40, 6))
     states = np.hstack([states, np.zeros((40, 8))])
-    feature = ForwardKinematicsFeature("left_ee", ALOHA, "observation.state[0:6]",
-                                       "vx300s_left/gripper_link", FEATURES)
+    feature = ForwardKinematicsFeature(
+        "left_ee", ALOHA, "observation.state[0:6]", "vx300s_left/gripper_link", FEATURES
+    )
     assert feature.chain.get_joint_parameter_names() == [f"vx300s_left/{j}" for j in ARM]
     out = feature.compute({"observation.state": states})
-    np.testing.assert_allclose(out, _mujoco_positions(states, "vx300s_left/gripper_link"),
-                               rtol=0, atol=1e-6)
+    np.testing.assert_allclose(
+        out, _mujoco_positions(states, "vx300s_left/gripper_link"), rtol=0, atol=1e-6
+    )
     # a site as the end frame, the joints named instead of sliced
-    site = ForwardKinematicsFeature("focus", ALOHA, "observation.state[" + ",".join(
-        f"left_{j}" for j in ARM) + "]", "left_cam_focus", FEATURES)
-    np.testing.assert_allclose(site.compute({"observation.state": states}),
-                               _mujoco_positions(states, "left_cam_focus", site=True),
-                               rtol=0, atol=1e-6)
+    site = ForwardKinematicsFeature(
+        "focus",
+        ALOHA,
+        "observation.state[" + ",".join(f"left_{j}" for j in ARM) + "]",
+        "left_cam_focus",
+        FEATURES,
+    )
+    np.testing.assert_allclose(
+        site.compute({"observation.state": states}),
+        _mujoco_positions(states, "left_cam_focus", site=True),
+        rtol=0,
+        atol=1e-6,
+    )
 
 
-@pytest.mark.parametrize(("path", "end"), [
-    (ALOHA, "vx300s_right/gripper_link"),
-    # gymnasium's Pusher: a 7-joint arm beside bodies with two slide joints each
-    (Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / "pusher.xml", "tips_arm"),
-])
+@pytest.mark.parametrize(
+    ("path", "end"),
+    [
+        (ALOHA, "vx300s_right/gripper_link"),
+        # gymnasium's Pusher: a 7-joint arm beside bodies with two slide joints each
+        (Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / "pusher.xml", "tips_arm"),
+    ],
+)
 def test_fk_matches_mujoco_on_shipped_mjcf(path, end):
     chain = load_serial_chain(path, end)
     model = mujoco.MjModel.from_xml_path(str(path))
@@ -77,8 +90,10 @@ def test_fk_matches_mujoco_on_shipped_mjcf(path, end):
 
 
 def test_unknown_end_frame_lists_candidates_and_free_joint_is_refused():
-    with pytest.raises(ValueError, match="no link, body or site 'gripper'.*vx300s_left/"
-                                         "gripper_link.*left_cam_focus"):
+    with pytest.raises(
+        ValueError,
+        match="no link, body or site 'gripper'.*vx300s_left/gripper_link.*left_cam_focus",
+    ):
         load_serial_chain(ALOHA, "gripper")
     with pytest.raises(ValueError, match="joint 'red_box_joint' of body 'box'.*FREE"):
         load_serial_chain(ALOHA, "box")
@@ -107,8 +122,9 @@ def test_urdf_with_package_and_relative_mesh_paths(tmp_path):
     chain = load_serial_chain(urdf, "tool")
     q = np.linspace(-1.5, 1.5, 7)
     pos = chain.forward_kinematics(torch.tensor(q[:, None])).get_matrix()[:, :3, 3].numpy()
-    np.testing.assert_allclose(pos, np.stack([0.4 * np.sin(q), 0 * q, 0.2 + 0.4 * np.cos(q)], 1),
-                               rtol=0, atol=1e-6)
+    np.testing.assert_allclose(
+        pos, np.stack([0.4 * np.sin(q), 0 * q, 0.2 + 0.4 * np.cos(q)], 1), rtol=0, atol=1e-6
+    )
     with pytest.raises(ValueError, match="no link, body or site 'flange'.*base, upper, tool"):
         load_serial_chain(urdf, "flange")
 
@@ -123,10 +139,17 @@ def aloha_dataset(tmp_path_factory):
     rng = np.random.default_rng(3)
     centre = np.array([0.0, -0.6, 0.8, 0.0, -0.2, 0.0])
     mirror = np.array([-1.0, 1.0, 1.0, -1.0, 1.0, -1.0])
-    ds = LeRobotDataset.create(repo_id="test/aloha", fps=50, features={
-        "observation.state": {"dtype": "float32", "shape": (14,), "names": NAMES},
-        "action": {"dtype": "float32", "shape": (14,), "names": NAMES}},
-        root=root, robot_type="aloha", use_videos=False)
+    ds = LeRobotDataset.create(
+        repo_id="test/aloha",
+        fps=50,
+        features={
+            "observation.state": {"dtype": "float32", "shape": (14,), "names": NAMES},
+            "action": {"dtype": "float32", "shape": (14,), "names": NAMES},
+        },
+        root=root,
+        robot_type="aloha",
+        use_videos=False,
+    )
     t = np.arange(600) / 50
     states = []
     amplitude, phase = rng.uniform(0.1, 0.35, 6), rng.uniform(0, 2 * np.pi, 6)
@@ -148,14 +171,38 @@ def aloha_dataset(tmp_path_factory):
 def test_it2pf_train_learns_left_gripper_position_on_aloha_mjcf(aloha_dataset, tmp_path):
     root, states = aloha_dataset
     out = tmp_path / "run"
-    status = train_main([
-        "--dataset.root", str(root), "--derived.left_ee.model", str(ALOHA),
-        "--derived.left_ee.joints", "observation.state[0:6]",
-        "--derived.left_ee.end_link", "vx300s_left/gripper_link",
-        "--input", "observation.state[7:13]", "--output", "left_ee",
-        "--split.test_episodes", "[2]", "--model.name", "gp_it2pfl", "--model.n_rules", "3",
-        "--model.gp_observations", "48", "--model.gp_iterations", "10",
-        "--output_dir", str(out), "--plots", "false", "--progress", "false"])
+    status = train_main(
+        [
+            "--dataset.root",
+            str(root),
+            "--derived.left_ee.model",
+            str(ALOHA),
+            "--derived.left_ee.joints",
+            "observation.state[0:6]",
+            "--derived.left_ee.end_link",
+            "vx300s_left/gripper_link",
+            "--input",
+            "observation.state[7:13]",
+            "--output",
+            "left_ee",
+            "--split.test_episodes",
+            "[2]",
+            "--model.name",
+            "gp_it2pfl",
+            "--model.n_rules",
+            "3",
+            "--model.gp_observations",
+            "48",
+            "--model.gp_iterations",
+            "10",
+            "--output_dir",
+            str(out),
+            "--plots",
+            "false",
+            "--progress",
+            "false",
+        ]
+    )
     assert status == 0
     metrics = json.loads((out / "metrics.json").read_text())
     truth = _mujoco_positions(states[2], "vx300s_left/gripper_link")
@@ -169,7 +216,10 @@ def test_train_help_documents_every_derived_option(capsys):
     with pytest.raises(SystemExit):
         train_main(["--help"])
     text = capsys.readouterr().out
-    for option, words in (("model", "str, default '': MJCF"), ("joints", "str, default ''"),
-                          ("end_link", "str, default 'ee': link, body or site")):
+    for option, words in (
+        ("model", "str, default '': MJCF"),
+        ("joints", "str, default ''"),
+        ("end_link", "str, default 'ee': link, body or site"),
+    ):
         line = next(x for x in text.splitlines() if f"--derived.NAME.{option} " in x)
         assert words in line, line

@@ -17,12 +17,19 @@ SMALL = {"gp_observations": 32, "gp_iterations": 5}
 
 @pytest.fixture(scope="module")
 def data():
-    config = DataConfig(dataset=DatasetConfig("datasets/hand_foot_ball"),
-                        input="observation.leader_ee[x,y,z]",
-                        output="observation.follower_ee[x,y,z]")
+    config = DataConfig(
+        dataset=DatasetConfig("datasets/hand_foot_ball"),
+        input="observation.leader_ee[x,y,z]",
+        output="observation.follower_ee[x,y,z]",
+    )
     prepared = prepare_data(config)
-    split = split_dataset(prepared.source.episodes, prepared.fps, train_episodes=[0, 1, 2],
-                          val_episodes=[3], test_episodes=[4])
+    split = split_dataset(
+        prepared.source.episodes,
+        prepared.fps,
+        train_episodes=[0, 1, 2],
+        val_episodes=[3],
+        test_episodes=[4],
+    )
     return prepared.with_split(split)
 
 
@@ -32,8 +39,9 @@ def test_selection_never_reads_the_validation_or_test_part(data, monkeypatch):
     real_fit, real_metrics = selection._fit, evaluation.part_metrics
 
     def fit(spec, fold_data):
-        fitted.append({s.episode for s in fold_data.split.train} |
-                      {s.episode for s in fold_data.split.val})
+        fitted.append(
+            {s.episode for s in fold_data.split.train} | {s.episode for s in fold_data.split.val}
+        )
         return real_fit(spec, fold_data)
 
     def metrics(model, part, dt, names):
@@ -43,8 +51,9 @@ def test_selection_never_reads_the_validation_or_test_part(data, monkeypatch):
     monkeypatch.setattr(selection, "_fit", fit)
     monkeypatch.setattr(selection, "part_metrics", metrics)
     config = selection.SelectConfig({"two rules": {"n_rules": 2}, "three rules": {"n_rules": 3}})
-    chosen, report = selection.select_model(ModelConfig("gp_it2pfl", SMALL), data, config,
-                                            log=lambda _: None)
+    chosen, report = selection.select_model(
+        ModelConfig("gp_it2pfl", SMALL), data, config, log=lambda _: None
+    )
     assert len(fitted) == len(scored) == 6  # 2 candidates x 3 leave-one-episode-out folds
     assert set().union(*fitted, *scored) == {0, 1, 2}
     assert all(len(s) == 1 for s in scored) and {e for s in scored for e in s} == {0, 1, 2}
@@ -55,10 +64,12 @@ def test_selection_never_reads_the_validation_or_test_part(data, monkeypatch):
 
 
 def test_selection_keeps_the_lower_validation_error_and_caps_the_folds(data):
-    config = selection.SelectConfig({"linear": {"regressor": "linear", "n_rules": 1},
-                                     "polynomial": {"n_rules": 3}}, folds=2)
-    _, report = selection.select_model(ModelConfig("gp_it2pfl", SMALL), data, config,
-                                       log=lambda _: None)
+    config = selection.SelectConfig(
+        {"linear": {"regressor": "linear", "n_rules": 1}, "polynomial": {"n_rules": 3}}, folds=2
+    )
+    _, report = selection.select_model(
+        ModelConfig("gp_it2pfl", SMALL), data, config, log=lambda _: None
+    )
     scores = report["scores"]
     assert len(scores["linear"]["fold_rmse"]) == 2
     assert report["chosen"] == min(scores, key=lambda k: scores[k]["geomean_rmse"])
@@ -73,32 +84,44 @@ def test_select_config_rejects_bad_values():
 
 def test_cross_operator_recipe_summary(tmp_path):
     recipe = {
-        "experiment": "small cross-operator check", "output_dir": str(tmp_path),
+        "experiment": "small cross-operator check",
+        "output_dir": str(tmp_path),
         "splits": {
-            "nominal -> brisk": {"kind": "synthetic",
-                                 "train": {"profile": "nominal", "episodes": 2,
-                                           "samples": 300, "seed": 1},
-                                 "test": {"profile": "brisk", "episodes": 1, "samples": 300,
-                                          "seed": 2}},
-            "aloha right -> left": {"kind": "lerobot", "root": "datasets/aloha_sim_insertion",
-                                    "input": "observation.ee_right",
-                                    "output": "observation.ee_left", "train_episodes": [0],
-                                    "test_episodes": [1]}},
-        "models": {"Neural network": {"name": "neural_network", "max_epochs": 30,
-                                      "progress": False},
-                   "GP-IT2PFL": {"name": "gp_it2pfl", **SMALL},
-                   "type-1 PFL": {"name": "type1_pfl"}}}
+            "nominal -> brisk": {
+                "kind": "synthetic",
+                "train": {"profile": "nominal", "episodes": 2, "samples": 300, "seed": 1},
+                "test": {"profile": "brisk", "episodes": 1, "samples": 300, "seed": 2},
+            },
+            "aloha right -> left": {
+                "kind": "lerobot",
+                "root": "datasets/aloha_sim_insertion",
+                "input": "observation.ee_right",
+                "output": "observation.ee_left",
+                "train_episodes": [0],
+                "test_episodes": [1],
+            },
+        },
+        "models": {
+            "Neural network": {"name": "neural_network", "max_epochs": 30, "progress": False},
+            "GP-IT2PFL": {"name": "gp_it2pfl", **SMALL},
+            "type-1 PFL": {"name": "type1_pfl"},
+        },
+    }
     path = tmp_path / "recipe.json"
     path.write_text(json.dumps(recipe))
     results = run_cross_operator(path, log=lambda _: None)
     written = json.loads((tmp_path / "results.json").read_text())
     assert written["summary"] == results["summary"]
     rows = results["splits"]
-    ratio = np.exp(np.mean([np.log(r["rmse"]["GP-IT2PFL"] / r["rmse"]["Neural network"])
-                            for r in rows.values()]))
+    ratio = np.exp(
+        np.mean(
+            [np.log(r["rmse"]["GP-IT2PFL"] / r["rmse"]["Neural network"]) for r in rows.values()]
+        )
+    )
     assert results["summary"]["geomean_ratio_vs_nn"] == pytest.approx(ratio, rel=1e-12)
     assert results["summary"]["worse_than_mean"] == sum(
-        r["rmse"]["GP-IT2PFL"] > r["rmse"]["training mean"] for r in rows.values())
+        r["rmse"]["GP-IT2PFL"] > r["rmse"]["training mean"] for r in rows.values()
+    )
     # the default guards: no prediction leaves the training output range by more than 10 %
     assert results["summary"]["max_output_excess"] <= 0.1 + 1e-9
     assert (tmp_path / "results.md").read_text().startswith("# small cross-operator check")

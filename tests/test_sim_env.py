@@ -60,8 +60,9 @@ print("rendered")
 def test_offscreen_rendering_with_egl():
     # In a subprocess: without MUJOCO_GL=egl a headless GL context aborts the interpreter.
     env = dict(os.environ, MUJOCO_GL="egl")
-    out = subprocess.run([sys.executable, "-c", RENDER], env=env, capture_output=True,
-                         text=True, timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", RENDER], env=env, capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0 and "rendered" in out.stdout, out.stderr[-2000:]
 
 

@@ -20,9 +20,9 @@ def test_damped_pinv_tends_to_pseudo_inverse():
     np.testing.assert_allclose(damped_pinv(jac, 0.0), np.linalg.pinv(jac), atol=1e-9)
     # lambda > 0: J^T (J J^T + l^2 I)^-1 == (J^T J + l^2 I)^-1 J^T
     lam = 0.3
-    np.testing.assert_allclose(damped_pinv(jac, lam),
-                               np.linalg.solve(jac.T @ jac + lam**2 * np.eye(7), jac.T),
-                               atol=1e-10)
+    np.testing.assert_allclose(
+        damped_pinv(jac, lam), np.linalg.solve(jac.T @ jac + lam**2 * np.eye(7), jac.T), atol=1e-10
+    )
 
 
 @pytest.mark.parametrize("angle", [0.0, 0.1, 1.0, 2.5])
@@ -48,8 +48,7 @@ def test_pose_ik_recovers_reachable_poses(arm, posture_gain, tol):
     rng = np.random.default_rng(3)
     seed = ARM_SEEDS[spec.prefix]
     for _ in range(4):
-        q_true = np.clip(seed + rng.uniform(-0.3, 0.3, kin.dof), kin.lower + 0.05,
-                         kin.upper - 0.05)
+        q_true = np.clip(seed + rng.uniform(-0.3, 0.3, kin.dof), kin.lower + 0.05, kin.upper - 0.05)
         pos, rot = kin.forward(q_true)
         ik = PoseIK(kin, rot, seed, posture_gain=posture_gain)
         q = ik.solve(seed, pos, iters=1500, tol=1e-11)

@@ -8,12 +8,26 @@ from torch_it2pf.sim.kinematics import LimbKinematics
 from torch_it2pf.sim.scene import limb_mjcf, limbs_for, load_model
 
 # Published Franka Emika Panda modified DH table: (a_{i-1}, d_i, alpha_{i-1}).
-PANDA_DH = [(0.0, 0.333, 0.0), (0.0, 0.0, -np.pi / 2), (0.0, 0.316, np.pi / 2),
-            (0.0825, 0.0, np.pi / 2), (-0.0825, 0.384, -np.pi / 2), (0.0, 0.0, np.pi / 2),
-            (0.088, 0.0, np.pi / 2)]
-PANDA_LIMITS = np.array([[-2.8973, 2.8973], [-1.7628, 1.7628], [-2.8973, 2.8973],
-                         [-3.0718, -0.0698], [-2.8973, 2.8973], [-0.0175, 3.7525],
-                         [-2.8973, 2.8973]])
+PANDA_DH = [
+    (0.0, 0.333, 0.0),
+    (0.0, 0.0, -np.pi / 2),
+    (0.0, 0.316, np.pi / 2),
+    (0.0825, 0.0, np.pi / 2),
+    (-0.0825, 0.384, -np.pi / 2),
+    (0.0, 0.0, np.pi / 2),
+    (0.088, 0.0, np.pi / 2),
+]
+PANDA_LIMITS = np.array(
+    [
+        [-2.8973, 2.8973],
+        [-1.7628, 1.7628],
+        [-2.8973, 2.8973],
+        [-3.0718, -0.0698],
+        [-2.8973, 2.8973],
+        [-0.0175, 3.7525],
+        [-2.8973, 2.8973],
+    ]
+)
 FLANGE, PLATE_FACE = 0.107, 0.010
 
 

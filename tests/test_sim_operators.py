@@ -45,10 +45,15 @@ def test_tremor_rms_and_band():
 def test_plan_playback_is_minimum_jerk_with_delays_and_until():
     a, b, c = np.zeros(3), np.array([0.1, 0.0, 0.0]), np.array([0.1, 0.2, 0.0])
     flag = {"go": False}
-    plan = Plan(phases=(Phase(1.0, leader=b, follower=b, sync=True),
-                        Phase(0.5, until=lambda obs: flag["go"]),
-                        Phase(2.0, leader=c, follower=lambda obs, start: start + [0, 0, 0.3])),
-                lags=(0.0, 0.2), noise=(QUIET, QUIET))
+    plan = Plan(
+        phases=(
+            Phase(1.0, leader=b, follower=b, sync=True),
+            Phase(0.5, until=lambda obs: flag["go"]),
+            Phase(2.0, leader=c, follower=lambda obs, start: start + [0, 0, 0.3]),
+        ),
+        lags=(0.0, 0.2),
+        noise=(QUIET, QUIET),
+    )
     op = PlanOperator(plan, (a, a), np.random.default_rng(0), dt=0.01)
     delay = op._delays[1][2]
     assert op._delays[1][0] == 0.0 and 0.0 <= delay <= 0.2  # sync phase: no delay

@@ -49,12 +49,14 @@ def test_gp_membership_fit_on_cuda_equals_cpu(fitted):
     zm = model.input_scaler.transform(data.x)
     centers, chi = model.membership.centers, float(model.membership.chi.detach())
     for optimizer in ("adam", "lbfgs"):
-        cpu = GPMembership(centers, chi).fit(z, zm, n_observations=64, n_iter=20,
-                                             optimizer=optimizer)
-        gpu = GPMembership(centers.cuda(), chi).to("cuda").fit(
-            z.cuda(), zm.cuda(), n_observations=64, n_iter=20, optimizer=optimizer)
+        cpu = GPMembership(centers, chi).fit(
+            z, zm, n_observations=64, n_iter=20, optimizer=optimizer
+        )
+        gpu = (
+            GPMembership(centers.cuda(), chi)
+            .to("cuda")
+            .fit(z.cuda(), zm.cuda(), n_observations=64, n_iter=20, optimizer=optimizer)
+        )
         with torch.no_grad():
-            torch.testing.assert_close(gpu.lengthscale.cpu(), cpu.lengthscale, rtol=1e-7,
-                                       atol=0)
-            torch.testing.assert_close(gpu.outputscale.cpu(), cpu.outputscale, rtol=1e-7,
-                                       atol=0)
+            torch.testing.assert_close(gpu.lengthscale.cpu(), cpu.lengthscale, rtol=1e-7, atol=0)
+            torch.testing.assert_close(gpu.outputscale.cpu(), cpu.outputscale, rtol=1e-7, atol=0)

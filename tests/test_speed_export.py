@@ -49,8 +49,10 @@ def test_export_program_rejects_a_bad_batch(fitted):
         export_program(fitted[1], batch=0)
 
 
-@pytest.mark.skipif(shutil.which("c++") is None and shutil.which("g++") is None,
-                    reason="AOTInductor needs a C++ compiler")
+@pytest.mark.skipif(
+    shutil.which("c++") is None and shutil.which("g++") is None,
+    reason="AOTInductor needs a C++ compiler",
+)
 def test_aot_inductor_package_equals_the_program(fitted, tmp_path):
     data, model = fitted
     program = export_program(model, batch=1)

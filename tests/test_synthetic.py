@@ -14,8 +14,9 @@ def data():
 
 @pytest.mark.parametrize(("n_inputs", "n_outputs"), [(3, 3), (4, 4), (3, 4)])
 def test_shapes_and_names(n_inputs, n_outputs):
-    d = make_coupled_limb_benchmark(n_episodes=3, samples_per_episode=200, n_inputs=n_inputs,
-                                    n_outputs=n_outputs)
+    d = make_coupled_limb_benchmark(
+        n_episodes=3, samples_per_episode=200, n_inputs=n_inputs, n_outputs=n_outputs
+    )
     assert d.x.shape == d.x_clean.shape == (600, n_inputs)
     assert d.y.shape == d.y_clean.shape == (600, n_outputs)
     assert d.episode_index.shape == d.phase.shape == d.time.shape == (600,)

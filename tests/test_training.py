@@ -40,20 +40,29 @@ def _quiet(_message: str) -> None:
 @pytest.fixture(scope="module")
 def ball_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("ball")
-    config = TrainConfig(dataset=DatasetConfig(str(BALL)), input=["observation.leader_ee"],
-                         output=["observation.follower_ee[x,y,z]"],
-                         split=SplitConfig(train_episodes=[0, 1], test_episodes=[4]),
-                         model=ModelConfig("gp_it2pfl", SMALL), output_dir=str(out / "gp"),
-                         progress=False)
+    config = TrainConfig(
+        dataset=DatasetConfig(str(BALL)),
+        input=["observation.leader_ee"],
+        output=["observation.follower_ee[x,y,z]"],
+        split=SplitConfig(train_episodes=[0, 1], test_episodes=[4]),
+        model=ModelConfig("gp_it2pfl", SMALL),
+        output_dir=str(out / "gp"),
+        progress=False,
+    )
     return config, train(config, log=_quiet)
 
 
 def test_train_writes_checkpoint_config_metrics_and_plots(ball_run):
     config, result = ball_run
     out = Path(config.output_dir)
-    for name in ("checkpoint/model.safetensors", "checkpoint/config.json", "train_config.json",
-                 "metrics.json", "plots/predictions_episode4.png",
-                 "plots/membership_gp_it2pfl_episode4.png"):
+    for name in (
+        "checkpoint/model.safetensors",
+        "checkpoint/config.json",
+        "train_config.json",
+        "metrics.json",
+        "plots/predictions_episode4.png",
+        "plots/membership_gp_it2pfl_episode4.png",
+    ):
         assert (out / name).is_file(), name
     assert (out / "plots/predictions_episode4.png").read_bytes()[:4] == b"\x89PNG"
     resolved = json.loads((out / "train_config.json").read_text())
@@ -65,8 +74,9 @@ def test_train_writes_checkpoint_config_metrics_and_plots(ball_run):
 
 def test_metrics_match_an_independent_computation(ball_run):
     config, result = ball_run
-    cols = parquet_columns(BALL, ["observation.leader_ee", "observation.follower_ee",
-                                   "episode_index"])
+    cols = parquet_columns(
+        BALL, ["observation.leader_ee", "observation.follower_ee", "episode_index"]
+    )
     episode = cols["episode_index"][:, 0]
     model = load_model(Path(config.output_dir) / "checkpoint")
     metrics = json.loads((Path(config.output_dir) / "metrics.json").read_text())
@@ -92,13 +102,23 @@ def test_metrics_match_an_independent_computation(ball_run):
 
 def test_evaluate_compares_checkpoints_table_i_style(ball_run, tmp_path):
     config, result = ball_run
-    linear = train(TrainConfig(dataset=config.dataset, input=config.input, output=config.output,
-                               split=config.split, model=ModelConfig("linear_tsk", {"n_rules": 3}),
-                               output_dir=str(tmp_path / "lin"), plots=False, progress=False),
-                   log=_quiet)
+    linear = train(
+        TrainConfig(
+            dataset=config.dataset,
+            input=config.input,
+            output=config.output,
+            split=config.split,
+            model=ModelConfig("linear_tsk", {"n_rules": 3}),
+            output_dir=str(tmp_path / "lin"),
+            plots=False,
+            progress=False,
+        ),
+        log=_quiet,
+    )
     checkpoints = [str(result.checkpoint), str(linear.checkpoint)]
-    ev = evaluate(EvalConfig(checkpoints=checkpoints, output_dir=str(tmp_path / "eval")),
-                  log=_quiet)
+    ev = evaluate(
+        EvalConfig(checkpoints=checkpoints, output_dir=str(tmp_path / "eval")), log=_quiet
+    )
     assert list(ev.results) == ["gp_it2pfl", "linear_tsk"]
     for label, run in (("gp_it2pfl", result), ("linear_tsk", linear)):
         for key, value in run.metrics["test"].items():
@@ -109,7 +129,8 @@ def test_evaluate_compares_checkpoints_table_i_style(ball_run, tmp_path):
     assert f"{result.metrics['test']['mean_axis_rmse']:.4g}" in row
     saved = json.loads((tmp_path / "eval" / "results.json").read_text())
     assert saved["results"]["linear_tsk"]["rmse_y"] == pytest.approx(
-        linear.metrics["test"]["rmse_y"])
+        linear.metrics["test"]["rmse_y"]
+    )
     plots = sorted(p.name for p in (tmp_path / "eval" / "plots").iterdir())
     assert plots == ["membership_gp_it2pfl_episode4.png", "predictions_episode4.png"]
 
@@ -133,10 +154,18 @@ def bimanual(tmp_path_factory):
     right = centre + (lagged - centre) @ mix.T * 0.8
     state = np.hstack([left, right]) + 1e-4 * rng.standard_normal((len(t), 14))
     names = [f"left_joint{i}" for i in range(7)] + [f"right_joint{i}" for i in range(7)]
-    ds = LeRobotDataset.create(repo_id="test/bimanual", fps=fps, features={
-        "observation.state": {"dtype": "float32", "shape": (14,), "names": names},
-        "action": {"dtype": "float32", "shape": (14,), "names": names}},
-        root=root, robot_type="bimanual", use_videos=False, video_backend="pyav")
+    ds = LeRobotDataset.create(
+        repo_id="test/bimanual",
+        fps=fps,
+        features={
+            "observation.state": {"dtype": "float32", "shape": (14,), "names": names},
+            "action": {"dtype": "float32", "shape": (14,), "names": names},
+        },
+        root=root,
+        robot_type="bimanual",
+        use_videos=False,
+        video_backend="pyav",
+    )
     for row in state.astype(np.float32):
         ds.add_frame({"observation.state": row, "action": row, "task": "wave"})
     ds.save_episode()
@@ -147,48 +176,78 @@ def bimanual(tmp_path_factory):
 def test_single_episode_joint_space_dataset_by_slices(bimanual, tmp_path):
     root, state = bimanual
     messages = []
-    result = train(TrainConfig(dataset=DatasetConfig(str(root), "test/bimanual"),
-                               input=["observation.state[0:3]"],
-                               output=["observation.state[right_joint0,right_joint1,9]"],
-                               model=ModelConfig("gp_it2pfl", SMALL),
-                               output_dir=str(tmp_path / "joints"), progress=False),
-                   log=messages.append)
+    result = train(
+        TrainConfig(
+            dataset=DatasetConfig(str(root), "test/bimanual"),
+            input=["observation.state[0:3]"],
+            output=["observation.state[right_joint0,right_joint1,9]"],
+            model=ModelConfig("gp_it2pfl", SMALL),
+            output_dir=str(tmp_path / "joints"),
+            progress=False,
+        ),
+        log=messages.append,
+    )
     assert any("one episode: split in time with a gap of 3 s" in m for m in messages)
     split = result.data.split
     assert split.in_time and split.test[0].start == split.train[0].stop + 150
     assert result.data.output_names == ["right_joint0", "right_joint1", "right_joint2"]
-    test_y = state[split.test[0].start:split.test[0].stop, 7:10]
+    test_y = state[split.test[0].start : split.test[0].stop, 7:10]
     assert result.metrics["test"]["mean_axis_rmse"] < 0.1 * test_y.std(axis=0).mean()
-    ev = evaluate(EvalConfig(checkpoints=[str(result.checkpoint)],
-                             output_dir=str(tmp_path / "eval"), plots=False), log=_quiet)
+    ev = evaluate(
+        EvalConfig(
+            checkpoints=[str(result.checkpoint)], output_dir=str(tmp_path / "eval"), plots=False
+        ),
+        log=_quiet,
+    )
     assert ev.results["gp_it2pfl"]["rmse_eq24"] == pytest.approx(
-        result.metrics["test"]["rmse_eq24"], rel=1e-9)
+        result.metrics["test"]["rmse_eq24"], rel=1e-9
+    )
 
 
 def test_task_space_learning_through_derived_forward_kinematics(bimanual, tmp_path):
     root, state = bimanual
-    derived = {"left_ee": ForwardKinematicsConfig(PANDA, "observation.state[0:7]", "ee"),
-               "right_ee": ForwardKinematicsConfig(PANDA, "observation.state[7:14]", "ee")}
-    result = train(TrainConfig(dataset=DatasetConfig(str(root)), input=["left_ee"],
-                               output=["right_ee[x,y,z]"], derived=derived,
-                               model=ModelConfig("gp_it2pfl", SMALL),
-                               output_dir=str(tmp_path / "fk"), plots=False, progress=False),
-                   log=_quiet)
+    derived = {
+        "left_ee": ForwardKinematicsConfig(PANDA, "observation.state[0:7]", "ee"),
+        "right_ee": ForwardKinematicsConfig(PANDA, "observation.state[7:14]", "ee"),
+    }
+    result = train(
+        TrainConfig(
+            dataset=DatasetConfig(str(root)),
+            input=["left_ee"],
+            output=["right_ee[x,y,z]"],
+            derived=derived,
+            model=ModelConfig("gp_it2pfl", SMALL),
+            output_dir=str(tmp_path / "fk"),
+            plots=False,
+            progress=False,
+        ),
+        log=_quiet,
+    )
     assert result.model.metadata["derived"]["right_ee"]["joints"] == "observation.state[7:14]"
     split = result.data.split
     test = slice(split.test[0].start, split.test[0].stop)
     from torch_it2pf.data.derived import ForwardKinematicsFeature
 
-    fk = ForwardKinematicsFeature("r", PANDA, "observation.state[7:14]", "ee",
-                                  {"observation.state": {"shape": (14,), "names": None}})
+    fk = ForwardKinematicsFeature(
+        "r",
+        PANDA,
+        "observation.state[7:14]",
+        "ee",
+        {"observation.state": {"shape": (14,), "names": None}},
+    )
     test_y = fk.compute({"observation.state": state[test]})
     np.testing.assert_allclose(result.data.part("test").y, test_y, rtol=0, atol=1e-5)
     assert result.metrics["test"]["mean_axis_rmse"] < 0.1 * test_y.std(axis=0).mean()
     # it2pf-eval rebuilds the FK features from the checkpoint's metadata alone
-    ev = evaluate(EvalConfig(checkpoints=[str(result.checkpoint)],
-                             output_dir=str(tmp_path / "eval"), plots=False), log=_quiet)
+    ev = evaluate(
+        EvalConfig(
+            checkpoints=[str(result.checkpoint)], output_dir=str(tmp_path / "eval"), plots=False
+        ),
+        log=_quiet,
+    )
     assert ev.results["gp_it2pfl"]["mean_axis_rmse"] == pytest.approx(
-        result.metrics["test"]["mean_axis_rmse"], rel=1e-9)
+        result.metrics["test"]["mean_axis_rmse"], rel=1e-9
+    )
 
 
 def test_handover_timing_closed_form():
@@ -203,10 +262,12 @@ def test_handover_timing_closed_form():
     chatter = pred.copy()
     chatter[100:110] = 0.7  # 0.1 s above the threshold at 1.00 s: shorter than the hold
     assert handover_timing(true, chatter, 0.6, 0.01)["predicted_s"] == pytest.approx(2.01)
-    assert handover_timing(true, chatter, 0.6, 0.01, hold_s=0.1)["predicted_s"] == \
-        pytest.approx(1.00)
-    assert handover_timing(true, chatter, 0.6, 0.01, hold_s=0.0)["predicted_s"] == \
-        pytest.approx(1.00)
+    assert handover_timing(true, chatter, 0.6, 0.01, hold_s=0.1)["predicted_s"] == pytest.approx(
+        1.00
+    )
+    assert handover_timing(true, chatter, 0.6, 0.01, hold_s=0.0)["predicted_s"] == pytest.approx(
+        1.00
+    )
     late = np.where(t < 4.9, 0.3, 0.9)  # opens 0.1 s before the end: holds to the end
     assert handover_timing(true, late, 0.6, 0.01)["predicted_s"] == pytest.approx(4.90)
     with pytest.raises(ValueError, match="hold_s must be >= 0"):
@@ -218,7 +279,8 @@ def test_handover_timing_closed_form():
 def test_experiment_recipe_writes_tables_and_figures(tmp_path):
     peg = ROOT / "datasets" / "peg_transfer"
     recipe = {
-        "experiment": "tiny", "output_dir": str(tmp_path / "results"),
+        "experiment": "tiny",
+        "output_dir": str(tmp_path / "results"),
         "runs_dir": str(tmp_path / "runs"),
         "input": "observation.leader_ee[x,y,z,theta]",
         "output": "observation.follower_ee[x,y,z,theta]",
@@ -236,7 +298,8 @@ def test_experiment_recipe_writes_tables_and_figures(tmp_path):
     results = json.loads((tmp_path / "results" / "results.json").read_text())["tasks"]["Peg"]
     assert list(results["results"]) == ["TSK", "TSK tuned"]
     assert results["results"]["TSK"]["rmse_theta_deg"] == pytest.approx(
-        np.degrees(results["results"]["TSK"]["rmse_theta"]))
+        np.degrees(results["results"]["TSK"]["rmse_theta"])
+    )
     cols = parquet_columns(peg, ["observation.follower_ee", "episode_index"])
     train_theta = cols["observation.follower_ee"][np.isin(cols["episode_index"][:, 0], [0, 1]), 4]
     threshold = 0.5 * (train_theta.min() + train_theta.max())
@@ -245,9 +308,8 @@ def test_experiment_recipe_writes_tables_and_figures(tmp_path):
         theta = cols["observation.follower_ee"][cols["episode_index"][:, 0] == int(episode), 4]
         above = theta > threshold
         rises = np.flatnonzero(above[1:] & ~above[:-1]) + 1
-        expected = next(r for r in rises if above[r:r + 25].all()) * 0.01  # holds 0.25 s
-        assert results["handover"]["episodes"][episode]["TSK"]["true_s"] == pytest.approx(
-            expected)
+        expected = next(r for r in rises if above[r : r + 25].all()) * 0.01  # holds 0.25 s
+        assert results["handover"]["episodes"][episode]["TSK"]["true_s"] == pytest.approx(expected)
     markdown = (tmp_path / "results" / "results.md").read_text()
     assert "| Peg |" in markdown and "Jaw opening time (first rise through" in markdown
     assert all((tmp_path / "results" / f).is_file() for f in results["figures"])

@@ -40,15 +40,31 @@ def _small(rls_mode="local", regressor="linear", **overrides):
     """A 2-input, 2-output, 2-rule model on 3 short synthetic episodes (fit 0-1, validate 2)."""
     data = make_coupled_limb_benchmark(n_episodes=3, samples_per_episode=60, seed=3)
     x, y, e = data.x.numpy()[:, :2], data.y.numpy()[:, :2], data.episode_index.numpy()
-    config = GPIT2PFLConfig(**{
-        "n_rules": 2, "gp_observations": 12, "gp_iterations": 5, "beta0": 0.9,
-        "beta_star": 0.5, "rls_delta": 10.0, "type_reducer": "soft", "temperature": 0.1,
-        "regressor": regressor, "rls_mode": rls_mode, **overrides})
+    config = GPIT2PFLConfig(
+        **{
+            "n_rules": 2,
+            "gp_observations": 12,
+            "gp_iterations": 5,
+            "beta0": 0.9,
+            "beta_star": 0.5,
+            "rls_delta": 10.0,
+            "type_reducer": "soft",
+            "temperature": 0.1,
+            "regressor": regressor,
+            "rls_mode": rls_mode,
+            **overrides,
+        }
+    )
     fit, val = e < 2, e == 2
     model = GPIT2PFL(config).fit(x[fit], y[fit], DT, e[fit])
     parts = (x[fit], y[fit], e[fit]), (x[val], y[val], e[val])
-    data = tuning_data(model, model.features(x[fit], DT, e[fit]), y[fit],
-                       model.features(x[val], DT, e[val]), y[val])
+    data = tuning_data(
+        model,
+        model.features(x[fit], DT, e[fit]),
+        y[fit],
+        model.features(x[val], DT, e[val]),
+        y[val],
+    )
     return model, parts, data
 
 
@@ -129,15 +145,31 @@ def test_tunable_parameter_errors():
 @pytest.fixture(scope="module")
 def ball_tuned(tmp_path_factory):
     out = tmp_path_factory.mktemp("tune")
-    base = train(TrainConfig(dataset=DatasetConfig(str(BALL)), input=["observation.leader_ee"],
-                             output=["observation.follower_ee"], split=SplitConfig(),
-                             model=ModelConfig("gp_it2pfl", {"gp_observations": 64,
-                                                             "gp_iterations": 20}),
-                             output_dir=str(out / "base"), plots=False, progress=False),
-                 log=lambda _m: None)
-    tuned = tune(TuneConfig(checkpoint=str(base.checkpoint), folds=4, steps=8,
-                            max_fit_samples=200, output_dir=str(out / "tuned"), plots=False,
-                            progress=False), log=lambda _m: None)
+    base = train(
+        TrainConfig(
+            dataset=DatasetConfig(str(BALL)),
+            input=["observation.leader_ee"],
+            output=["observation.follower_ee"],
+            split=SplitConfig(),
+            model=ModelConfig("gp_it2pfl", {"gp_observations": 64, "gp_iterations": 20}),
+            output_dir=str(out / "base"),
+            plots=False,
+            progress=False,
+        ),
+        log=lambda _m: None,
+    )
+    tuned = tune(
+        TuneConfig(
+            checkpoint=str(base.checkpoint),
+            folds=4,
+            steps=8,
+            max_fit_samples=200,
+            output_dir=str(out / "tuned"),
+            plots=False,
+            progress=False,
+        ),
+        log=lambda _m: None,
+    )
     return base, tuned
 
 
@@ -149,10 +181,10 @@ def test_tuning_lowers_validation_loss_and_not_test_rmse_on_shipped_data(ball_tu
     assert report["best_loss"] < 0.97 * report["initial_loss"]  # measured: 0.0302 -> 0.0285
     assert report["after"]["val"]["mean_axis_rmse"] < report["before"]["val"]["mean_axis_rmse"]
     assert report["before"]["test"]["mean_axis_rmse"] == pytest.approx(
-        base.metrics["test"]["mean_axis_rmse"], rel=1e-12)
+        base.metrics["test"]["mean_axis_rmse"], rel=1e-12
+    )
     # measured: test mean axis RMSE 0.01485 -> 0.0139 m
-    assert report["after"]["test"]["mean_axis_rmse"] <= report["before"]["test"][
-        "mean_axis_rmse"]
+    assert report["after"]["test"]["mean_axis_rmse"] <= report["before"]["test"]["mean_axis_rmse"]
     train = {ep: stop - start for ep, start, stop in base.model.metadata["split"]["train"]}
     expected = [math.ceil((sum(train.values()) - train[val]) / 200) for val in (0, 1, 3, 4)]
     assert len(report["folds"]) == 4 and report["fit_strides"] == expected
@@ -165,22 +197,35 @@ def test_tuned_checkpoint_round_trip(ball_tuned):
     assert loaded.config.chi == pytest.approx(float(loaded.membership.chi), rel=1e-12)
     bounds = tuned.model.metadata["input_bounds"]
     x = np.random.default_rng(0).uniform(bounds["lower"], bounds["upper"], size=(200, 3))
-    torch.testing.assert_close(loaded.predict(x, DT), tuned.model.predict(x, DT), rtol=0,
-                               atol=1e-12)
+    torch.testing.assert_close(
+        loaded.predict(x, DT), tuned.model.predict(x, DT), rtol=0, atol=1e-12
+    )
     assert loaded.metadata["test_episodes"] == [2]
     assert loaded.metadata["tuned"]["validation_episodes"] == [[0], [1], [3], [4]]
 
 
-def test_tuning_keeps_the_untuned_model_when_validation_does_not_improve_enough(ball_tuned,
-                                                                               tmp_path):
+def test_tuning_keeps_the_untuned_model_when_validation_does_not_improve_enough(
+    ball_tuned, tmp_path
+):
     base, tuned = ball_tuned
     assert json.loads((tuned.output_dir / "report.json").read_text())["kept_tuned"]
-    kept = tune(TuneConfig(checkpoint=str(base.checkpoint), folds=2, steps=2,
-                           max_fit_samples=200, min_improvement=0.9, output_dir=str(tmp_path),
-                           plots=False, progress=False), log=lambda _m: None)
+    kept = tune(
+        TuneConfig(
+            checkpoint=str(base.checkpoint),
+            folds=2,
+            steps=2,
+            max_fit_samples=200,
+            min_improvement=0.9,
+            output_dir=str(tmp_path),
+            plots=False,
+            progress=False,
+        ),
+        log=lambda _m: None,
+    )
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["kept_tuned"] is False and "kept the untuned model" in report["notes"][-1]
     assert report["after"]["val"] == report["before"]["val"]
     x = base.data.part("test").x
-    torch.testing.assert_close(load_model(kept.checkpoint).predict(x, DT),
-                               base.model.predict(x, DT), rtol=0, atol=0)
+    torch.testing.assert_close(
+        load_model(kept.checkpoint).predict(x, DT), base.model.predict(x, DT), rtol=0, atol=0
+    )

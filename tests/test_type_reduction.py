@@ -69,8 +69,9 @@ def random_cases(n_cases, n_rules, generator, dtype=F64):
 
 
 def reduce(method, y, w_lower, w_upper, temperature=TINY_TEMPERATURE):
-    return karnik_mendel(y, w_lower, w_upper, method=method,
-                         temperature=temperature if method == "soft" else None)
+    return karnik_mendel(
+        y, w_lower, w_upper, method=method, temperature=temperature if method == "soft" else None
+    )
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +93,7 @@ def wide_cases(n_cases, n_rules, generator):
     """Firing bounds log-uniform over 1e-20..1e9, so one rule can outweigh another by 1e29."""
     shape = (n_cases, n_rules)
     exponents = -20 + 29 * torch.rand((2,) + shape, generator=generator, dtype=F64)
-    a, b = 10.0 ** exponents
+    a, b = 10.0**exponents
     w_lower, w_upper = torch.minimum(a, b), torch.maximum(a, b)
     w_lower = torch.where(torch.rand(shape, generator=generator, dtype=F64) < 0.2, 0.0, w_lower)
     y = 200 * torch.rand(shape, generator=generator, dtype=F64) - 100
@@ -168,8 +169,10 @@ def test_soft_within_documented_bound_of_exact(temperature, cases):
 def test_soft_converges_to_exact_and_crisp_error_shrinks(cases):
     y, w_lower, w_upper = cases[5]
     exact = crisp_output(*reduce_exact(y, w_lower, w_upper))
-    errors = [float((crisp_output(*reduce("soft", y, w_lower, w_upper, t)) - exact).abs().max())
-              for t in (1.0, 0.1, 0.01, 1e-3, 1e-4)]
+    errors = [
+        float((crisp_output(*reduce("soft", y, w_lower, w_upper, t)) - exact).abs().max())
+        for t in (1.0, 0.1, 0.01, 1e-3, 1e-4)
+    ]
     assert all(later < earlier for earlier, later in zip(errors, errors[1:], strict=False))
     assert errors[-1] <= 1e-4 * math.log(7)
 
@@ -233,8 +236,9 @@ def test_scripted_cores_equal_eager():
     temperature = torch.tensor(0.1, dtype=F64)
     for core, extra in ((reduce_exact, ()), (reduce_soft, (temperature,))):
         scripted = torch.jit.script(core)
-        for got, expected in zip(scripted(y, w_lower, w_upper, *extra),
-                                 core(y, w_lower, w_upper, *extra), strict=True):
+        for got, expected in zip(
+            scripted(y, w_lower, w_upper, *extra), core(y, w_lower, w_upper, *extra), strict=True
+        ):
             torch.testing.assert_close(got, expected, rtol=0, atol=0)
 
 
@@ -251,8 +255,8 @@ def test_blocked_batches_equal_one_pass(method):
     for got, expected in zip(blocked, one_pass, strict=True):
         assert got.shape == (5, 60)
         torch.testing.assert_close(got, expected, rtol=0, atol=0)
-    gradient, = torch.autograd.grad(blocked[0].sum() + blocked[1].sum(), y)
-    expected_gradient, = torch.autograd.grad(one_pass[0].sum() + one_pass[1].sum(), y)
+    (gradient,) = torch.autograd.grad(blocked[0].sum() + blocked[1].sum(), y)
+    (expected_gradient,) = torch.autograd.grad(one_pass[0].sum() + one_pass[1].sum(), y)
     torch.testing.assert_close(gradient, expected_gradient, rtol=0, atol=1e-15)
 
 
@@ -268,26 +272,29 @@ def _good():
     return (torch.tensor([[0.0, 1.0]]), torch.tensor([[0.2, 0.3]]), torch.tensor([[0.5, 0.6]]))
 
 
-@pytest.mark.parametrize(("mutate", "kwargs", "message"), [
-    (None, {"method": "cog"}, "valid methods: km, ekm, exact, soft"),
-    ((1, torch.tensor([[-0.1, 0.3]])), {}, "w_lower has negative entries"),
-    ((1, torch.tensor([[0.7, 0.3]])), {}, r"w_lower > w_upper in 1 entries"),
-    ((0, torch.tensor([[math.nan, 1.0]])), {}, "y contains NaN or inf"),
-    ((1, torch.tensor([[0.2, math.inf]])), {}, "w_lower contains NaN or inf"),
-    ((2, torch.tensor([[0.5, math.nan]])), {}, "w_upper contains NaN or inf"),
-    ((2, torch.ones(3, 3)), {}, "shapes do not broadcast"),
-    ((1, torch.ones(1, 3)), {}, "shapes do not broadcast"),
-    ((0, torch.tensor([[0, 1]])), {}, "y must have a floating dtype"),
-    ((2, torch.ones(1, 2, dtype=F64)), {}, "must share a dtype"),
-    ((0, torch.tensor(1.0)), {}, "trailing rule dimension"),
-    (None, {"method": "soft"}, "needs a temperature"),
-    (None, {"method": "soft", "temperature": 0.0}, "finite and > 0"),
-    (None, {"method": "soft", "temperature": -1.0}, "finite and > 0"),
-    (None, {"method": "soft", "temperature": math.nan}, "finite and > 0"),
-    (None, {"method": "soft", "temperature": torch.tensor([0.1, -0.1])}, "finite and > 0"),
-    (None, {"method": "soft", "temperature": torch.ones(3)}, "does not broadcast to the batch"),
-    (None, {"method": "exact", "temperature": 0.1}, "only used by method='soft'"),
-])
+@pytest.mark.parametrize(
+    ("mutate", "kwargs", "message"),
+    [
+        (None, {"method": "cog"}, "valid methods: km, ekm, exact, soft"),
+        ((1, torch.tensor([[-0.1, 0.3]])), {}, "w_lower has negative entries"),
+        ((1, torch.tensor([[0.7, 0.3]])), {}, r"w_lower > w_upper in 1 entries"),
+        ((0, torch.tensor([[math.nan, 1.0]])), {}, "y contains NaN or inf"),
+        ((1, torch.tensor([[0.2, math.inf]])), {}, "w_lower contains NaN or inf"),
+        ((2, torch.tensor([[0.5, math.nan]])), {}, "w_upper contains NaN or inf"),
+        ((2, torch.ones(3, 3)), {}, "shapes do not broadcast"),
+        ((1, torch.ones(1, 3)), {}, "shapes do not broadcast"),
+        ((0, torch.tensor([[0, 1]])), {}, "y must have a floating dtype"),
+        ((2, torch.ones(1, 2, dtype=F64)), {}, "must share a dtype"),
+        ((0, torch.tensor(1.0)), {}, "trailing rule dimension"),
+        (None, {"method": "soft"}, "needs a temperature"),
+        (None, {"method": "soft", "temperature": 0.0}, "finite and > 0"),
+        (None, {"method": "soft", "temperature": -1.0}, "finite and > 0"),
+        (None, {"method": "soft", "temperature": math.nan}, "finite and > 0"),
+        (None, {"method": "soft", "temperature": torch.tensor([0.1, -0.1])}, "finite and > 0"),
+        (None, {"method": "soft", "temperature": torch.ones(3)}, "does not broadcast to the batch"),
+        (None, {"method": "exact", "temperature": 0.1}, "only used by method='soft'"),
+    ],
+)
 def test_invalid_input_raises_value_error(mutate, kwargs, message):
     args = list(_good())
     if mutate is not None:
@@ -331,8 +338,9 @@ def test_empty_rule_dimension_and_module_errors():
 def test_properties_over_shapes_and_dtypes(batch, n_rules, dtype, broadcast_weights, seed):
     generator = torch.Generator().manual_seed(seed)
     count = math.prod(batch)
-    y, w_lower, w_upper = (t.reshape(*batch, n_rules)
-                           for t in random_cases(count, n_rules, generator, dtype))
+    y, w_lower, w_upper = (
+        t.reshape(*batch, n_rules) for t in random_cases(count, n_rules, generator, dtype)
+    )
     if broadcast_weights and batch:  # one firing interval per sample shared across a batch axis
         w_lower, w_upper = w_lower[..., :1, :], w_upper[..., :1, :]
     expected_l, expected_r = brute_force(y.double(), w_lower.double(), w_upper.double())
@@ -345,8 +353,9 @@ def test_properties_over_shapes_and_dtypes(batch, n_rules, dtype, broadcast_weig
         torch.testing.assert_close(y_r.double(), expected_r, rtol=0, atol=tolerance)
         assert bool((y_l <= y_r + tolerance).all())  # zero-width intervals: equal up to rounding
         # invariances: rule order, a common weight scale, a shift of every output
-        shuffled = reduce(method, y[..., permutation], w_lower[..., permutation],
-                          w_upper[..., permutation])
+        shuffled = reduce(
+            method, y[..., permutation], w_lower[..., permutation], w_upper[..., permutation]
+        )
         scaled = reduce(method, y + 1.5, 4 * w_lower, 4 * w_upper)
         torch.testing.assert_close(shuffled, (y_l, y_r), rtol=0, atol=tolerance)
         torch.testing.assert_close(scaled, (y_l + 1.5, y_r + 1.5), rtol=0, atol=2 * tolerance)

@@ -22,8 +22,9 @@ _ERROR = re.compile(r"^(?P<file>[^:\n]+\.py):\d+: error: ")
 
 def mypy_errors() -> list[str]:
     """mypy's error lines for the package (it exits 1 when there are any)."""
-    result = subprocess.run([sys.executable, "-m", "mypy", "torch_it2pf"], cwd=ROOT,
-                            capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, "-m", "mypy", "torch_it2pf"], cwd=ROOT, capture_output=True, text=True
+    )
     if result.returncode not in (0, 1):
         raise SystemExit(f"mypy failed to run:\n{result.stdout}{result.stderr}")
     return [line for line in result.stdout.splitlines() if _ERROR.match(line)]
@@ -44,8 +45,10 @@ def main() -> int:
     for line in errors:
         if _ERROR.match(line)["file"] in worse:
             print(line)
-    print(f"mypy: {sum(counts.values())} errors (baseline {sum(baseline.values())}); "
-          f"{len(worse)} file(s) above their baseline")
+    print(
+        f"mypy: {sum(counts.values())} errors (baseline {sum(baseline.values())}); "
+        f"{len(worse)} file(s) above their baseline"
+    )
     return 1 if worse else 0
 
 

@@ -110,8 +110,13 @@ def save_checkpoint(
     """
     directory = Path(path)
     flat = {name: t.detach().contiguous().cpu().clone() for name, t in tensors.items()}
-    header = {"format_version": FORMAT_VERSION, "kind": kind, "config": config,
-              "extra": extra or {}, "tensors": {name: list(t.shape) for name, t in flat.items()}}
+    header = {
+        "format_version": FORMAT_VERSION,
+        "kind": kind,
+        "config": config,
+        "extra": extra or {},
+        "tensors": {name: list(t.shape) for name, t in flat.items()},
+    }
     json.dumps(header)  # fails before any file is written
     _require_replaceable(directory)
     temp = temporary_sibling(directory)
@@ -161,9 +166,11 @@ def _require_replaceable(directory: Path) -> None:
     ours = (CONFIG_FILE, TENSORS_FILE)
     foreign = sorted(p.name for p in directory.iterdir() if p.name not in ours)
     if foreign:
-        raise CheckpointError(f"cannot save a checkpoint to {directory}: it is a directory holding "
-                              f"other files ({', '.join(foreign[:5])}); choose an empty or new "
-                              f"directory")
+        raise CheckpointError(
+            f"cannot save a checkpoint to {directory}: it is a directory holding "
+            f"other files ({', '.join(foreign[:5])}); choose an empty or new "
+            f"directory"
+        )
 
 
 def _swap_into_place(temp: Path, directory: Path) -> None:
@@ -223,8 +230,9 @@ def _remove_stale_temporaries(directory: Path) -> None:
         for entry in sorted(directory.parent.iterdir(), key=lambda e: not e.name.endswith("-old")):
             match = _TEMP.match(entry.name.removesuffix("-old"))
             if match and match["name"] == directory.name and not process_alive(int(match["pid"])):
-                if entry.name.endswith("-old") and not (directory.exists()
-                                                        or directory.is_symlink()):
+                if entry.name.endswith("-old") and not (
+                    directory.exists() or directory.is_symlink()
+                ):
                     os.rename(entry, directory)
                 else:
                     _remove(entry)
@@ -296,8 +304,10 @@ def read_header(path: str | Path, expected_kind: str | None = None) -> Checkpoin
         if not required.is_file():
             raise CheckpointError(f"checkpoint {directory} is missing {required.name}")
     if config_path.stat().st_size > _MAX_CONFIG_BYTES:
-        raise CheckpointError(f"{config_path} is {config_path.stat().st_size} bytes, more than "
-                              f"any config torch-it2pf writes ({_MAX_CONFIG_BYTES} at most)")
+        raise CheckpointError(
+            f"{config_path} is {config_path.stat().st_size} bytes, more than "
+            f"any config torch-it2pf writes ({_MAX_CONFIG_BYTES} at most)"
+        )
     try:
         header = json.loads(config_path.read_text(), parse_constant=_refuse_constant)
     except (json.JSONDecodeError, UnicodeDecodeError, ValueError) as err:
@@ -305,36 +315,46 @@ def read_header(path: str | Path, expected_kind: str | None = None) -> Checkpoin
     except RecursionError as err:
         raise CheckpointError(f"{config_path} is nested too deeply to be a checkpoint") from err
     missing = {"format_version", "kind", "config", "extra", "tensors"} - set(
-        header if isinstance(header, dict) else {})
+        header if isinstance(header, dict) else {}
+    )
     if missing:
         raise CheckpointError(f"{config_path} lacks the field(s) {sorted(missing)}")
     version = header["format_version"]
     if type(version) is not int:
-        raise CheckpointError(f"{config_path}: format_version is {version!r} "
-                              f"({type(version).__name__}), expected an integer")
+        raise CheckpointError(
+            f"{config_path}: format_version is {version!r} "
+            f"({type(version).__name__}), expected an integer"
+        )
     if version not in _READABLE_VERSIONS:
-        raise CheckpointError(f"{config_path} has format version {version}, this version of "
-                              f"torch-it2pf reads versions {list(_READABLE_VERSIONS)}")
+        raise CheckpointError(
+            f"{config_path} has format version {version}, this version of "
+            f"torch-it2pf reads versions {list(_READABLE_VERSIONS)}"
+        )
     for field, kind_of in (("kind", str), ("config", dict), ("extra", dict), ("tensors", dict)):
         if not isinstance(header[field], kind_of):
-            raise CheckpointError(f"{config_path}: {field!r} is a {type(header[field]).__name__},"
-                                  f" expected a {kind_of.__name__}")
+            raise CheckpointError(
+                f"{config_path}: {field!r} is a {type(header[field]).__name__},"
+                f" expected a {kind_of.__name__}"
+            )
     if not isinstance(header["extra"].get("metadata", {}), dict):
         raise CheckpointError(f"{config_path}: extra.metadata is not a dict")
     manifest = _manifest(header["tensors"], config_path)
     kind = header["kind"]
     if expected_kind is not None and kind != expected_kind:
-        raise CheckpointError(f"checkpoint {directory} holds a {kind!r} model, expected "
-                              f"{expected_kind!r}")
+        raise CheckpointError(
+            f"checkpoint {directory} holds a {kind!r} model, expected {expected_kind!r}"
+        )
     if version >= 2:
         digests = header.get("sha256")
         expected_digest = digests.get(TENSORS_FILE) if isinstance(digests, dict) else None
         if not isinstance(expected_digest, str):
             raise CheckpointError(f"{config_path} lacks the checksum sha256.{TENSORS_FILE}")
         if _sha256(tensors_path) != expected_digest:
-            raise CheckpointError(f"{tensors_path} does not match the checksum in {config_path}: "
-                                  f"it is truncated or corrupt, or the two files come from "
-                                  f"different saves")
+            raise CheckpointError(
+                f"{tensors_path} does not match the checksum in {config_path}: "
+                f"it is truncated or corrupt, or the two files come from "
+                f"different saves"
+            )
     try:
         with safe_open(str(tensors_path), framework="pt") as file:
             shapes = {name: tuple(file.get_slice(name).get_shape()) for name in file.keys()}
@@ -352,8 +372,10 @@ def _manifest(tensors: dict, where: Path) -> dict[str, tuple[int, ...]]:
     manifest = {}
     for name, shape in tensors.items():
         if not (isinstance(shape, list) and all(type(d) is int and d >= 0 for d in shape)):
-            raise CheckpointError(f"{where}: the manifest's shape of {name!r} is {shape!r}, "
-                                  f"expected a list of non-negative integers")
+            raise CheckpointError(
+                f"{where}: the manifest's shape of {name!r} is {shape!r}, "
+                f"expected a list of non-negative integers"
+            )
         manifest[name] = tuple(shape)
     return manifest
 
@@ -406,8 +428,9 @@ class _OnMeta(TorchFunctionMode):
         return func(*args, **kwargs)
 
 
-def _shapes_without_data(build: Callable[[dict, dict], nn.Module], header: CheckpointHeader
-                         ) -> dict[str, tuple[int, ...]]:
+def _shapes_without_data(
+    build: Callable[[dict, dict], nn.Module], header: CheckpointHeader
+) -> dict[str, tuple[int, ...]]:
     """State-dict shapes of ``build(config, extra)``, built on the meta device or fake tensors."""
     from torch._subclasses.fake_tensor import FakeTensorMode
 
@@ -418,19 +441,26 @@ def _shapes_without_data(build: Callable[[dict, dict], nn.Module], header: Check
     for context in (_OnMeta, lambda: FakeTensorMode(allow_non_fake_inputs=True)):
         try:
             with context():
-                return {k: tuple(v.shape) for k, v in
-                        build(header.config, header.extra).state_dict().items()}
+                return {
+                    k: tuple(v.shape)
+                    for k, v in build(header.config, header.extra).state_dict().items()
+                }
         except Exception as err:  # any failure means the config is not one we wrote
             errors.append(err)
     # report the config's own error, not a limit of the meta device or of fake tensors
     real = [e for e in errors if not any(text in str(e) for text in _BUILD_MODE_LIMITS)]
     cause = real[0] if real else errors[-1]
-    raise CheckpointError(f"checkpoint {header.directory} has an invalid config: "
-                          f"{cause!r}") from cause
+    raise CheckpointError(
+        f"checkpoint {header.directory} has an invalid config: {cause!r}"
+    ) from cause
 
 
-def restore_module(path: str | Path, kind: str, build: Callable[[dict, dict], nn.Module],
-                   infinite_ok: Iterable[str] = ()) -> nn.Module:
+def restore_module(
+    path: str | Path,
+    kind: str,
+    build: Callable[[dict, dict], nn.Module],
+    infinite_ok: Iterable[str] = (),
+) -> nn.Module:
     """A model's ``load``: checks the checkpoint against ``build`` (no memory), builds the model,
     loads its tensors and its metadata (through :func:`torch_it2pf.metadata.read_metadata`).
 
@@ -446,14 +476,14 @@ def restore_module(path: str | Path, kind: str, build: Callable[[dict, dict], nn
     """
     from torch_it2pf.metadata import read_metadata
 
-    _, config, tensors, extra = load_checkpoint(path, expected_kind=kind, build=build,
-                                                infinite_ok=infinite_ok)
+    _, config, tensors, extra = load_checkpoint(
+        path, expected_kind=kind, build=build, infinite_ok=infinite_ok
+    )
     try:
         model = build(config, extra)
     except (TypeError, ValueError, KeyError, RuntimeError) as err:
         raise CheckpointError(f"checkpoint {path} has an invalid config: {err!r}") from err
-    check_tensor_shapes(tensors, {k: tuple(v.shape) for k, v in model.state_dict().items()},
-                        path)
+    check_tensor_shapes(tensors, {k: tuple(v.shape) for k, v in model.state_dict().items()}, path)
     model.load_state_dict(tensors)
     metadata = dict(extra.get("metadata", {}))
     try:
@@ -464,8 +494,9 @@ def restore_module(path: str | Path, kind: str, build: Callable[[dict, dict], nn
     return model
 
 
-def check_finite(tensors: dict[str, Tensor], where: object,
-                 infinite_ok: Iterable[str] | None = ()) -> None:
+def check_finite(
+    tensors: dict[str, Tensor], where: object, infinite_ok: Iterable[str] | None = ()
+) -> None:
     """Requires floating tensors to be finite; ``infinite_ok`` names (None: all) may be +-inf.
 
     Raises:
@@ -484,7 +515,8 @@ def check_finite(tensors: dict[str, Tensor], where: object,
 
 
 def check_tensor_shapes(
-    tensors: dict[str, Tensor | tuple[int, ...]], expected: dict[str, tuple[int, ...]],
+    tensors: dict[str, Tensor | tuple[int, ...]],
+    expected: dict[str, tuple[int, ...]],
     where: object,
 ) -> None:
     """Requires ``tensors`` (tensors or shapes) to hold exactly the names in ``expected``.
@@ -502,6 +534,6 @@ def check_tensor_shapes(
         value = tensors[name]
         actual = tuple(value.shape) if isinstance(value, Tensor) else tuple(value)
         if actual != tuple(shape):
-            raise CheckpointError(f"checkpoint {where}: tensor {name!r} has shape {actual}, "
-                                  f"expected {tuple(shape)}")
-
+            raise CheckpointError(
+                f"checkpoint {where}: tensor {name!r} has shape {actual}, expected {tuple(shape)}"
+            )

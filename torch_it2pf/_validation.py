@@ -67,11 +67,13 @@ def check_matrix(tensor: Tensor, name: str, n_columns: int | None = None) -> Non
     if tensor.ndim != 2:
         raise ValueError(f"{name} must be 2-D (N, n), got shape {tuple(tensor.shape)}")
     if tensor.shape[0] == 0 or tensor.shape[1] == 0:
-        raise ValueError(f"{name} must have at least one row and one column, got shape "
-                         f"{tuple(tensor.shape)}")
+        raise ValueError(
+            f"{name} must have at least one row and one column, got shape {tuple(tensor.shape)}"
+        )
     if n_columns is not None and tensor.shape[1] != n_columns:
-        raise ValueError(f"{name} has {tensor.shape[1]} features but the model was fitted with "
-                         f"{n_columns}")
+        raise ValueError(
+            f"{name} has {tensor.shape[1]} features but the model was fitted with {n_columns}"
+        )
     check_finite(tensor, name)
 
 
@@ -79,15 +81,16 @@ def check_non_constant_columns(tensor: Tensor, name: str) -> None:
     """Raises if a column of the ``(N, n)`` matrix is constant (its z-score would divide by 0)."""
     constant = (tensor.amax(dim=0) == tensor.amin(dim=0)).nonzero().flatten().tolist()
     if constant:
-        raise ValueError(f"{name} has constant column(s) {constant}: a constant input carries no "
-                         "information and cannot be z-scored; drop it")
+        raise ValueError(
+            f"{name} has constant column(s) {constant}: a constant input carries no "
+            "information and cannot be z-scored; drop it"
+        )
 
 
 def check_batch_size(batch_size: object) -> int:
     """``batch_size`` of ``init_state``: an int >= 1 (ValueError otherwise)."""
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-        raise ValueError(f"init_state needs a batch size that is an int >= 1, got "
-                         f"{batch_size!r}")
+        raise ValueError(f"init_state needs a batch size that is an int >= 1, got {batch_size!r}")
     return batch_size
 
 
@@ -114,18 +117,23 @@ def check_episode_index(episode_index: object, n_samples: int) -> Tensor:
     """
     if episode_index is None:
         return torch.zeros(n_samples, dtype=torch.int64)
-    ids = episode_index if isinstance(episode_index, Tensor) else torch.as_tensor(
-        np.asarray(episode_index))
+    ids = (
+        episode_index
+        if isinstance(episode_index, Tensor)
+        else torch.as_tensor(np.asarray(episode_index))
+    )
     if ids.is_floating_point() or ids.is_complex() or ids.dtype == torch.bool:
         raise ValueError(f"episode_index must hold integers, got dtype {ids.dtype}")
     if ids.shape != (n_samples,):
-        raise ValueError(f"episode_index must have shape ({n_samples},) to match x, got "
-                         f"{tuple(ids.shape)}")
+        raise ValueError(
+            f"episode_index must have shape ({n_samples},) to match x, got {tuple(ids.shape)}"
+        )
     ids = ids.to(torch.int64)
     n_runs = 1 + int((ids[1:] != ids[:-1]).sum()) if n_samples else 0
     if n_runs != int(torch.unique(ids).numel()):
-        raise ValueError("episode_index is not contiguous: the samples of each episode must form "
-                         "one block")
+        raise ValueError(
+            "episode_index is not contiguous: the samples of each episode must form one block"
+        )
     return ids
 
 
@@ -142,8 +150,9 @@ def validate_fit_data(
     check_matrix(x_t, "x")
     check_matrix(y_t, "y")
     if x_t.shape[0] != y_t.shape[0]:
-        raise ValueError(f"x and y must have the same number of samples, got {x_t.shape[0]} and "
-                         f"{y_t.shape[0]}")
+        raise ValueError(
+            f"x and y must have the same number of samples, got {x_t.shape[0]} and {y_t.shape[0]}"
+        )
     if x_t.shape[0] < 2:
         raise ValueError(f"fit needs at least 2 samples, got {x_t.shape[0]}")
     check_non_constant_columns(x_t, "x")

@@ -19,6 +19,5 @@ def inverse_softplus(value: Tensor | float) -> Tensor:
     ``value + log(-expm1(-value))``; ``value = 0``, a closed end of the domain, maps to ``-inf``
     (whose gradient is 0: the value stays fixed). A float becomes a float64 0-d tensor.
     """
-    value = torch.as_tensor(value, dtype=torch.float64) if not isinstance(value, Tensor) \
-        else value
+    value = torch.as_tensor(value, dtype=torch.float64) if not isinstance(value, Tensor) else value
     return value + torch.log(-torch.expm1(-value))

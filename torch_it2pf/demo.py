@@ -27,20 +27,28 @@ _OVERRIDES = {
 }
 
 
-def run_synthetic_benchmark(n_episodes: int = 8, samples_per_episode: int = 1000,
-                            seed: int = 0, models: tuple[str, ...] = MODEL_NAMES) -> dict:
+def run_synthetic_benchmark(
+    n_episodes: int = 8,
+    samples_per_episode: int = 1000,
+    seed: int = 0,
+    models: tuple[str, ...] = MODEL_NAMES,
+) -> dict:
     """Fits every model on the training episodes and scores it on the held-out ones.
 
     Returns:
         ``{model: {"rmse_x", ..., "mean_axis_rmse", "rmse_eq24", "fit_s"[, "fou_width"]}}``.
     """
-    data = make_coupled_limb_benchmark(n_episodes=n_episodes,
-                                       samples_per_episode=samples_per_episode, seed=seed)
+    data = make_coupled_limb_benchmark(
+        n_episodes=n_episodes, samples_per_episode=samples_per_episode, seed=seed
+    )
     train, test = data.split()
     held_out = test.episodes
-    print(f"Synthetic coupled-limb benchmark: {n_episodes} episodes x {samples_per_episode} "
-          f"samples; fitted on episodes {train.episodes}, the last {len(held_out)} "
-          f"({held_out}) held out", flush=True)
+    print(
+        f"Synthetic coupled-limb benchmark: {n_episodes} episodes x {samples_per_episode} "
+        f"samples; fitted on episodes {train.episodes}, the last {len(held_out)} "
+        f"({held_out}) held out",
+        flush=True,
+    )
     rows: dict[str, dict] = {}
     for name in models:
         model = make_model(name, **_OVERRIDES.get(name, {}))
@@ -54,8 +62,9 @@ def run_synthetic_benchmark(n_episodes: int = 8, samples_per_episode: int = 1000
         if model.has_interval and name != "linear_tsk" and model.config.membership == "gp":
             row["fou_width"] = mean_fou_width(out.firing_lower, out.firing_upper)
         rows[name] = row
-        print(f"  {name:16s} mean-axis RMSE {row['mean_axis_rmse']:.4f}  ({fit_s:.1f} s)",
-              flush=True)
+        print(
+            f"  {name:16s} mean-axis RMSE {row['mean_axis_rmse']:.4f}  ({fit_s:.1f} s)", flush=True
+        )
     return rows
 
 
@@ -65,9 +74,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=8)
     parser.add_argument("--samples", type=int, default=1000, help="samples per episode")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=1,
-                        help="torch CPU threads (default 1: the small sequential ops of these "
-                             "fits run fastest on one thread, see README 'Speed')")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch CPU threads (default 1: the small sequential ops of these "
+        "fits run fastest on one thread, see README 'Speed')",
+    )
     args = parser.parse_args(argv)
     if args.threads < 1:
         parser.error(f"--threads must be >= 1, got {args.threads}")
@@ -80,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     args.output.mkdir(parents=True, exist_ok=True)
     (args.output / "synthetic_table.md").write_text(table + "\n")
     (args.output / "synthetic_table.json").write_text(
-        json.dumps(results_json(rows, axes=axes), indent=2))
+        json.dumps(results_json(rows, axes=axes), indent=2)
+    )
     print(f"\nwritten to {args.output}/synthetic_table.{{md,json}}")
     return 0
 

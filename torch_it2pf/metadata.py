@@ -29,10 +29,12 @@ class Bounds:
 
     def __post_init__(self) -> None:
         if len(self.lower) != len(self.upper):
-            raise ValueError(f"bounds have {len(self.lower)} lower and {len(self.upper)} upper "
-                             "values")
+            raise ValueError(
+                f"bounds have {len(self.lower)} lower and {len(self.upper)} upper values"
+            )
         if any(math.isnan(v) for v in (*self.lower, *self.upper)) or any(
-                lo > hi for lo, hi in zip(self.lower, self.upper, strict=True)):
+            lo > hi for lo, hi in zip(self.lower, self.upper, strict=True)
+        ):
             raise ValueError(f"bounds need lower <= upper without NaN, got {self}")
 
     def to_dict(self) -> dict:
@@ -85,8 +87,14 @@ class ModelMetadata:
     version: int = METADATA_VERSION
 
 
-_STRINGS = ("input_features", "output_features", "input_spec", "output_spec", "input_names",
-            "output_names")
+_STRINGS = (
+    "input_features",
+    "output_features",
+    "input_spec",
+    "output_spec",
+    "input_names",
+    "output_names",
+)
 _EPISODES = ("train_episodes", "val_episodes", "test_episodes")
 _DICTS = ("dataset", "derived", "context", "frames", "split", "selection", "tuned")
 
@@ -100,14 +108,20 @@ def _strings(value: object, key: str) -> tuple[str, ...]:
 
 def _bounds(value: object, key: str) -> Bounds:
     if isinstance(value, dict):
-        pair = next(((value[a], value[b]) for a, b in (("lower", "upper"), ("min", "max"),
-                                                       ("low", "high"))
-                     if a in value and b in value), None)
+        pair = next(
+            (
+                (value[a], value[b])
+                for a, b in (("lower", "upper"), ("min", "max"), ("low", "high"))
+                if a in value and b in value
+            ),
+            None,
+        )
     else:
         pair = tuple(value) if isinstance(value, list | tuple) and len(value) == 2 else None
     if pair is None or not all(isinstance(side, list | tuple) for side in pair):
-        raise ValueError(f"metadata[{key!r}] must be {{'lower': [...], 'upper': [...]}}, got "
-                         f"{value!r}")
+        raise ValueError(
+            f"metadata[{key!r}] must be {{'lower': [...], 'upper': [...]}}, got {value!r}"
+        )
     try:
         lower, upper = (tuple(float(v) for v in side) for side in pair)
     except (TypeError, ValueError) as err:
@@ -137,8 +151,10 @@ def read_metadata(data: dict) -> ModelMetadata:
     if isinstance(version, bool) or not isinstance(version, int) or version < 0:
         raise ValueError(f"metadata version must be an int >= 0, got {version!r}")
     if version > METADATA_VERSION:
-        raise ValueError(f"metadata of version {version}; this torch-it2pf reads versions up to "
-                         f"{METADATA_VERSION}: upgrade torch-it2pf")
+        raise ValueError(
+            f"metadata of version {version}; this torch-it2pf reads versions up to "
+            f"{METADATA_VERSION}: upgrade torch-it2pf"
+        )
     if "workspace" in data and "workspace_bounds" not in data:  # version 0, assistance runs
         data["workspace_bounds"] = data.pop("workspace")
     known = {f.name for f in dataclasses.fields(ModelMetadata)}
@@ -153,7 +169,8 @@ def read_metadata(data: dict) -> ModelMetadata:
             fields[key] = _strings(value, key)
         elif key in _EPISODES:
             if not isinstance(value, list | tuple) or not all(
-                    isinstance(v, int) and not isinstance(v, bool) for v in value):
+                isinstance(v, int) and not isinstance(v, bool) for v in value
+            ):
                 raise ValueError(f"metadata[{key!r}] must be a list of ints, got {value!r}")
             fields[key] = tuple(value)
         elif key in _DICTS:

@@ -37,13 +37,17 @@ def _pair(a: object, b: object, names: tuple[str, str]) -> tuple[Tensor, Tensor]
     check_matrix(a_t, names[0])
     check_matrix(b_t, names[1])
     if a_t.shape != b_t.shape:
-        raise ValueError(f"{names[0]} and {names[1]} must have the same shape, got "
-                         f"{tuple(a_t.shape)} and {tuple(b_t.shape)}")
+        raise ValueError(
+            f"{names[0]} and {names[1]} must have the same shape, got "
+            f"{tuple(a_t.shape)} and {tuple(b_t.shape)}"
+        )
     return a_t, b_t
 
 
 def rmse_per_axis(y_true: object, y_pred: object) -> Tensor:
-    """Per-axis RMSE ``(p,)`` of ``y_true, y_pred (N, p)``: ``sqrt(1/N sum_i (y_ik - yhat_ik)^2)``.
+    """Per-axis RMSE ``(p,)`` of ``y_true, y_pred (N, p)``.
+
+    ``sqrt(1/N sum_i (y_ik - yhat_ik)^2)`` for each axis k.
     """
     y, y_hat = _pair(y_true, y_pred, ("y_true", "y_pred"))
     return (y - y_hat).pow(2).mean(dim=0).sqrt()
@@ -79,13 +83,15 @@ def mean_fou_width(lower: object, upper: object) -> float:
     """
     lmf, umf = _pair(lower, upper, ("lower", "upper"))
     if bool((lmf > umf).any()):
-        raise ValueError(f"lower exceeds upper in {int((lmf > umf).sum())} entries: LMF <= UMF "
-                         "must hold")
+        raise ValueError(
+            f"lower exceeds upper in {int((lmf > umf).sum())} entries: LMF <= UMF must hold"
+        )
     return float((umf - lmf).mean())
 
 
-def regression_metrics(y_true: object, y_pred: object,
-                       axes: tuple[str, ...] = ("x", "y", "z")) -> dict[str, float]:
+def regression_metrics(
+    y_true: object, y_pred: object, axes: tuple[str, ...] = ("x", "y", "z")
+) -> dict[str, float]:
     """All RMSE summaries of ``(N, p)`` predictions as ``{"rmse_<axis>", "mean_axis_rmse",
     "rmse_eq24"}``, with ``axes`` naming the ``p`` columns."""
     per_axis = rmse_per_axis(y_true, y_pred)
@@ -97,8 +103,9 @@ def regression_metrics(y_true: object, y_pred: object,
     return out
 
 
-def results_json(rows: dict[str, dict[str, object]],
-                 axes: tuple[str, ...] = ("x", "y", "z")) -> dict[str, dict[str, float]]:
+def results_json(
+    rows: dict[str, dict[str, object]], axes: tuple[str, ...] = ("x", "y", "z")
+) -> dict[str, dict[str, float]]:
     """JSON-friendly copy of ``{model: {metric: value}}``: plain floats, and a vector-valued
     metric (tensor, array, list of length ``len(axes)``) split into ``"<metric>_<axis>"``."""
     out: dict[str, dict[str, float]] = {}
@@ -111,14 +118,17 @@ def results_json(rows: dict[str, dict[str, object]],
             elif values.numel() == len(axes):
                 flat.update({f"{name}_{a}": float(v) for a, v in zip(axes, values, strict=True)})
             else:
-                raise ValueError(f"metric {name!r} of {model!r} has {values.numel()} values; "
-                                 f"expected 1 or one per axis {axes}")
+                raise ValueError(
+                    f"metric {name!r} of {model!r} has {values.numel()} values; "
+                    f"expected 1 or one per axis {axes}"
+                )
         out[model] = flat
     return out
 
 
-def results_table(rows: dict[str, dict[str, object]], axes: tuple[str, ...] = ("x", "y", "z"),
-                  precision: int = 4) -> str:
+def results_table(
+    rows: dict[str, dict[str, object]], axes: tuple[str, ...] = ("x", "y", "z"), precision: int = 4
+) -> str:
     """Markdown table, one row per model and one column per metric (see :func:`results_json`);
     a metric a model lacks is shown as ``-``."""
     flat = results_json(rows, axes)

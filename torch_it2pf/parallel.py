@@ -66,12 +66,22 @@ class RayConfig:
 def add_ray_arguments(parser: argparse.ArgumentParser) -> None:
     """Adds ``--ray.address``, ``--ray.off`` and ``--ray.num_cpus`` to ``parser``."""
     group = parser.add_argument_group("ray", "run independent folds/seeds as Ray tasks")
-    group.add_argument("--ray.address", dest="ray_address", default=None,
-                       help="join this Ray cluster (default: RAY_ADDRESS, else a local Ray)")
-    group.add_argument("--ray.off", dest="ray_off", action="store_true",
-                       help="run serially in this process")
-    group.add_argument("--ray.num_cpus", dest="ray_num_cpus", type=int, default=None,
-                       help="CPUs of the local Ray (default: all)")
+    group.add_argument(
+        "--ray.address",
+        dest="ray_address",
+        default=None,
+        help="join this Ray cluster (default: RAY_ADDRESS, else a local Ray)",
+    )
+    group.add_argument(
+        "--ray.off", dest="ray_off", action="store_true", help="run serially in this process"
+    )
+    group.add_argument(
+        "--ray.num_cpus",
+        dest="ray_num_cpus",
+        type=int,
+        default=None,
+        help="CPUs of the local Ray (default: all)",
+    )
 
 
 def ray_config(args: argparse.Namespace) -> RayConfig:
@@ -96,24 +106,31 @@ def _ray(config: RayConfig):
         import ray
     except ImportError as err:
         if address:
-            raise ValueError(f"--ray.address {address} needs Ray: pip install "
-                             "'torch-it2pf[ray]'") from err
+            raise ValueError(
+                f"--ray.address {address} needs Ray: pip install 'torch-it2pf[ray]'"
+            ) from err
         if not _NOTICE_SHOWN:
-            print("Ray is not installed (pip install 'torch-it2pf[ray]'): running serially",
-                  flush=True)
+            print(
+                "Ray is not installed (pip install 'torch-it2pf[ray]'): running serially",
+                flush=True,
+            )
             _NOTICE_SHOWN = True
         return None
     if not ray.is_initialized():
         if address:
             ray.init(address=address, log_to_driver=False)
         else:
-            ray.init(num_cpus=config.num_cpus or os.cpu_count(), include_dashboard=False,
-                     log_to_driver=False)
+            ray.init(
+                num_cpus=config.num_cpus or os.cpu_count(),
+                include_dashboard=False,
+                log_to_driver=False,
+            )
     return ray
 
 
-def parallel_map(fn: Callable[[Any], Any], items: Sequence[Any],
-                 config: RayConfig | None = None) -> list[Any]:
+def parallel_map(
+    fn: Callable[[Any], Any], items: Sequence[Any], config: RayConfig | None = None
+) -> list[Any]:
     """``[fn(item) for item in items]``, as Ray tasks unless ``config.off``.
 
     Args:

@@ -60,8 +60,15 @@ class Regressor(Protocol):
 
     def fit(self, x: object, y: object, dt: float, episode_index: object = None) -> Self: ...
 
-    def predict(self, x: object, dt: float, episode_index: object = None, *,
-                causal: bool | None = None, details: bool = False) -> Tensor | Prediction: ...
+    def predict(
+        self,
+        x: object,
+        dt: float,
+        episode_index: object = None,
+        *,
+        causal: bool | None = None,
+        details: bool = False,
+    ) -> Tensor | Prediction: ...
 
     def init_state(self, batch_size: int) -> object: ...
 

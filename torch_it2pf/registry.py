@@ -49,8 +49,9 @@ def make_model(name: str, **overrides: object) -> nn.Module:
         known = {f.name for f in dataclasses.fields(config_type)}
         unknown = sorted(set(overrides) - known)
         if unknown:
-            raise ValueError(f"unknown {config_type.__name__} fields {unknown}; valid: "
-                             f"{sorted(known)}")
+            raise ValueError(
+                f"unknown {config_type.__name__} fields {unknown}; valid: {sorted(known)}"
+            )
         return model_class(config_type(**overrides))
     if name == "gp_it2pfl":
         return GPIT2PFL(GPIT2PFLConfig.from_dict(dict(overrides)))

@@ -50,11 +50,14 @@ _CHANNELS = ("x", "y", "z", "theta")
 _V0 = 0.25  # m/s, speed scale of the speed-dependent couplings
 # (centre, half-width) of the start, pick and place areas in m: fixed like the marked areas of the
 # paper's tasks, the placement inside them varying per episode.
-_AREAS = tuple((np.array(c), np.array(h)) for c, h in [
-    ((0.33, -0.30, 0.29), (0.03, 0.03, 0.03)),
-    ((0.51, 0.00, 0.10), (0.04, 0.02, 0.02)),
-    ((0.44, 0.10, 0.14), (0.04, 0.02, 0.02)),
-])
+_AREAS = tuple(
+    (np.array(c), np.array(h))
+    for c, h in [
+        ((0.33, -0.30, 0.29), (0.03, 0.03, 0.03)),
+        ((0.51, 0.00, 0.10), (0.04, 0.02, 0.02)),
+        ((0.44, 0.10, 0.14), (0.04, 0.02, 0.02)),
+    ]
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,8 +84,7 @@ class OperatorProfile:
 #: wide one (works further forward and to the left, placements vary twice as much, hesitates).
 PROFILES = {
     "nominal": OperatorProfile(),
-    "brisk": OperatorProfile(speed=1.4, offset=(0.0, -0.02, 0.01), hold=0.5, tremor=2.0,
-                             noise=1.5),
+    "brisk": OperatorProfile(speed=1.4, offset=(0.0, -0.02, 0.01), hold=0.5, tremor=2.0, noise=1.5),
     "wide": OperatorProfile(speed=0.85, offset=(0.04, 0.03, 0.0), spread=2.0, hold=2.0),
 }
 
@@ -123,24 +125,32 @@ class CoupledLimbData:
         if unknown:
             raise ValueError(f"unknown episode ids {unknown}; present: {self.episodes}")
         rows = torch.isin(self.episode_index, torch.as_tensor(list(episodes), dtype=torch.int64))
-        tensors = {f.name: getattr(self, f.name)[rows] for f in dataclasses.fields(self)
-                   if isinstance(getattr(self, f.name), Tensor)}
+        tensors = {
+            f.name: getattr(self, f.name)[rows]
+            for f in dataclasses.fields(self)
+            if isinstance(getattr(self, f.name), Tensor)
+        }
         return dataclasses.replace(self, **tensors)
 
-    def split(self, test_episodes: Sequence[int] | None = None
-              ) -> tuple[CoupledLimbData, CoupledLimbData]:
+    def split(
+        self, test_episodes: Sequence[int] | None = None
+    ) -> tuple[CoupledLimbData, CoupledLimbData]:
         """``(train, test)`` by episode; by default the last ``max(1, round(0.2 E))`` are test."""
         ids = self.episodes
-        test = list(test_episodes) if test_episodes is not None else ids[-max(1, round(0.2 * len(
-            ids))):]
+        test = (
+            list(test_episodes)
+            if test_episodes is not None
+            else ids[-max(1, round(0.2 * len(ids))) :]
+        )
         train = [e for e in ids if e not in test]
         if not train or not test:
             raise ValueError(f"split needs training and test episodes, got test={test} of {ids}")
         return self.select(train), self.select(test)
 
 
-def _min_jerk(a: np.ndarray, b: np.ndarray, tau: np.ndarray, duration: float,
-              bump: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _min_jerk(
+    a: np.ndarray, b: np.ndarray, tau: np.ndarray, duration: float, bump: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Minimum-jerk move ``a -> b`` at normalised times ``tau (T,)`` plus a ``16 s^2 (1-s)^2`` bump;
     returns position and velocity ``(T, len(a))``."""
     t = tau[:, None]
@@ -152,15 +162,19 @@ def _min_jerk(a: np.ndarray, b: np.ndarray, tau: np.ndarray, duration: float,
     return pos, vel
 
 
-def _leader(rng: np.random.Generator, n: int, dt: float, profile: OperatorProfile
-            ) -> dict[str, np.ndarray]:
+def _leader(
+    rng: np.random.Generator, n: int, dt: float, profile: OperatorProfile
+) -> dict[str, np.ndarray]:
     """Leader motion of one episode of ``n`` samples: position/velocity ``p, v (n, 3)``, jaw angle
     and rate ``th, om (n, 1)``, ``phase (n,)``, and the task geometry the follower couples to."""
     width, squeeze = rng.uniform(0.12, 0.16), rng.uniform(0.005, 0.015)
     offset = np.asarray(profile.offset)
-    start, obj, place = (rng.uniform(centre + offset - profile.spread * half,
-                                     centre + offset + profile.spread * half)
-                         for centre, half in _AREAS)
+    start, obj, place = (
+        rng.uniform(
+            centre + offset - profile.spread * half, centre + offset + profile.spread * half
+        )
+        for centre, half in _AREAS
+    )
     held = width - 2 * squeeze  # plate separation while holding
     grasped = obj + [0, squeeze - width / 2, rng.uniform(0.01, 0.03)]
     placed = place - [0, held / 2, 0]
@@ -174,16 +188,23 @@ def _leader(rng: np.random.Generator, n: int, dt: float, profile: OperatorProfil
     moving = rng.uniform(0.7, 0.95, 4)  # share of each phase spent moving, then a hold
     if profile.hold != 1.0:
         moving = 1.0 - np.clip(profile.hold * (1.0 - moving), 0.0, 0.9)
-    out = {"p": np.zeros((n, 3)), "v": np.zeros((n, 3)), "th": np.zeros((n, 1)),
-           "om": np.zeros((n, 1)), "phase": np.zeros(n, dtype=np.int64)}
+    out = {
+        "p": np.zeros((n, 3)),
+        "v": np.zeros((n, 3)),
+        "th": np.zeros((n, 1)),
+        "om": np.zeros((n, 1)),
+        "phase": np.zeros(n, dtype=np.int64),
+    }
     for k in range(4):
         rows, length = slice(bounds[k], bounds[k + 1]), bounds[k + 1] - bounds[k]
         duration = max(moving[k] * length, 1.0) * dt
         tau = np.clip(np.arange(length) * dt / duration, 0.0, 1.0)
-        out["p"][rows], out["v"][rows] = _min_jerk(waypoints[k], waypoints[k + 1], tau, duration,
-                                                   lift if k == 2 else None)
+        out["p"][rows], out["v"][rows] = _min_jerk(
+            waypoints[k], waypoints[k + 1], tau, duration, lift if k == 2 else None
+        )
         out["th"][rows], out["om"][rows] = _min_jerk(
-            np.array(angles[k:k + 1]), np.array(angles[k + 1:k + 2]), tau, duration)
+            np.array(angles[k : k + 1]), np.array(angles[k + 1 : k + 2]), tau, duration
+        )
         out["phase"][rows] = k
     # mirror plane: the object's midplane, at the pick area before transport, then the place area
     out["mirror_y"] = np.where(out["phase"] < 2, obj[1], place[1])[:, None]
@@ -206,18 +227,21 @@ def _follower_target(rng: np.random.Generator, leader: dict[str, np.ndarray]) ->
     held = leader["held"]
     carry = p + np.hstack([-held * np.sin(psi), held * np.cos(psi), -sag * speed**2])
     by_phase = [phase[:, None] == k for k in range(4)]
-    target = np.select(by_phase, [mirrored(p - tau_r * v), mirrored(p + tau_g * v), carry,
-                                  mirrored(p - tau_r * v)])
-    jaw = np.select(by_phase[:3], [th + tau_g * om, th + tau_g * om,
-                                   th * (1 - tighten * np.tanh(speed / _V0))],
-                    np.maximum(th - tau_r * om, 0.0))
+    target = np.select(
+        by_phase, [mirrored(p - tau_r * v), mirrored(p + tau_g * v), carry, mirrored(p - tau_r * v)]
+    )
+    jaw = np.select(
+        by_phase[:3],
+        [th + tau_g * om, th + tau_g * om, th * (1 - tighten * np.tanh(speed / _V0))],
+        np.maximum(th - tau_r * om, 0.0),
+    )
     return np.hstack([target, jaw])
 
 
 def _track(target: np.ndarray, omega: float, dt: float) -> np.ndarray:
     """Critically damped 2nd-order tracking of ``target (T, c)``, exact zero-order-hold steps."""
     decay = np.exp(-omega * dt)
-    a = decay * np.array([[1 + omega * dt, dt], [-omega**2 * dt, 1 - omega * dt]])
+    a = decay * np.array([[1 + omega * dt, dt], [-(omega**2) * dt, 1 - omega * dt]])
     state = np.stack([target[0], np.zeros(target.shape[1])])  # position, velocity
     out = np.empty_like(target)
     for i, goal in enumerate(target):
@@ -235,10 +259,15 @@ def _tremor(rng: np.random.Generator, n: int, channels: int, dt: float) -> np.nd
 
 
 def make_coupled_limb_benchmark(
-    n_episodes: int = 8, samples_per_episode: int = 1000, dt: float = 0.01,
+    n_episodes: int = 8,
+    samples_per_episode: int = 1000,
+    dt: float = 0.01,
     noise_std: float | tuple[float, float] = (0.002, 0.0005),
-    tremor_std: float | tuple[float, float] = (0.001, 0.0005), seed: int = 0,
-    n_inputs: int = 3, n_outputs: int = 3, profile: OperatorProfile | str = "nominal",
+    tremor_std: float | tuple[float, float] = (0.001, 0.0005),
+    seed: int = 0,
+    n_inputs: int = 3,
+    n_outputs: int = 3,
+    profile: OperatorProfile | str = "nominal",
 ) -> CoupledLimbData:
     """Generates the benchmark described in the module docstring.
 
@@ -262,8 +291,10 @@ def make_coupled_limb_benchmark(
     if n_inputs not in (3, 4) or n_outputs not in (3, 4):
         raise ValueError(f"n_inputs and n_outputs must be 3 or 4, got {n_inputs}, {n_outputs}")
     if n_episodes < 1 or samples_per_episode < 20 or not dt > 0:
-        raise ValueError(f"need n_episodes >= 1, samples_per_episode >= 20 and dt > 0, got "
-                         f"{n_episodes}, {samples_per_episode}, {dt}")
+        raise ValueError(
+            f"need n_episodes >= 1, samples_per_episode >= 20 and dt > 0, got "
+            f"{n_episodes}, {samples_per_episode}, {dt}"
+        )
     noise = profile.noise * np.broadcast_to(np.asarray(noise_std, dtype=float), (2,))
     tremor = profile.tremor * np.broadcast_to(np.asarray(tremor_std, dtype=float), (2,))
     if (noise < 0).any() or (tremor < 0).any():
@@ -273,23 +304,40 @@ def make_coupled_limb_benchmark(
         task = min(samples_per_episode, max(20, round(samples_per_episode / profile.speed)))
         leader = _leader(rng, task, dt, profile)
         if task < samples_per_episode:  # a faster operator holds the final pose
-            leader = {k: np.concatenate([v, np.repeat(v[-1:], samples_per_episode - task, 0)])
-                      if isinstance(v, np.ndarray) else v for k, v in leader.items()}
+            leader = {
+                k: np.concatenate([v, np.repeat(v[-1:], samples_per_episode - task, 0)])
+                if isinstance(v, np.ndarray)
+                else v
+                for k, v in leader.items()
+            }
             leader["v"][task:] = 0.0
             leader["om"][task:] = 0.0
         follower = _track(_follower_target(rng, leader), 2 * np.pi * rng.uniform(2.5, 4.0), dt)
         x_clean = np.hstack([leader["p"], leader["th"]]) + tremor[0] * _tremor(
-            rng, samples_per_episode, 4, dt)
+            rng, samples_per_episode, 4, dt
+        )
         y_clean = follower + tremor[1] * _tremor(rng, samples_per_episode, 4, dt)
         x = x_clean + noise[0] * rng.standard_normal(x_clean.shape)
         y = y_clean + noise[1] * rng.standard_normal(y_clean.shape)
-        parts.append((x[:, :n_inputs], y[:, :n_outputs], x_clean[:, :n_inputs],
-                      y_clean[:, :n_outputs], leader["phase"]))
+        parts.append(
+            (
+                x[:, :n_inputs],
+                y[:, :n_outputs],
+                x_clean[:, :n_inputs],
+                y_clean[:, :n_outputs],
+                leader["phase"],
+            )
+        )
     x, y, x_clean, y_clean, phase = (np.concatenate(column) for column in zip(*parts, strict=True))
     return CoupledLimbData(
-        x=torch.from_numpy(x), y=torch.from_numpy(y), x_clean=torch.from_numpy(x_clean),
+        x=torch.from_numpy(x),
+        y=torch.from_numpy(y),
+        x_clean=torch.from_numpy(x_clean),
         y_clean=torch.from_numpy(y_clean),
         episode_index=torch.arange(n_episodes).repeat_interleave(samples_per_episode),
-        phase=torch.from_numpy(phase), time=torch.arange(samples_per_episode).repeat(
-            n_episodes).to(torch.float64) * dt, dt=float(dt),
-        input_names=_CHANNELS[:n_inputs], output_names=_CHANNELS[:n_outputs])
+        phase=torch.from_numpy(phase),
+        time=torch.arange(samples_per_episode).repeat(n_episodes).to(torch.float64) * dt,
+        dt=float(dt),
+        input_names=_CHANNELS[:n_inputs],
+        output_names=_CHANNELS[:n_outputs],
+    )

@@ -55,8 +55,9 @@ class RegressorConfig:
 
     def __post_init__(self) -> None:
         if self.features not in FEATURE_KINDS:
-            raise ValueError(f"features must be one of {list(FEATURE_KINDS)}, got "
-                             f"{self.features!r}")
+            raise ValueError(
+                f"features must be one of {list(FEATURE_KINDS)}, got {self.features!r}"
+            )
         resolve_dtype(self.dtype)
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative int, got {self.seed!r}")
@@ -73,8 +74,9 @@ class BaseRegressor(nn.Module):
         super().__init__()
         config = self.config_class() if config is None else config
         if not isinstance(config, self.config_class):
-            raise ValueError(f"config must be a {self.config_class.__name__}, got "
-                             f"{type(config).__name__}")
+            raise ValueError(
+                f"config must be a {self.config_class.__name__}, got {type(config).__name__}"
+            )
         self.config = config
         self.dtype_ = resolve_dtype(config.dtype)
         self.n_inputs: int | None = None
@@ -138,8 +140,15 @@ class BaseRegressor(nn.Module):
         return self
 
     @torch.no_grad()
-    def predict(self, x: object, dt: float, episode_index: object = None, *,
-                causal: bool | None = None, details: bool = False) -> Tensor | Prediction:
+    def predict(
+        self,
+        x: object,
+        dt: float,
+        episode_index: object = None,
+        *,
+        causal: bool | None = None,
+        details: bool = False,
+    ) -> Tensor | Prediction:
         """Predicts ``(N, p)`` assisted-limb samples from ``x (N, n)`` (args as in :meth:`fit`).
 
         Args:
@@ -150,8 +159,10 @@ class BaseRegressor(nn.Module):
         """
         self._require_fitted()
         if causal is False:
-            raise ValueError(f"{type(self).__name__} has only causal features; causal=False "
-                             "(offline derivatives) applies to GP-IT2PFL")
+            raise ValueError(
+                f"{type(self).__name__} has only causal features; causal=False "
+                "(offline derivatives) applies to GP-IT2PFL"
+            )
         x_t, dt, episodes = validate_predict_data(x, dt, episode_index, self.n_inputs, self.dtype_)
         device = self.feature_mean.device
         features = build_features(x_t.to(device), dt, episodes.to(device), self.config.features)
@@ -161,8 +172,9 @@ class BaseRegressor(nn.Module):
     def init_state(self, batch_size: int) -> dict[str, Tensor]:
         """Streaming state for ``batch_size`` independent streams (empty for position features)."""
         self._require_fitted()
-        return init_feature_state(batch_size, self.n_inputs, self.config.features, self.dtype_,
-                                  self.feature_mean.device)
+        return init_feature_state(
+            batch_size, self.n_inputs, self.config.features, self.dtype_, self.feature_mean.device
+        )
 
     @torch.no_grad()
     def step(self, x_t: object, state: dict[str, Tensor]) -> tuple[Tensor, dict[str, Tensor]]:
@@ -178,21 +190,27 @@ class BaseRegressor(nn.Module):
         self._require_fitted()
         x_t = as_float_tensor(x_t, "x_t", self.dtype_).to(self.feature_mean.device)
         check_matrix(x_t, "x_t", n_columns=self.n_inputs)
-        expected = init_feature_state(x_t.shape[0], self.n_inputs, self.config.features,
-                                      self.dtype_)
+        expected = init_feature_state(
+            x_t.shape[0], self.n_inputs, self.config.features, self.dtype_
+        )
         if set(state) != set(expected) or any(
-                state[k].shape != v.shape for k, v in expected.items()):
-            raise ValueError(f"state does not match a batch of {x_t.shape[0]}: expected keys and "
-                             f"shapes {({k: tuple(v.shape) for k, v in expected.items()})}")
+            state[k].shape != v.shape for k, v in expected.items()
+        ):
+            raise ValueError(
+                f"state does not match a batch of {x_t.shape[0]}: expected keys and "
+                f"shapes { ({k: tuple(v.shape) for k, v in expected.items()}) }"
+            )
         if not state:
             return self._predict_scaled(self._scale(x_t)), {}
-        v_t, a_t, count = backward_difference_step(x_t, state["x_prev"], state["v_prev"],
-                                                   state["count"], self.dt)
+        v_t, a_t, count = backward_difference_step(
+            x_t, state["x_prev"], state["v_prev"], state["count"], self.dt
+        )
         y_t = self._predict_scaled(self._scale(torch.cat([x_t, v_t, a_t], dim=-1)))
         return y_t, {"x_prev": x_t, "v_prev": v_t, "count": count}
 
-    def step_details(self, x_t: object, state: dict[str, Tensor]
-                     ) -> tuple[Prediction, dict[str, Tensor]]:
+    def step_details(
+        self, x_t: object, state: dict[str, Tensor]
+    ) -> tuple[Prediction, dict[str, Tensor]]:
         """:meth:`step` as a :class:`~torch_it2pf.protocol.Prediction` (interval ``[y, y]``)."""
         y_t, state = self.step(x_t, state)
         return point_prediction(y_t), state
@@ -200,20 +218,31 @@ class BaseRegressor(nn.Module):
     def save(self, path: str | Path) -> Path:
         """Writes ``model.safetensors`` and ``config.json`` into directory ``path``."""
         self._require_fitted()
-        extra = {"n_inputs": self.n_inputs, "n_outputs": self.n_outputs, "dt": self.dt,
-                 "metadata": self.metadata, **self.extra_}
-        return save_checkpoint(path, self.kind, dataclasses.asdict(self.config),
-                               dict(self.state_dict()), extra)
+        extra = {
+            "n_inputs": self.n_inputs,
+            "n_outputs": self.n_outputs,
+            "dt": self.dt,
+            "metadata": self.metadata,
+            **self.extra_,
+        }
+        return save_checkpoint(
+            path, self.kind, dataclasses.asdict(self.config), dict(self.state_dict()), extra
+        )
 
     @classmethod
     def load(cls, path: str | Path) -> Self:
         """Restores a model written by :meth:`save`; raises ``CheckpointError`` if it cannot."""
+
         def build(config: dict, extra: dict) -> Self:
             model = cls(cls.config_class(**config))
-            rest = {k: v for k, v in extra.items() if k not in ("n_inputs", "n_outputs", "dt",
-                                                                  "metadata")}
-            model._allocate(int(extra["n_inputs"]), int(extra["n_outputs"]), float(extra["dt"]),
-                            rest)
+            rest = {
+                k: v
+                for k, v in extra.items()
+                if k not in ("n_inputs", "n_outputs", "dt", "metadata")
+            }
+            model._allocate(
+                int(extra["n_inputs"]), int(extra["n_outputs"]), float(extra["dt"]), rest
+            )
             return model
 
         return restore_module(path, cls.kind, build)

@@ -19,28 +19,39 @@ from linear_operator.utils.cholesky import psd_safe_cholesky
 from torch import Tensor
 from tqdm.auto import tqdm
 
-__all__ = ["BatchIndependentExactGP", "posterior_mean_weights", "rbf_kernel",
-           "rbf_posterior_mean", "train_exact_gp"]
+__all__ = [
+    "BatchIndependentExactGP",
+    "posterior_mean_weights",
+    "rbf_kernel",
+    "rbf_posterior_mean",
+    "train_exact_gp",
+]
 
 
 class BatchIndependentExactGP(gpytorch.models.ExactGP):
     """``p`` independent exact GPs on shared inputs ``(p, m, d)`` with targets ``(p, m)``."""
 
-    def __init__(self, train_x: Tensor, train_y: Tensor,
-                 likelihood: gpytorch.likelihoods.GaussianLikelihood) -> None:
+    def __init__(
+        self, train_x: Tensor, train_y: Tensor, likelihood: gpytorch.likelihoods.GaussianLikelihood
+    ) -> None:
         super().__init__(train_x, train_y, likelihood)
         batch = torch.Size([train_y.shape[0]])
         self.mean_module = gpytorch.means.ConstantMean(batch_shape=batch)
         self.covar_module = gpytorch.kernels.ScaleKernel(
             gpytorch.kernels.RBFKernel(ard_num_dims=train_x.shape[-1], batch_shape=batch),
-            batch_shape=batch)
+            batch_shape=batch,
+        )
 
     def forward(self, x: Tensor) -> gpytorch.distributions.MultivariateNormal:
         return gpytorch.distributions.MultivariateNormal(self.mean_module(x), self.covar_module(x))
 
 
 def train_exact_gp(
-    u: Tensor, y: Tensor, iterations: int, learning_rate: float, min_noise: float,
+    u: Tensor,
+    y: Tensor,
+    iterations: int,
+    learning_rate: float,
+    min_noise: float,
     progress: bool = False,
 ) -> tuple[BatchIndependentExactGP, gpytorch.likelihoods.GaussianLikelihood]:
     """Fits the hyperparameters of ``p`` independent GPs by Adam on the exact MLL.
@@ -58,7 +69,8 @@ def train_exact_gp(
     """
     p = y.shape[1]
     likelihood = gpytorch.likelihoods.GaussianLikelihood(
-        batch_shape=torch.Size([p]), noise_constraint=gpytorch.constraints.GreaterThan(min_noise))
+        batch_shape=torch.Size([p]), noise_constraint=gpytorch.constraints.GreaterThan(min_noise)
+    )
     model = BatchIndependentExactGP(u.expand(p, *u.shape), y.T.contiguous(), likelihood)
     model.to(u.dtype)
     likelihood.to(u.dtype)
@@ -83,13 +95,22 @@ def rbf_kernel(a: Tensor, b: Tensor, lengthscale: Tensor, outputscale: Tensor) -
     """
     a_s = a.unsqueeze(0) / lengthscale.unsqueeze(1)
     b_s = b.unsqueeze(0) / lengthscale.unsqueeze(1)
-    sq = (a_s.pow(2).sum(-1, keepdim=True) + b_s.pow(2).sum(-1).unsqueeze(1)
-          - 2.0 * a_s @ b_s.transpose(-1, -2)).clamp_min(0.0)
+    sq = (
+        a_s.pow(2).sum(-1, keepdim=True)
+        + b_s.pow(2).sum(-1).unsqueeze(1)
+        - 2.0 * a_s @ b_s.transpose(-1, -2)
+    ).clamp_min(0.0)
     return outputscale.unsqueeze(-1).unsqueeze(-1) * torch.exp(-0.5 * sq)
 
 
-def rbf_posterior_mean(u: Tensor, train_u: Tensor, lengthscale: Tensor, outputscale: Tensor,
-                       constant: Tensor, alpha: Tensor) -> Tensor:
+def rbf_posterior_mean(
+    u: Tensor,
+    train_u: Tensor,
+    lengthscale: Tensor,
+    outputscale: Tensor,
+    constant: Tensor,
+    alpha: Tensor,
+) -> Tensor:
     """Posterior means ``(B, p)`` at ``u (B, d)``: ``c + k(u, U) alpha`` with ``alpha (p, m)``.
 
     TorchScript-compatible.

@@ -71,8 +71,13 @@ def build_features(x: Tensor, dt: float, episode_index: Tensor, kind: str) -> Te
     return torch.cat([x, v, a], dim=-1)
 
 
-def init_feature_state(batch_size: int, n_inputs: int, kind: str, dtype: torch.dtype,
-                       device: torch.device | None = None) -> dict[str, Tensor]:
+def init_feature_state(
+    batch_size: int,
+    n_inputs: int,
+    kind: str,
+    dtype: torch.dtype,
+    device: torch.device | None = None,
+) -> dict[str, Tensor]:
     """Initial streaming state: empty for ``"position"``, else previous ``x``, ``v`` and a count."""
     feature_dim(kind, n_inputs)
     if batch_size < 1:
@@ -80,12 +85,16 @@ def init_feature_state(batch_size: int, n_inputs: int, kind: str, dtype: torch.d
     if kind == "position":
         return {}
     zeros = torch.zeros(batch_size, n_inputs, dtype=dtype, device=device)
-    return {"x_prev": zeros, "v_prev": zeros.clone(),
-            "count": torch.zeros(batch_size, dtype=torch.int64, device=device)}
+    return {
+        "x_prev": zeros,
+        "v_prev": zeros.clone(),
+        "count": torch.zeros(batch_size, dtype=torch.int64, device=device),
+    }
 
 
-def backward_difference_step(x_t: Tensor, x_prev: Tensor, v_prev: Tensor, count: Tensor,
-                             dt: float) -> tuple[Tensor, Tensor, Tensor]:
+def backward_difference_step(
+    x_t: Tensor, x_prev: Tensor, v_prev: Tensor, count: Tensor, dt: float
+) -> tuple[Tensor, Tensor, Tensor]:
     """One causal step: ``x_t (B, n)`` and the state give ``(v_t, a_t, count + 1)``.
 
     ``count`` ``(B,)`` is the number of samples already seen (saturated at 2, all that matters).

@@ -30,8 +30,9 @@ from ._exact_gp import rbf_kernel
 __all__ = ["train_sparse_gp"]
 
 
-def _factors(u: Tensor, y: Tensor, z: Tensor, raw: dict[str, Tensor], min_noise: float,
-             jitter: float) -> tuple[Tensor, dict[str, Tensor]]:
+def _factors(
+    u: Tensor, y: Tensor, z: Tensor, raw: dict[str, Tensor], min_noise: float, jitter: float
+) -> tuple[Tensor, dict[str, Tensor]]:
     """The negative bound per datum summed over outputs, and the posterior-mean weights."""
     n, m = u.shape[0], z.shape[0]
     lengthscale, outputscale = F.softplus(raw["lengthscale"]), F.softplus(raw["outputscale"])
@@ -41,24 +42,45 @@ def _factors(u: Tensor, y: Tensor, z: Tensor, raw: dict[str, Tensor], min_noise:
     k_zz = rbf_kernel(z, z, lengthscale, outputscale) + jitter * outputscale.reshape(-1, 1, 1) * eye
     chol_z = torch.linalg.cholesky(k_zz)
     sigma = noise.sqrt().reshape(-1, 1, 1)
-    a = torch.linalg.solve_triangular(chol_z, rbf_kernel(z, u, lengthscale, outputscale),
-                                      upper=False) / sigma  # (p, M, N)
+    a = (
+        torch.linalg.solve_triangular(
+            chol_z, rbf_kernel(z, u, lengthscale, outputscale), upper=False
+        )
+        / sigma
+    )  # (p, M, N)
     chol_b = torch.linalg.cholesky(eye + a @ a.transpose(-1, -2))
     c = torch.linalg.solve_triangular(chol_b, a @ residual.unsqueeze(-1), upper=False) / sigma
-    bound = (-0.5 * n * math.log(2.0 * math.pi)
-             - torch.diagonal(chol_b, dim1=-2, dim2=-1).log().sum(-1)
-             - 0.5 * n * noise.log() - 0.5 * residual.square().sum(-1) / noise
-             + 0.5 * c.square().sum((-1, -2))
-             - 0.5 * n * outputscale / noise + 0.5 * a.square().sum((-1, -2)))
+    bound = (
+        -0.5 * n * math.log(2.0 * math.pi)
+        - torch.diagonal(chol_b, dim1=-2, dim2=-1).log().sum(-1)
+        - 0.5 * n * noise.log()
+        - 0.5 * residual.square().sum(-1) / noise
+        + 0.5 * c.square().sum((-1, -2))
+        - 0.5 * n * outputscale / noise
+        + 0.5 * a.square().sum((-1, -2))
+    )
     back = torch.linalg.solve_triangular(chol_b.transpose(-1, -2), c, upper=True)
     alpha = torch.linalg.solve_triangular(chol_z.transpose(-1, -2), back, upper=True)
-    weights = {"lengthscale": lengthscale, "outputscale": outputscale, "noise": noise,
-               "constant": raw["constant"], "alpha": alpha.squeeze(-1)}
+    weights = {
+        "lengthscale": lengthscale,
+        "outputscale": outputscale,
+        "noise": noise,
+        "constant": raw["constant"],
+        "alpha": alpha.squeeze(-1),
+    }
     return -(bound / n).sum(), weights
 
 
-def train_sparse_gp(u: Tensor, y: Tensor, n_inducing: int, iterations: int, min_noise: float,
-                    seed: int, fit_points: int, jitter: float = 1e-6) -> dict[str, Tensor]:
+def train_sparse_gp(
+    u: Tensor,
+    y: Tensor,
+    n_inducing: int,
+    iterations: int,
+    min_noise: float,
+    seed: int,
+    fit_points: int,
+    jitter: float = 1e-6,
+) -> dict[str, Tensor]:
     """Fits ``p`` sparse GPs and returns the buffers of the posterior mean.
 
     The hyperparameters maximise the bound of a seeded subset of ``fit_points`` samples (each
@@ -80,19 +102,28 @@ def train_sparse_gp(u: Tensor, y: Tensor, n_inducing: int, iterations: int, min_
     """
     n, p = y.shape
     generator = torch.Generator().manual_seed(seed)
-    rows = torch.randperm(n, generator=generator)[:min(n_inducing, n)].sort().values
+    rows = torch.randperm(n, generator=generator)[: min(n_inducing, n)].sort().values
     z = u[rows]
-    subset = torch.randperm(n, generator=generator)[:min(fit_points, n)].sort().values
+    subset = torch.randperm(n, generator=generator)[: min(fit_points, n)].sort().values
     u_fit, y_fit = u[subset], y[subset]
     like = u.new_ones(p)
-    raw = {"lengthscale": inverse_softplus(u.new_ones(p, u.shape[1])),
-           "outputscale": inverse_softplus(like), "noise": inverse_softplus(0.1 * like),
-           "constant": u.new_zeros(p)}
+    raw = {
+        "lengthscale": inverse_softplus(u.new_ones(p, u.shape[1])),
+        "outputscale": inverse_softplus(like),
+        "noise": inverse_softplus(0.1 * like),
+        "constant": u.new_zeros(p),
+    }
     for value in raw.values():
         value.requires_grad_(True)
-    optimizer = torch.optim.LBFGS(list(raw.values()), lr=1.0, max_iter=iterations,
-                                  history_size=20, line_search_fn="strong_wolfe",
-                                  tolerance_grad=1e-7, tolerance_change=1e-10)
+    optimizer = torch.optim.LBFGS(
+        list(raw.values()),
+        lr=1.0,
+        max_iter=iterations,
+        history_size=20,
+        line_search_fn="strong_wolfe",
+        tolerance_grad=1e-7,
+        tolerance_change=1e-10,
+    )
 
     def closure() -> Tensor:
         optimizer.zero_grad()

@@ -61,10 +61,15 @@ class GPRegressorConfig(RegressorConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.method not in GP_METHODS:
-            raise ValueError(f"unknown GP regression method {self.method!r}; valid: "
-                             f"{', '.join(GP_METHODS)}")
-        for name in ("max_train_points", "inducing_points", "training_iterations",
-                     "predict_batch_size"):
+            raise ValueError(
+                f"unknown GP regression method {self.method!r}; valid: {', '.join(GP_METHODS)}"
+            )
+        for name in (
+            "max_train_points",
+            "inducing_points",
+            "training_iterations",
+            "predict_batch_size",
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not (self.learning_rate > 0 and math.isfinite(self.learning_rate)):
@@ -91,10 +96,16 @@ class GPRegressor(BaseRegressor):
 
     def _build(self, n_features: int, n_outputs: int, extra: dict) -> None:
         m = int(extra["n_train_points"])
-        shapes = {"target_mean": (n_outputs,), "target_std": (n_outputs,),
-                  "train_inputs": (m, n_features), "lengthscale": (n_outputs, n_features),
-                  "outputscale": (n_outputs,), "constant": (n_outputs,), "noise": (n_outputs,),
-                  "alpha": (n_outputs, m)}
+        shapes = {
+            "target_mean": (n_outputs,),
+            "target_std": (n_outputs,),
+            "train_inputs": (m, n_features),
+            "lengthscale": (n_outputs, n_features),
+            "outputscale": (n_outputs,),
+            "constant": (n_outputs,),
+            "noise": (n_outputs,),
+            "alpha": (n_outputs, m),
+        }
         for name, shape in shapes.items():
             self.register_buffer(name, torch.zeros(shape, dtype=self.dtype_))
 
@@ -114,8 +125,14 @@ class GPRegressor(BaseRegressor):
         # locally so fits are reproducible without touching the caller's RNG.
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(cfg.seed)
-            model, likelihood = train_exact_gp(z[rows], y_std, cfg.training_iterations,
-                                               cfg.learning_rate, cfg.min_noise, cfg.progress)
+            model, likelihood = train_exact_gp(
+                z[rows],
+                y_std,
+                cfg.training_iterations,
+                cfg.learning_rate,
+                cfg.min_noise,
+                cfg.progress,
+            )
         for name, value in posterior_mean_weights(model, likelihood).items():
             getattr(self, name).copy_(value)
         self.gpytorch_fit_ = (model, likelihood)  # a tuple: kept out of the state_dict
@@ -126,13 +143,28 @@ class GPRegressor(BaseRegressor):
         self.target_mean.copy_(y.mean(dim=0))
         self.target_std.copy_(torch.where(std > 0, std, torch.ones_like(std)))
         y_std = (y - self.target_mean) / self.target_std
-        weights = train_sparse_gp(z, y_std, self.train_inputs.shape[0], cfg.training_iterations,
-                                  cfg.min_noise, cfg.seed, cfg.max_train_points)
+        weights = train_sparse_gp(
+            z,
+            y_std,
+            self.train_inputs.shape[0],
+            cfg.training_iterations,
+            cfg.min_noise,
+            cfg.seed,
+            cfg.max_train_points,
+        )
         for name, value in weights.items():
             getattr(self, name).copy_(value)
 
     def _predict_scaled(self, z: Tensor) -> Tensor:
-        out = [rbf_posterior_mean(chunk, self.train_inputs, self.lengthscale, self.outputscale,
-                                  self.constant, self.alpha)
-               for chunk in z.split(self.config.predict_batch_size)]
+        out = [
+            rbf_posterior_mean(
+                chunk,
+                self.train_inputs,
+                self.lengthscale,
+                self.outputscale,
+                self.constant,
+                self.alpha,
+            )
+            for chunk in z.split(self.config.predict_batch_size)
+        ]
         return self.target_mean + self.target_std * torch.cat(out, dim=0)

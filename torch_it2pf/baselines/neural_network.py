@@ -68,8 +68,9 @@ class NeuralNetworkConfig(RegressorConfig):
         if len(self.hidden_sizes) != 2 or min(self.hidden_sizes) < 1:
             raise ValueError(f"hidden_sizes must be two positive ints, got {self.hidden_sizes}")
         if self.optimizer not in _OPTIMIZERS:
-            raise ValueError(f"optimizer must be one of {list(_OPTIMIZERS)}, got "
-                             f"{self.optimizer!r}")
+            raise ValueError(
+                f"optimizer must be one of {list(_OPTIMIZERS)}, got {self.optimizer!r}"
+            )
         for name in ("max_epochs", "batch_size", "lbfgs_max_iter", "patience"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -78,16 +79,19 @@ class NeuralNetworkConfig(RegressorConfig):
         if not self.weight_decay >= 0:
             raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay}")
         if not 0 <= self.validation_fraction < 0.5:
-            raise ValueError(f"validation_fraction must be in [0, 0.5), got "
-                             f"{self.validation_fraction}")
+            raise ValueError(
+                f"validation_fraction must be in [0, 0.5), got {self.validation_fraction}"
+            )
         bounds = self.target_range
         if len(bounds) != 2 or not 0 <= bounds[0] < bounds[1] <= 1:
-            raise ValueError(f"target_range must satisfy 0 <= low < high <= 1, got "
-                             f"{self.target_range}")
+            raise ValueError(
+                f"target_range must satisfy 0 <= low < high <= 1, got {self.target_range}"
+            )
 
 
-def validation_split(episode_index: Tensor, fraction: float,
-                     generator: torch.Generator) -> tuple[Tensor, Tensor]:
+def validation_split(
+    episode_index: Tensor, fraction: float, generator: torch.Generator
+) -> tuple[Tensor, Tensor]:
     """Splits sample indices into ``(train, validation)`` for early stopping.
 
     Holds out ``round(fraction * n_episodes)`` random whole episodes if that is at least one and
@@ -110,7 +114,7 @@ def validation_split(episode_index: Tensor, fraction: float,
         held = torch.zeros_like(episode_index, dtype=torch.bool)
         for episode in episodes:
             rows = (episode_index == episode).nonzero().flatten()
-            held[rows[rows.numel() - math.ceil(fraction * rows.numel()):]] = True
+            held[rows[rows.numel() - math.ceil(fraction * rows.numel()) :]] = True
     return (~held).nonzero().flatten(), held.nonzero().flatten()
 
 
@@ -130,8 +134,14 @@ class NeuralNetworkRegressor(BaseRegressor):
         def linear(n_in: int, n_out: int) -> nn.Linear:  # values come from fit or load
             return skip_init(nn.Linear, n_in, n_out, dtype=self.dtype_)
 
-        self.network = nn.Sequential(linear(n_features, h1), nn.Tanh(), linear(h1, h2), nn.ReLU(),
-                                     linear(h2, n_outputs), nn.Sigmoid())
+        self.network = nn.Sequential(
+            linear(n_features, h1),
+            nn.Tanh(),
+            linear(h1, h2),
+            nn.ReLU(),
+            linear(h2, n_outputs),
+            nn.Sigmoid(),
+        )
         self.register_buffer("target_min", torch.zeros(n_outputs, dtype=self.dtype_))
         self.register_buffer("target_span", torch.ones(n_outputs, dtype=self.dtype_))
 
@@ -151,12 +161,17 @@ class NeuralNetworkRegressor(BaseRegressor):
         z_train, t_train = z[train], target[train]
         params = list(self.network.parameters())
         if cfg.optimizer == "adam":
-            optimizer = torch.optim.Adam(params, lr=cfg.learning_rate,
-                                         weight_decay=cfg.weight_decay)
+            optimizer = torch.optim.Adam(
+                params, lr=cfg.learning_rate, weight_decay=cfg.weight_decay
+            )
         else:
-            optimizer = torch.optim.LBFGS(params, lr=cfg.learning_rate,
-                                          max_iter=cfg.lbfgs_max_iter, history_size=50,
-                                          line_search_fn="strong_wolfe")
+            optimizer = torch.optim.LBFGS(
+                params,
+                lr=cfg.learning_rate,
+                max_iter=cfg.lbfgs_max_iter,
+                history_size=50,
+                line_search_fn="strong_wolfe",
+            )
 
         def closure() -> Tensor:
             optimizer.zero_grad()
@@ -178,7 +193,8 @@ class NeuralNetworkRegressor(BaseRegressor):
                 optimizer.step(closure)
             with torch.no_grad():
                 self.history_["train_loss"].append(
-                    nn.functional.mse_loss(self.network(z_train), t_train).item())
+                    nn.functional.mse_loss(self.network(z_train), t_train).item()
+                )
                 if val.numel() == 0:
                     continue
                 val_loss = nn.functional.mse_loss(self.network(z[val]), target[val]).item()

@@ -38,9 +38,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         before = read_header(config.checkpoint).config.get("type_reducer")
         after = tune(config).model.config
         if after.type_reducer != before:
-            print(f"note: the tuned checkpoint uses type_reducer={after.type_reducer!r} "
-                  f"(temperature {after.temperature:.3g}) instead of {before!r}: gradient "
-                  f"tuning needs the differentiable reducer")
+            print(
+                f"note: the tuned checkpoint uses type_reducer={after.type_reducer!r} "
+                f"(temperature {after.temperature:.3g}) instead of {before!r}: gradient "
+                f"tuning needs the differentiable reducer"
+            )
         return 0
 
     return run_cli(run)

@@ -9,5 +9,13 @@ from torch_it2pf.data.selection import ColumnSelection, resolve_selection, selec
 from torch_it2pf.data.source import LeRobotSource
 from torch_it2pf.data.splits import DatasetSplit, Segment, split_dataset, validation_folds
 
-__all__ = ["ColumnSelection", "DatasetSplit", "LeRobotSource", "Segment", "resolve_selection",
-           "select_columns", "split_dataset", "validation_folds"]
+__all__ = [
+    "ColumnSelection",
+    "DatasetSplit",
+    "LeRobotSource",
+    "Segment",
+    "resolve_selection",
+    "select_columns",
+    "split_dataset",
+    "validation_folds",
+]

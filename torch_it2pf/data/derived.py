@@ -56,20 +56,25 @@ class ForwardKinematicsFeature:
 
     names = ("x", "y", "z")
 
-    def __init__(self, name: str, model: str | Path, joints: str, end_link: str,
-                 features: dict[str, dict]) -> None:
+    def __init__(
+        self, name: str, model: str | Path, joints: str, end_link: str, features: dict[str, dict]
+    ) -> None:
         if not name or any(c in name for c in ".[],") or name in features:
-            raise ValueError(f"derived feature name {name!r} must be non-empty, without '.', "
-                             "'[', ']' or ',', and differ from the dataset's features")
+            raise ValueError(
+                f"derived feature name {name!r} must be non-empty, without '.', "
+                "'[', ']' or ',', and differ from the dataset's features"
+            )
         self.name, self.model, self.end_link = name, str(model), end_link
         self.chain = build_serial_chain(model, end_link)
         self.joints: list[ColumnSelection] = resolve_selection(joints, features)
         joint_names = self.chain.get_joint_parameter_names()
         width = sum(len(s.indices) for s in self.joints)
         if width != len(joint_names):
-            raise ValueError(f"derived feature {name!r}: the chain of {model} to {end_link!r} has "
-                             f"{len(joint_names)} joints ({', '.join(joint_names)}) but joints "
-                             f"{joints!r} selects {width} columns")
+            raise ValueError(
+                f"derived feature {name!r}: the chain of {model} to {end_link!r} has "
+                f"{len(joint_names)} joints ({', '.join(joint_names)}) but joints "
+                f"{joints!r} selects {width} columns"
+            )
 
     @property
     def keys(self) -> list[str]:
@@ -88,12 +93,16 @@ class ForwardKinematicsFeature:
         out = np.empty((q.shape[0], 3))
         with torch.no_grad():
             for start in range(0, q.shape[0], _CHUNK):
-                th = torch.from_numpy(q[start:start + _CHUNK])
-                out[start:start + _CHUNK] = self.chain.forward_kinematics(th).get_matrix()[
-                    :, :3, 3].numpy()
+                th = torch.from_numpy(q[start : start + _CHUNK])
+                out[start : start + _CHUNK] = (
+                    self.chain.forward_kinematics(th).get_matrix()[:, :3, 3].numpy()
+                )
         return out
 
     def to_dict(self) -> dict:
         """The config that re-creates this feature."""
-        return {"model": self.model, "joints": ",".join(s.spec for s in self.joints),
-                "end_link": self.end_link}
+        return {
+            "model": self.model,
+            "joints": ",".join(s.spec for s in self.joints),
+            "end_link": self.end_link,
+        }

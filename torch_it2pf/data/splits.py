@@ -56,12 +56,16 @@ class DatasetSplit:
     def describe(self, fps: float) -> str:
         """One line saying which episodes (or frames, for a time split) each part holds."""
         if self.in_time:
-            ranges = ", ".join(f"{n} frames {s.start}..{s.stop - 1}" for n in PARTS
-                               for s in self.part(n))
-            return (f"one episode: split in time with a gap of {self.gap_frames / fps:.3g} s "
-                    f"({self.gap_frames} frames) between parts: {ranges}")
+            ranges = ", ".join(
+                f"{n} frames {s.start}..{s.stop - 1}" for n in PARTS for s in self.part(n)
+            )
+            return (
+                f"one episode: split in time with a gap of {self.gap_frames / fps:.3g} s "
+                f"({self.gap_frames} frames) between parts: {ranges}"
+            )
         return "split by episode: " + ", ".join(
-            f"{n} {self.episodes(n)}" for n in PARTS if self.part(n))
+            f"{n} {self.episodes(n)}" for n in PARTS if self.part(n)
+        )
 
     def to_dict(self) -> dict:
         """JSON-friendly form (inverse: :meth:`from_dict`)."""
@@ -72,8 +76,9 @@ class DatasetSplit:
     def from_dict(cls, data: dict) -> DatasetSplit:
         try:
             parts = {n: tuple(Segment(*map(int, s)) for s in data.get(n, [])) for n in PARTS}
-            return cls(**parts, in_time=bool(data["in_time"]),
-                       gap_frames=int(data.get("gap_frames", 0)))
+            return cls(
+                **parts, in_time=bool(data["in_time"]), gap_frames=int(data.get("gap_frames", 0))
+            )
         except (KeyError, TypeError, ValueError) as err:
             raise ValueError(f"invalid recorded split {data!r}: {err}") from err
 
@@ -90,9 +95,11 @@ def _time_split(segment: Segment, val: float, test: float, gap: int) -> DatasetS
     sizes = {"val": _count(val, usable, "val"), "test": _count(test, usable, "test")}
     sizes["train"] = usable - sizes["val"] - sizes["test"]
     if usable <= 0 or sizes["train"] < 2 or any(0 < n < 2 for n in sizes.values()):
-        raise ValueError(f"empty split: episode {segment.episode} has {len(segment)} frames, too "
-                         f"few for a time split with a gap of {gap} frames; lower split.gap_s "
-                         "or split.test/split.val")
+        raise ValueError(
+            f"empty split: episode {segment.episode} has {len(segment)} frames, too "
+            f"few for a time split with a gap of {gap} frames; lower split.gap_s "
+            "or split.test/split.val"
+        )
     parts, start = {}, segment.start
     for name in PARTS:
         if sizes[name]:
@@ -106,15 +113,25 @@ def _check_listed(name: str, listed: Sequence[int] | None, available: list[int])
         return []
     unknown = sorted(set(listed) - set(available))
     if unknown:
-        raise ValueError(f"split.{name}_episodes names episode(s) {unknown} that the dataset "
-                         f"does not have; its episodes are {available}")
+        raise ValueError(
+            f"split.{name}_episodes names episode(s) {unknown} that the dataset "
+            f"does not have; its episodes are {available}"
+        )
     return list(listed)
 
 
-def split_dataset(episodes: Sequence[Segment], fps: float, *, test: float = 0.2,
-                  val: float = 0.0, seed: int = 0, train_episodes: Sequence[int] | None = None,
-                  val_episodes: Sequence[int] | None = None,
-                  test_episodes: Sequence[int] | None = None, gap_s: float = 3.0) -> DatasetSplit:
+def split_dataset(
+    episodes: Sequence[Segment],
+    fps: float,
+    *,
+    test: float = 0.2,
+    val: float = 0.0,
+    seed: int = 0,
+    train_episodes: Sequence[int] | None = None,
+    val_episodes: Sequence[int] | None = None,
+    test_episodes: Sequence[int] | None = None,
+    gap_s: float = 3.0,
+) -> DatasetSplit:
     """Splits a dataset's episodes into train / validation / test.
 
     Explicit episode lists take precedence over the fractions; a part that is not listed gets the
@@ -134,12 +151,15 @@ def split_dataset(episodes: Sequence[Segment], fps: float, *, test: float = 0.2,
     """
     by_id = {s.episode: s for s in episodes}
     ids = sorted(by_id)
-    listed = {n: _check_listed(n, v, ids) for n, v in
-              (("train", train_episodes), ("val", val_episodes), ("test", test_episodes))}
+    listed = {
+        n: _check_listed(n, v, ids)
+        for n, v in (("train", train_episodes), ("val", val_episodes), ("test", test_episodes))
+    }
     if any(v is not None for v in (train_episodes, val_episodes, test_episodes)):
         if len(sum(listed.values(), [])) != len(set(sum(listed.values(), []))):
-            raise ValueError(f"split episode lists overlap: {listed}; an episode can be in one "
-                             "part only")
+            raise ValueError(
+                f"split episode lists overlap: {listed}; an episode can be in one part only"
+            )
         rest = [i for i in ids if i not in set(sum(listed.values(), []))]
         if train_episodes is None:
             listed["train"], rest = rest, []
@@ -152,17 +172,29 @@ def split_dataset(episodes: Sequence[Segment], fps: float, *, test: float = 0.2,
     else:
         n_test, n_val = _count(test, len(ids), "test"), _count(val, len(ids), "val")
         order = np.random.default_rng(seed).permutation(ids).tolist()
-        listed = {"test": sorted(order[:n_test]), "val": sorted(order[n_test:n_test + n_val]),
-                  "train": sorted(order[n_test + n_val:])}
+        listed = {
+            "test": sorted(order[:n_test]),
+            "val": sorted(order[n_test : n_test + n_val]),
+            "train": sorted(order[n_test + n_val :]),
+        }
     if not listed["train"]:
-        raise ValueError(f"empty split: no training episode is left of the {len(ids)} episodes "
-                         f"{ids} (test {listed['test']}, val {listed['val']}); lower split.test / "
-                         "split.val or list split.train_episodes")
+        raise ValueError(
+            f"empty split: no training episode is left of the {len(ids)} episodes "
+            f"{ids} (test {listed['test']}, val {listed['val']}); lower split.test / "
+            "split.val or list split.train_episodes"
+        )
     return DatasetSplit(**{n: tuple(by_id[i] for i in listed[n]) for n in PARTS})
 
 
-def validation_folds(split: DatasetSplit, fps: float, *, folds: int = 4, fraction: float = 0.25,
-                     seed: int = 0, gap_s: float = 3.0) -> list[DatasetSplit]:
+def validation_folds(
+    split: DatasetSplit,
+    fps: float,
+    *,
+    folds: int = 4,
+    fraction: float = 0.25,
+    seed: int = 0,
+    gap_s: float = 3.0,
+) -> list[DatasetSplit]:
     """Validation folds carved from the training part (for tuning by cross-validation).
 
     With several training episodes, fold ``k`` validates on one episode and trains on the others
@@ -180,8 +212,15 @@ def validation_folds(split: DatasetSplit, fps: float, *, folds: int = 4, fractio
     train = split.train
     if len(train) == 1:
         inner = _time_split(train[0], fraction, 0.0, round(gap_s * fps))
-        return [DatasetSplit(inner.train, inner.val, split.test, in_time=True,
-                             gap_frames=inner.gap_frames)]
-    held = np.random.default_rng(seed).permutation(len(train))[:min(folds, len(train))]
-    return [DatasetSplit(train[:k] + train[k + 1:], (train[k],), split.test, split.in_time,
-                         split.gap_frames) for k in sorted(held.tolist())]
+        return [
+            DatasetSplit(
+                inner.train, inner.val, split.test, in_time=True, gap_frames=inner.gap_frames
+            )
+        ]
+    held = np.random.default_rng(seed).permutation(len(train))[: min(folds, len(train))]
+    return [
+        DatasetSplit(
+            train[:k] + train[k + 1 :], (train[k],), split.test, split.in_time, split.gap_frames
+        )
+        for k in sorted(held.tolist())
+    ]

@@ -15,11 +15,20 @@ __all__ = ["check_finite", "check_sample", "check_sequence", "check_state", "dty
 
 def dtype_name(dtype: torch.dtype) -> str:
     """Readable name of a dtype (TorchScript prints dtypes as integers)."""
-    names = [(torch.float64, "float64"), (torch.float32, "float32"), (torch.float16, "float16"),
-             (torch.bfloat16, "bfloat16"), (torch.int64, "int64"), (torch.int32, "int32"),
-             (torch.int16, "int16"), (torch.int8, "int8"), (torch.uint8, "uint8"),
-             (torch.bool, "bool"), (torch.complex64, "complex64"),
-             (torch.complex128, "complex128")]
+    names = [
+        (torch.float64, "float64"),
+        (torch.float32, "float32"),
+        (torch.float16, "float16"),
+        (torch.bfloat16, "bfloat16"),
+        (torch.int64, "int64"),
+        (torch.int32, "int32"),
+        (torch.int16, "int16"),
+        (torch.int8, "int8"),
+        (torch.uint8, "uint8"),
+        (torch.bool, "bool"),
+        (torch.complex64, "complex64"),
+        (torch.complex128, "complex128"),
+    ]
     for candidate, name in names:
         if dtype == candidate:
             return name
@@ -34,8 +43,10 @@ def check_finite(name: str, x: Tensor) -> None:
 
 def _check_dtype(name: str, x: Tensor, dtype: torch.dtype) -> None:
     if x.dtype != dtype:
-        raise ValueError(f"{name} must have dtype {dtype_name(dtype)} (the model's), got "
-                         f"{dtype_name(x.dtype)}; convert it with .to(torch.{dtype_name(dtype)})")
+        raise ValueError(
+            f"{name} must have dtype {dtype_name(dtype)} (the model's), got "
+            f"{dtype_name(x.dtype)}; convert it with .to(torch.{dtype_name(dtype)})"
+        )
 
 
 def check_sequence(x: Tensor, n_inputs: int, dtype: torch.dtype) -> None:
@@ -47,14 +58,19 @@ def check_sequence(x: Tensor, n_inputs: int, dtype: torch.dtype) -> None:
         dtype: the model's dtype.
     """
     if x.dim() != 3:
-        raise ValueError(f"x must be 3-D (B, T, n) with n = {n_inputs}, got shape "
-                         f"{list(x.shape)}; for one sequence use x.unsqueeze(0)")
+        raise ValueError(
+            f"x must be 3-D (B, T, n) with n = {n_inputs}, got shape "
+            f"{list(x.shape)}; for one sequence use x.unsqueeze(0)"
+        )
     if x.size(-1) != n_inputs:
-        raise ValueError(f"x has {x.size(-1)} features in its last dimension but the model "
-                         f"takes n = {n_inputs}; got shape {list(x.shape)}")
+        raise ValueError(
+            f"x has {x.size(-1)} features in its last dimension but the model "
+            f"takes n = {n_inputs}; got shape {list(x.shape)}"
+        )
     if x.size(0) == 0 or x.size(1) == 0:
-        raise ValueError(f"x must have B >= 1 sequences of T >= 1 samples, got shape "
-                         f"{list(x.shape)}")
+        raise ValueError(
+            f"x must have B >= 1 sequences of T >= 1 samples, got shape {list(x.shape)}"
+        )
     _check_dtype("x", x, dtype)
     check_finite("x", x)
 
@@ -62,11 +78,15 @@ def check_sequence(x: Tensor, n_inputs: int, dtype: torch.dtype) -> None:
 def check_sample(x_t: Tensor, n_inputs: int, dtype: torch.dtype) -> None:
     """Requires a finite batch of samples ``(B, n)`` with ``B >= 1`` and the model's n."""
     if x_t.dim() != 2:
-        raise ValueError(f"x_t must be 2-D (B, n) with n = {n_inputs}, got shape "
-                         f"{list(x_t.shape)}; for one stream use x_t.unsqueeze(0)")
+        raise ValueError(
+            f"x_t must be 2-D (B, n) with n = {n_inputs}, got shape "
+            f"{list(x_t.shape)}; for one stream use x_t.unsqueeze(0)"
+        )
     if x_t.size(1) != n_inputs:
-        raise ValueError(f"x_t has {x_t.size(1)} features but the model takes n = {n_inputs}; "
-                         f"got shape {list(x_t.shape)}")
+        raise ValueError(
+            f"x_t has {x_t.size(1)} features but the model takes n = {n_inputs}; "
+            f"got shape {list(x_t.shape)}"
+        )
     if x_t.size(0) == 0:
         raise ValueError("x_t must hold at least one stream, got shape " + str(list(x_t.shape)))
     _check_dtype("x_t", x_t, dtype)
@@ -84,5 +104,7 @@ def check_state(state: list[Tensor], expected: list[list[int]], names: list[str]
     for i in range(len(expected)):
         shape = expected[i]
         if list(state[i].shape) != shape:
-            raise ValueError(f"state {names[i]} has shape {list(state[i].shape)} but x_t needs "
-                             f"{shape} (batch {shape[0]}); call init_state({shape[0]})")
+            raise ValueError(
+                f"state {names[i]} has shape {list(state[i].shape)} but x_t needs "
+                f"{shape} (batch {shape[0]}); call init_state({shape[0]})"
+            )

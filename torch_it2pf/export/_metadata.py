@@ -66,8 +66,10 @@ def _names(names: tuple[str, ...], key: str, width: int, prefix: str) -> list[st
     if not names:
         return [f"{prefix}{i}" for i in range(width)]
     if len(names) != width:
-        raise ValueError(f"metadata[{key!r}] has {len(names)} names but the model has {width} "
-                         f"columns: {list(names)}")
+        raise ValueError(
+            f"metadata[{key!r}] has {len(names)} names but the model has {width} "
+            f"columns: {list(names)}"
+        )
     return list(names)
 
 
@@ -75,15 +77,22 @@ def _bounds(bounds: Bounds | None, key: str, width: int) -> tuple[list[float], l
     if bounds is None:
         return None
     if len(bounds.lower) != width:
-        raise ValueError(f"metadata[{key!r}] must give {width} lower and upper bounds, got "
-                         f"{len(bounds.lower)} and {len(bounds.upper)}")
+        raise ValueError(
+            f"metadata[{key!r}] must give {width} lower and upper bounds, got "
+            f"{len(bounds.lower)} and {len(bounds.upper)}"
+        )
     return list(bounds.lower), list(bounds.upper)
 
 
-def collect_metadata(model_name: str, config: dict, metadata: dict, n_inputs: int,
-                     n_outputs: int, dt: float,
-                     target_range: tuple[list[float], list[float]] | None = None
-                     ) -> ExportMetadata:
+def collect_metadata(
+    model_name: str,
+    config: dict,
+    metadata: dict,
+    n_inputs: int,
+    n_outputs: int,
+    dt: float,
+    target_range: tuple[list[float], list[float]] | None = None,
+) -> ExportMetadata:
     """Builds the :class:`ExportMetadata` of a fitted model.
 
     Args:
@@ -103,25 +112,37 @@ def collect_metadata(model_name: str, config: dict, metadata: dict, n_inputs: in
     fps = 1.0 / dt
     record = read_metadata(metadata)
     if record.fps is not None and not math.isclose(record.fps, fps, rel_tol=1e-6):
-        raise ValueError(f"metadata['fps'] = {record.fps} disagrees with the model's fitted "
-                         f"dt = {dt} s (fps {fps:.6g})")
+        raise ValueError(
+            f"metadata['fps'] = {record.fps} disagrees with the model's fitted "
+            f"dt = {dt} s (fps {fps:.6g})"
+        )
     inputs = _bounds(record.input_bounds, "input_bounds", n_inputs)
     workspace = _bounds(record.workspace_bounds, "workspace_bounds", n_outputs)
     source = "metadata"
     if workspace is None:
         workspace = target_range
         source = "training targets" if target_range is not None else "unknown"
-    unknown_in, unknown_out = ([-_INF] * n_inputs, [_INF] * n_inputs), (
-        [-_INF] * n_outputs, [_INF] * n_outputs)
+    unknown_in, unknown_out = (
+        ([-_INF] * n_inputs, [_INF] * n_inputs),
+        ([-_INF] * n_outputs, [_INF] * n_outputs),
+    )
     inputs = inputs or unknown_in
     workspace = workspace or unknown_out
-    source_json = json.dumps({"model_name": model_name, "config": config,
-                              "metadata": metadata}, sort_keys=True)
+    source_json = json.dumps(
+        {"model_name": model_name, "config": config, "metadata": metadata}, sort_keys=True
+    )
     return ExportMetadata(
-        model_name=model_name, package_version=__version__,
+        model_name=model_name,
+        package_version=__version__,
         input_features=list(record.input_features),
         output_features=list(record.output_features),
         input_names=_names(record.input_names, "input_names", n_inputs, "x"),
         output_names=_names(record.output_names, "output_names", n_outputs, "y"),
-        fps=fps, input_lower=inputs[0], input_upper=inputs[1], workspace_lower=workspace[0],
-        workspace_upper=workspace[1], bounds_source=source, source_json=source_json)
+        fps=fps,
+        input_lower=inputs[0],
+        input_upper=inputs[1],
+        workspace_lower=workspace[0],
+        workspace_upper=workspace[1],
+        bounds_source=source,
+        source_json=source_json,
+    )

@@ -73,8 +73,16 @@ class Predictor(nn.Module):
                 merged.update(inspect.get_annotations(base))
         cls.__annotations__ = merged
 
-    def __init__(self, meta: ExportMetadata, dt: float, input_mean: Tensor, input_std: Tensor,
-                 output_shift: Tensor, output_scale: Tensor, output_scaling: str) -> None:
+    def __init__(
+        self,
+        meta: ExportMetadata,
+        dt: float,
+        input_mean: Tensor,
+        input_std: Tensor,
+        output_shift: Tensor,
+        output_scale: Tensor,
+        output_scaling: str,
+    ) -> None:
         super().__init__()
         dtype = input_mean.dtype
         self.model_name = meta.model_name
@@ -93,12 +101,16 @@ class Predictor(nn.Module):
         self.output_scaling = output_scaling
         self.metadata_json = meta.source_json
         self.state_names = ["s0", "s1", "s2"]
-        buffers = {"input_mean": input_mean, "input_std": input_std,
-                   "output_shift": output_shift, "output_scale": output_scale,
-                   "input_lower": torch.tensor(meta.input_lower, dtype=dtype),
-                   "input_upper": torch.tensor(meta.input_upper, dtype=dtype),
-                   "workspace_lower": torch.tensor(meta.workspace_lower, dtype=dtype),
-                   "workspace_upper": torch.tensor(meta.workspace_upper, dtype=dtype)}
+        buffers = {
+            "input_mean": input_mean,
+            "input_std": input_std,
+            "output_shift": output_shift,
+            "output_scale": output_scale,
+            "input_lower": torch.tensor(meta.input_lower, dtype=dtype),
+            "input_upper": torch.tensor(meta.input_upper, dtype=dtype),
+            "workspace_lower": torch.tensor(meta.workspace_lower, dtype=dtype),
+            "workspace_upper": torch.tensor(meta.workspace_upper, dtype=dtype),
+        }
         for name, value in buffers.items():
             self.register_buffer(name, value.detach().clone().to(input_mean.device, dtype))
 
@@ -111,8 +123,9 @@ class Predictor(nn.Module):
 
     def _check_step(self, x_t: Tensor, state: tuple[Tensor, Tensor, Tensor]) -> None:
         check_sample(x_t, self.n_inputs, self.input_mean.dtype)
-        check_state([state[0], state[1], state[2]], self._state_shapes(x_t.size(0)),
-                    self.state_names)
+        check_state(
+            [state[0], state[1], state[2]], self._state_shapes(x_t.size(0)), self.state_names
+        )
 
     def _check_batch(self, batch: int) -> None:
         if batch < 1:

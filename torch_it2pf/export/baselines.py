@@ -27,11 +27,24 @@ class _BaselinePredictor(Predictor):
     kinematic: bool
     METADATA_ATTRIBUTES = ("features",)
 
-    def __init__(self, model, meta: ExportMetadata, output_shift: Tensor, output_scale: Tensor,
-                 output_scaling: str) -> None:
+    def __init__(
+        self,
+        model,
+        meta: ExportMetadata,
+        output_shift: Tensor,
+        output_scale: Tensor,
+        output_scaling: str,
+    ) -> None:
         n = model.n_inputs
-        super().__init__(meta, model.dt, model.feature_mean[:n], model.feature_std[:n],
-                         output_shift, output_scale, output_scaling)
+        super().__init__(
+            meta,
+            model.dt,
+            model.feature_mean[:n],
+            model.feature_std[:n],
+            output_shift,
+            output_scale,
+            output_scaling,
+        )
         self.features = model.config.features
         self.kinematic = self.features == "kinematic"
         self.state_names = ["x_prev", "v_prev", "count"]
@@ -70,8 +83,9 @@ class _BaselinePredictor(Predictor):
         return zeros, zeros.clone(), count
 
     @torch.jit.export
-    def step(self, x_t: Tensor, state: tuple[Tensor, Tensor, Tensor]
-             ) -> tuple[Tensor, tuple[Tensor, Tensor, Tensor]]:
+    def step(
+        self, x_t: Tensor, state: tuple[Tensor, Tensor, Tensor]
+    ) -> tuple[Tensor, tuple[Tensor, Tensor, Tensor]]:
         """One streaming step ``x_t (B, n) -> y_t (B, p)``; equals ``forward`` sample by sample."""
         self._check_step(x_t, state)
         v_t, a_t, count = backward_difference_step(x_t, state[0], state[1], state[2], self.dt)
@@ -117,7 +131,14 @@ class GPRegressionPredictor(_BaselinePredictor):
     def _predict_scaled(self, z: Tensor) -> Tensor:
         parts: list[Tensor] = []
         for start in range(0, z.size(0), self.batch_rows):
-            parts.append(rbf_posterior_mean(z[start:start + self.batch_rows], self.train_inputs,
-                                            self.lengthscale, self.outputscale, self.constant,
-                                            self.alpha))
+            parts.append(
+                rbf_posterior_mean(
+                    z[start : start + self.batch_rows],
+                    self.train_inputs,
+                    self.lengthscale,
+                    self.outputscale,
+                    self.constant,
+                    self.alpha,
+                )
+            )
         return self.output_shift + self.output_scale * torch.cat(parts, dim=0)

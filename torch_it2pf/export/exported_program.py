@@ -43,8 +43,9 @@ class StreamingStep(nn.Module):
         super().__init__()
         self.core = core
 
-    def forward(self, x_t: Tensor, mean: Tensor, cov: Tensor, started: Tensor
-                ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
+    def forward(
+        self, x_t: Tensor, mean: Tensor, cov: Tensor, started: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
         core = self.core
         z = (x_t - core.input_mean) / core.input_std
         _, _, _, stepped_mean, stepped_cov = core.derivative_filter.advance(z, mean, cov)
@@ -55,9 +56,15 @@ class StreamingStep(nn.Module):
         return y, y_l, y_r, lower, upper, mean, cov
 
 
-def export_program(model, path: str | Path | None = None, *, batch: int = 1,
-                   low_rank: bool = False, probes: Tensor | None = None,
-                   tolerance: float = 1e-12) -> torch.export.ExportedProgram:
+def export_program(
+    model,
+    path: str | Path | None = None,
+    *,
+    batch: int = 1,
+    low_rank: bool = False,
+    probes: Tensor | None = None,
+    tolerance: float = 1e-12,
+) -> torch.export.ExportedProgram:
     """``torch.export`` of a fitted GP-IT2PFL's batch-``batch`` streaming step.
 
     Args:

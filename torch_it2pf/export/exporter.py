@@ -63,13 +63,21 @@ def build_predictor(model: nn.Module) -> Predictor:
     if isinstance(model, NeuralNetworkRegressor):
         low = model.target_min.tolist()
         target_range = (low, (model.target_min + model.target_span).tolist())
-    meta = collect_metadata(model_name(model), config, dict(model.metadata), model.n_inputs,
-                            model.n_outputs, model.dt, target_range)
+    meta = collect_metadata(
+        model_name(model),
+        config,
+        dict(model.metadata),
+        model.n_inputs,
+        model.n_outputs,
+        model.dt,
+        target_range,
+    )
     return predictor_class(model, meta).eval()
 
 
-def export_model(model: nn.Module, path: str | Path, *, freeze: bool = False,
-                 low_rank: bool = False) -> torch.jit.ScriptModule:
+def export_model(
+    model: nn.Module, path: str | Path, *, freeze: bool = False, low_rank: bool = False
+) -> torch.jit.ScriptModule:
     """Scripts the predictor of a fitted model and saves it to ``path``.
 
     Args:
@@ -96,9 +104,15 @@ def export_model(model: nn.Module, path: str | Path, *, freeze: bool = False,
         low_rank_inference(predictor.core)
     # a deployed module computes no gradients: outputs of its steps must not require grad
     predictor.requires_grad_(False)
-    bad = sorted(name for name, t in predictor.state_dict().items() if t.is_floating_point()
-                 and (bool(torch.isnan(t).any())
-                      or (name not in _UNBOUNDED and not bool(torch.isfinite(t).all()))))
+    bad = sorted(
+        name
+        for name, t in predictor.state_dict().items()
+        if t.is_floating_point()
+        and (
+            bool(torch.isnan(t).any())
+            or (name not in _UNBOUNDED and not bool(torch.isfinite(t).all()))
+        )
+    )
     if bad:
         raise ValueError(f"the model's tensor(s) {bad} hold NaN or inf; refusing to export it")
     scripted = torch.jit.script(predictor)
@@ -106,22 +120,23 @@ def export_model(model: nn.Module, path: str | Path, *, freeze: bool = False,
         methods = _METHODS + (_DETAIL_METHODS if isinstance(predictor, FuzzyPredictor) else ())
         attributes = [*Predictor.__annotations__, *type(predictor).METADATA_ATTRIBUTES]
         buffers = [name for name, _ in predictor.named_buffers() if "." not in name]
-        scripted = torch.jit.freeze(scripted, preserved_attrs=[*methods[1:], *attributes,
-                                                               *buffers])
+        scripted = torch.jit.freeze(scripted, preserved_attrs=[*methods[1:], *attributes, *buffers])
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     temp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
-        torch.jit.save(scripted, str(temp),
-                       _extra_files={"metadata.json": predictor.metadata_json.encode()})
+        torch.jit.save(
+            scripted, str(temp), _extra_files={"metadata.json": predictor.metadata_json.encode()}
+        )
         os.replace(temp, path)
     finally:
         temp.unlink(missing_ok=True)
     return scripted
 
 
-def export_checkpoint(checkpoint: str | Path, path: str | Path, *, freeze: bool = False
-                      ) -> torch.jit.ScriptModule:
+def export_checkpoint(
+    checkpoint: str | Path, path: str | Path, *, freeze: bool = False
+) -> torch.jit.ScriptModule:
     """Loads a checkpoint written by a model's ``save`` and exports it (see :func:`export_model`).
 
     Raises:

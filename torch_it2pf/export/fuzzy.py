@@ -46,18 +46,34 @@ class FuzzyPredictor(Predictor):
     input_margin: float
     output_margin: float
     #: Attributes that describe the model (kept by ``torch.jit.freeze``).
-    METADATA_ATTRIBUTES = ("n_rules", "membership", "regressor", "type_reducer", "chi",
-                           "input_margin", "output_margin")
+    METADATA_ATTRIBUTES = (
+        "n_rules",
+        "membership",
+        "regressor",
+        "type_reducer",
+        "chi",
+        "input_margin",
+        "output_margin",
+    )
 
     def __init__(self, model, meta: ExportMetadata) -> None:
         cfg = model.config
-        super().__init__(meta, model.dt, model.input_scaler.mean, model.input_scaler.std,
-                         model.output_mean, model.output_std,
-                         "zscore" if cfg.scale_outputs else "none")
+        super().__init__(
+            meta,
+            model.dt,
+            model.input_scaler.mean,
+            model.input_scaler.std,
+            model.output_mean,
+            model.output_std,
+            "zscore" if cfg.scale_outputs else "none",
+        )
         self.core = copy.deepcopy(model.inference())
         self.n_rules = self.core.n_rules
         self.membership, self.regressor, self.type_reducer = (
-            cfg.membership, cfg.regressor, cfg.type_reducer)
+            cfg.membership,
+            cfg.regressor,
+            cfg.type_reducer,
+        )
         self.chi = float(self.core.chi)
         # the rule centres (l, n) in z-score units, for a safety monitor's distance score
         self.register_buffer("centers", self.core.centers.clone())
@@ -76,9 +92,13 @@ class FuzzyPredictor(Predictor):
         batch, steps = x.size(0), x.size(1)
         pos, vel, acc = self.core.filter_sequences(x)
         out = self.core(pos, vel, acc)
-        return (out[0].reshape(batch, steps, -1), out[1].reshape(batch, steps, -1),
-                out[2].reshape(batch, steps, -1), out[3].reshape(batch, steps, -1),
-                out[4].reshape(batch, steps, -1))
+        return (
+            out[0].reshape(batch, steps, -1),
+            out[1].reshape(batch, steps, -1),
+            out[2].reshape(batch, steps, -1),
+            out[3].reshape(batch, steps, -1),
+            out[4].reshape(batch, steps, -1),
+        )
 
     def forward(self, x: Tensor) -> Tensor:
         """Crisp predictions ``(B, T, p)`` of ``B`` sequences ``x (B, T, n)`` (eq 23)."""
@@ -91,17 +111,18 @@ class FuzzyPredictor(Predictor):
         return self.core.init_state(batch)
 
     @torch.jit.export
-    def step_details(self, x_t: Tensor, state: tuple[Tensor, Tensor, Tensor]
-                     ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor,
-                                tuple[Tensor, Tensor, Tensor]]:
+    def step_details(
+        self, x_t: Tensor, state: tuple[Tensor, Tensor, Tensor]
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, tuple[Tensor, Tensor, Tensor]]:
         """One streaming step: ``(y_t, y_l, y_r)`` ``(B, p)``, ``(lower, upper)`` ``(B, l)``."""
         self._check_step(x_t, state)
         out, state = self.core.step(x_t, state)
         return out[0], out[1], out[2], out[3], out[4], state
 
     @torch.jit.export
-    def step(self, x_t: Tensor, state: tuple[Tensor, Tensor, Tensor]
-             ) -> tuple[Tensor, tuple[Tensor, Tensor, Tensor]]:
+    def step(
+        self, x_t: Tensor, state: tuple[Tensor, Tensor, Tensor]
+    ) -> tuple[Tensor, tuple[Tensor, Tensor, Tensor]]:
         """One streaming step ``x_t (B, n) -> y_t (B, p)``; equals ``forward`` sample by sample."""
         out = self.step_details(x_t, state)
         return out[0], out[5]

@@ -38,15 +38,13 @@ def probe_inputs(model: nn.Module, batch: int = 2, steps: int = 200, seed: int =
     n = mean.shape[0]
     time = torch.arange(steps, dtype=torch.float64) * model.dt
     freq = 0.2 + 1.8 * torch.rand(batch, 1, n, 3, generator=generator, dtype=torch.float64)
-    phase = 6.283185307179586 * torch.rand(batch, 1, n, 3, generator=generator,
-                                           dtype=torch.float64)
+    phase = 6.283185307179586 * torch.rand(batch, 1, n, 3, generator=generator, dtype=torch.float64)
     waves = torch.sin(6.283185307179586 * freq * time.reshape(1, -1, 1, 1) + phase).sum(-1)
     return (mean + std * 0.5 * waves.to(mean.dtype)).to(mean.dtype)
 
 
 @torch.no_grad()
-def check_parity(model: nn.Module, exported: torch.jit.ScriptModule, x: Tensor
-                 ) -> dict[str, float]:
+def check_parity(model: nn.Module, exported: torch.jit.ScriptModule, x: Tensor) -> dict[str, float]:
     """Largest absolute deviation of the export from the eager model on ``x (B, T, n)``.
 
     Returns:
@@ -61,5 +59,7 @@ def check_parity(model: nn.Module, exported: torch.jit.ScriptModule, x: Tensor
         y_t, state = exported.step(x[:, t], state)
         steps.append(y_t)
     streamed = torch.stack(steps, dim=1)
-    return {"forward": float((batch_out - reference).abs().max()),
-            "step": float((streamed - reference).abs().max())}
+    return {
+        "forward": float((batch_out - reference).abs().max()),
+        "step": float((streamed - reference).abs().max()),
+    }

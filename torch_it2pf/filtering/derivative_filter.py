@@ -88,8 +88,10 @@ class DerivativeFilter(nn.Module):
         self.register_buffer("cov_map", columns.transpose(0, 1).contiguous())  # (9, 6)
         self.register_buffer("noise_entries", noise[[i for i, _ in upper], [j for _, j in upper]])
         position = {pair: k for k, pair in enumerate(upper)}
-        self.register_buffer("symmetric_index", torch.tensor(
-            [position[(min(i, j), max(i, j))] for i in range(3) for j in range(3)]))
+        self.register_buffer(
+            "symmetric_index",
+            torch.tensor([position[(min(i, j), max(i, j))] for i in range(3) for j in range(3)]),
+        )
 
     def _update(self, x: Tensor, mean: Tensor, cov: Tensor) -> tuple[Tensor, Tensor]:
         """Kalman update with each dimension's scalar measurement, gated (class docstring)."""
@@ -97,8 +99,11 @@ class DerivativeFilter(nn.Module):
         innovation = x - mean[..., 0]
         accept = innovation.abs() <= self.gate * innovation_var.sqrt()  # False for NaN too
         innovation = torch.where(accept, innovation, torch.zeros_like(innovation))
-        gain = torch.where(accept.unsqueeze(-1), cov[..., 0, :] / innovation_var.unsqueeze(-1),
-                           torch.zeros_like(cov[..., 0, :]))
+        gain = torch.where(
+            accept.unsqueeze(-1),
+            cov[..., 0, :] / innovation_var.unsqueeze(-1),
+            torch.zeros_like(cov[..., 0, :]),
+        )
         mean = mean + gain * innovation.unsqueeze(-1)
         # g g^T s is symmetric entry for entry, so the updated covariance stays symmetric
         cov = cov - gain.unsqueeze(-1) * gain.unsqueeze(-2) * innovation_var[..., None, None]
@@ -148,8 +153,9 @@ class DerivativeFilter(nn.Module):
             self._check_step(x, mean, cov)
         return self.advance(x, mean, cov)
 
-    def advance(self, x: Tensor, mean: Tensor, cov: Tensor
-                ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+    def advance(
+        self, x: Tensor, mean: Tensor, cov: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         """:meth:`step` without the input checks (for ``torch.export``)."""
         mean = mean @ self.transition_t
         entries = cov.flatten(-2) @ self.cov_map + self.noise_entries  # (*batch, n, 6)

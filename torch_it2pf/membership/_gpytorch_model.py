@@ -41,8 +41,14 @@ class MembershipExactGP(gpytorch.models.ExactGP):
         likelihood: a ``GaussianLikelihood`` with ``batch_shape = (l,)``.
     """
 
-    def __init__(self, train_x: Tensor, train_y: Tensor, centers: Tensor, chi: float,
-                 likelihood: gpytorch.likelihoods.GaussianLikelihood):
+    def __init__(
+        self,
+        train_x: Tensor,
+        train_y: Tensor,
+        centers: Tensor,
+        chi: float,
+        likelihood: gpytorch.likelihoods.GaussianLikelihood,
+    ):
         super().__init__(train_x, train_y, likelihood)
         batch = torch.Size([centers.shape[0]])
         self.mean_module = FCMPriorMean(centers, chi)

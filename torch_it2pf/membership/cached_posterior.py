@@ -35,12 +35,21 @@ __all__ = ["CachedGPPosterior", "FACTOR_NAMES", "low_rank_variance", "posterior_
 #: above, the expanded square ``|x|^2 + |q|^2 - 2 x.q`` as one matrix product.
 _DIRECT_ROWS = 16
 
-FACTOR_NAMES = ("inv_lengthscale", "inputs", "sqnorm", "weights", "chol", "outputscale",
-                "log_outputscale", "alpha")
+FACTOR_NAMES = (
+    "inv_lengthscale",
+    "inputs",
+    "sqnorm",
+    "weights",
+    "chol",
+    "outputscale",
+    "log_outputscale",
+    "alpha",
+)
 
 
-def posterior_factors(membership, used: bool = True, refactorize: bool = False
-                      ) -> dict[str, Tensor]:
+def posterior_factors(
+    membership, used: bool = True, refactorize: bool = False
+) -> dict[str, Tensor]:
     """The cached-posterior buffers of a fitted :class:`~torch_it2pf.membership.GPMembership`.
 
     Args:
@@ -62,11 +71,16 @@ def posterior_factors(membership, used: bool = True, refactorize: bool = False
         chol, weights = membership.chol[:, :m, :m], membership.weights[:, :m]
     inv_ell = (1.0 / membership.lengthscale).reshape(-1, 1, 1)
     scaled = membership.train_x[:m].unsqueeze(0) * inv_ell  # (l, m, n)
-    return {"inv_lengthscale": inv_ell, "inputs": scaled,
-            "sqnorm": scaled.square().sum(-1, keepdim=True), "weights": weights.unsqueeze(-2),
-            "chol": chol, "outputscale": membership.outputscale.reshape(-1, 1),
-            "log_outputscale": membership.outputscale.log().reshape(-1, 1, 1),
-            "alpha": membership.alpha.reshape(())}
+    return {
+        "inv_lengthscale": inv_ell,
+        "inputs": scaled,
+        "sqnorm": scaled.square().sum(-1, keepdim=True),
+        "weights": weights.unsqueeze(-2),
+        "chol": chol,
+        "outputscale": membership.outputscale.reshape(-1, 1),
+        "log_outputscale": membership.outputscale.log().reshape(-1, 1, 1),
+        "alpha": membership.alpha.reshape(()),
+    }
 
 
 class CachedGPPosterior(nn.Module):
@@ -103,11 +117,15 @@ class CachedGPPosterior(nn.Module):
         """
         query = z.unsqueeze(0) * self.inv_lengthscale  # (l, N, n)
         if z.size(0) <= self.direct_rows:  # few queries: differences directly, fewer operations
-            sq = torch.cdist(self.inputs, query,
-                             compute_mode="donot_use_mm_for_euclid_dist").square()  # (l, m, N)
+            sq = torch.cdist(
+                self.inputs, query, compute_mode="donot_use_mm_for_euclid_dist"
+            ).square()  # (l, m, N)
         else:
-            sq = (self.sqnorm + query.square().sum(-1).unsqueeze(-2) - 2.0 * (
-                self.inputs @ query.transpose(-1, -2))).clamp_min(0.0)  # (l, m, N)
+            sq = (
+                self.sqnorm
+                + query.square().sum(-1).unsqueeze(-2)
+                - 2.0 * (self.inputs @ query.transpose(-1, -2))
+            ).clamp_min(0.0)  # (l, m, N)
         k_star = torch.exp(torch.add(self.log_outputscale, sq, alpha=-0.5))
         mean = prior + (self.weights @ k_star).squeeze(-2).transpose(0, 1)
         if self.basis.size(-1) > 0:
@@ -119,8 +137,9 @@ class CachedGPPosterior(nn.Module):
         return (mean - half).clamp(0.0, 1.0), (mean + half).clamp(0.0, 1.0)
 
 
-def low_rank_variance(posterior: CachedGPPosterior, probes: Tensor,
-                      tolerance: float = 1e-12) -> int:
+def low_rank_variance(
+    posterior: CachedGPPosterior, probes: Tensor, tolerance: float = 1e-12
+) -> int:
     """Opt-in, for deployment: ``posterior``'s triangular solve replaced by a rank-r projection.
 
     ``v = L^-1 k`` of the probe queries spans, numerically, a subspace of few dimensions
@@ -140,8 +159,9 @@ def low_rank_variance(posterior: CachedGPPosterior, probes: Tensor,
         The rank ``r`` kept (``m`` means no saving: the exact solve is kept).
     """
     if probes.dim() != 2 or probes.shape[1] != posterior.inputs.shape[-1]:
-        raise ValueError(f"probes must be (M, {posterior.inputs.shape[-1]}), got "
-                         f"{tuple(probes.shape)}")
+        raise ValueError(
+            f"probes must be (M, {posterior.inputs.shape[-1]}), got {tuple(probes.shape)}"
+        )
     if not tolerance > 0:
         raise ValueError(f"tolerance must be > 0, got {tolerance}")
     with torch.no_grad():
@@ -150,12 +170,13 @@ def low_rank_variance(posterior: CachedGPPosterior, probes: Tensor,
         k_star = posterior.outputscale.unsqueeze(-1) * torch.exp(-0.5 * sq)  # (l, m, M)
         v = torch.linalg.solve_triangular(posterior.chol, k_star, upper=False)
         u, sigma, _ = torch.linalg.svd(v, full_matrices=False)
-        keep = int((sigma > tolerance ** 0.5).sum(-1).max())
+        keep = int((sigma > tolerance**0.5).sum(-1).max())
         m = posterior.chol.shape[-1]
         if keep >= m // 2:  # no faster than the solve
             posterior.basis = posterior.chol.new_zeros(posterior.chol.shape[0], 0, 0)
             return m
-        basis = torch.linalg.solve_triangular(posterior.chol.transpose(-1, -2), u[..., :keep],
-                                              upper=True)
+        basis = torch.linalg.solve_triangular(
+            posterior.chol.transpose(-1, -2), u[..., :keep], upper=True
+        )
     posterior.basis = basis.contiguous()
     return keep

@@ -34,8 +34,10 @@ def _raw_positive(name: str, value: float | Tensor, shape: torch.Size, like: Ten
     try:
         tensor = torch.broadcast_to(tensor, shape).clone()
     except RuntimeError as err:
-        raise ValueError(f"{name} of shape {tuple(tensor.shape)} does not broadcast to the "
-                         f"centres' shape {tuple(shape)}") from err
+        raise ValueError(
+            f"{name} of shape {tuple(tensor.shape)} does not broadcast to the "
+            f"centres' shape {tuple(shape)}"
+        ) from err
     return inverse_softplus(tensor)
 
 
@@ -61,15 +63,24 @@ class GaussianIT2Membership(MembershipLayer):
     n_inputs: int
     uncertainty: str
 
-    def __init__(self, centers: Tensor, width: float | Tensor = 1.0, spread: float | Tensor = 0.25,
-                 *, uncertainty: str = "std") -> None:
+    def __init__(
+        self,
+        centers: Tensor,
+        width: float | Tensor = 1.0,
+        spread: float | Tensor = 0.25,
+        *,
+        uncertainty: str = "std",
+    ) -> None:
         super().__init__()
         if uncertainty not in GAUSSIAN_UNCERTAINTIES:
-            raise ValueError(f"unknown uncertainty {uncertainty!r}; valid: "
-                             f"{', '.join(GAUSSIAN_UNCERTAINTIES)}")
+            raise ValueError(
+                f"unknown uncertainty {uncertainty!r}; valid: {', '.join(GAUSSIAN_UNCERTAINTIES)}"
+            )
         if not isinstance(centers, Tensor) or centers.dim() != 2 or min(centers.shape) < 1:
-            raise ValueError("centers must be a tensor of shape (l, n) with l, n >= 1, got "
-                             f"{getattr(centers, 'shape', type(centers).__name__)}")
+            raise ValueError(
+                "centers must be a tensor of shape (l, n) with l, n >= 1, got "
+                f"{getattr(centers, 'shape', type(centers).__name__)}"
+            )
         if not centers.is_floating_point() or not bool(torch.isfinite(centers).all()):
             raise ValueError("centers must be finite and floating")
         self.n_rules, self.n_inputs = int(centers.shape[0]), int(centers.shape[1])
@@ -115,6 +126,4 @@ class GaussianIT2Membership(MembershipLayer):
         return torch.exp(log_lower), torch.exp(log_upper)
 
     def extra_repr(self) -> str:
-        return (f"n_rules={self.n_rules}, n_inputs={self.n_inputs}, "
-                f"uncertainty={self.uncertainty!r}")
-
+        return f"n_rules={self.n_rules}, n_inputs={self.n_inputs}, uncertainty={self.uncertainty!r}"

@@ -48,9 +48,14 @@ GP_OPTIMIZERS = ("adam", "lbfgs")
 NOISE_FLOOR = 1e-4
 
 
-def _negative_mll(sqdist: Tensor, residual: Tensor, raw_outputscale: Tensor,
-                  raw_lengthscale: Tensor, raw_noise: Tensor, with_grad: bool = True
-                  ) -> tuple[Tensor, list[Tensor]]:
+def _negative_mll(
+    sqdist: Tensor,
+    residual: Tensor,
+    raw_outputscale: Tensor,
+    raw_lengthscale: Tensor,
+    raw_noise: Tensor,
+    with_grad: bool = True,
+) -> tuple[Tensor, list[Tensor]]:
     """Negative exact marginal log-likelihood per observation of ``l`` GPs, and its gradient.
 
     GPyTorch's ``ExactMarginalLogLikelihood`` of :class:`MembershipExactGP` (divided by m), with
@@ -86,8 +91,13 @@ def _negative_mll(sqdist: Tensor, residual: Tensor, raw_outputscale: Tensor,
     weighted = weight * unit
     half = 0.5 / m
     grad_outputscale = half * weighted.sum((-1, -2)) * torch.sigmoid(raw_outputscale)
-    grad_lengthscale = (half * outputscale.reshape(-1) * (weighted * scaled).sum((-1, -2))
-                        / lengthscale.reshape(-1) * torch.sigmoid(raw_lengthscale))
+    grad_lengthscale = (
+        half
+        * outputscale.reshape(-1)
+        * (weighted * scaled).sum((-1, -2))
+        / lengthscale.reshape(-1)
+        * torch.sigmoid(raw_lengthscale)
+    )
     grad_noise = half * torch.diagonal(weight, dim1=-2, dim2=-1).sum(-1) * torch.sigmoid(raw_noise)
     return loss, [grad_outputscale, grad_lengthscale, grad_noise]
 
@@ -114,9 +124,17 @@ class GPMembership(MembershipLayer):
             it from the data.
     """
 
-    def __init__(self, centers: Tensor, chi: float = 2.0, *, alpha: float = 1.96,
-                 outputscale: float = 0.01, lengthscale: float = 0.5, noise_std: float = 0.1,
-                 n_observations: int = 0):
+    def __init__(
+        self,
+        centers: Tensor,
+        chi: float = 2.0,
+        *,
+        alpha: float = 1.96,
+        outputscale: float = 0.01,
+        lengthscale: float = 0.5,
+        noise_std: float = 0.1,
+        n_observations: int = 0,
+    ):
         super().__init__()
         if centers.dim() != 2:
             raise ValueError(f"centers must be (l, n), got shape {tuple(centers.shape)}")
@@ -168,9 +186,19 @@ class GPMembership(MembershipLayer):
         """FCM grades mu_omega(z) (eq 6), ``(*batch, n) -> (*batch, l)``."""
         return fcm_membership(z, self.centers, self.chi)
 
-    def fit(self, z_filtered: Tensor, z_measured: Tensor, *, n_observations: int = 256,
-            seed: int = 0, learn_hyperparameters: bool = True, learn_noise: bool = False,
-            n_iter: int = 100, lr: float = 0.05, optimizer: str = "adam") -> GPMembership:
+    def fit(
+        self,
+        z_filtered: Tensor,
+        z_measured: Tensor,
+        *,
+        n_observations: int = 256,
+        seed: int = 0,
+        learn_hyperparameters: bool = True,
+        learn_noise: bool = False,
+        n_iter: int = 100,
+        lr: float = 0.05,
+        optimizer: str = "adam",
+    ) -> GPMembership:
         """Draws the m observations (eq 17) and fits the hyperparameters by marginal likelihood.
 
         Args:
@@ -189,8 +217,10 @@ class GPMembership(MembershipLayer):
                 fraction of the time (``benchmarks/fit.py``).
         """
         if z_filtered.shape != z_measured.shape or z_filtered.dim() != 2:
-            raise ValueError("z_filtered and z_measured must both be (N, n) with equal shapes, got "
-                             f"{tuple(z_filtered.shape)} and {tuple(z_measured.shape)}")
+            raise ValueError(
+                "z_filtered and z_measured must both be (N, n) with equal shapes, got "
+                f"{tuple(z_filtered.shape)} and {tuple(z_measured.shape)}"
+            )
         if n_observations < 1:
             raise ValueError(f"n_observations must be >= 1, got {n_observations}")
         n_total = z_filtered.shape[0]
@@ -215,8 +245,9 @@ class GPMembership(MembershipLayer):
         """
         return self.prior(self.observed_x).transpose(0, 1)
 
-    def _fit_marginal_likelihood(self, learn_noise: bool, n_iter: int, lr: float,
-                                 optimizer: str = "adam") -> None:
+    def _fit_marginal_likelihood(
+        self, learn_noise: bool, n_iter: int, lr: float, optimizer: str = "adam"
+    ) -> None:
         """Maximises the batched exact marginal likelihood over the raw hyperparameters.
 
         The objective is GPyTorch's ``ExactMarginalLogLikelihood`` of :class:`MembershipExactGP`
@@ -226,14 +257,17 @@ class GPMembership(MembershipLayer):
         two against each other.
         """
         if optimizer not in GP_OPTIMIZERS:
-            raise ValueError(f"unknown GP optimizer {optimizer!r}; valid: "
-                             f"{', '.join(GP_OPTIMIZERS)}")
+            raise ValueError(
+                f"unknown GP optimizer {optimizer!r}; valid: {', '.join(GP_OPTIMIZERS)}"
+            )
         with torch.no_grad():
             residual = self.train_y - self.prior(self.train_x).transpose(0, 1)  # (l, m)
             sqdist = torch.cdist(self.train_x, self.train_x).square()
-            raws = [inverse_softplus(self.outputscale.detach()).clone(),
-                    inverse_softplus(self.lengthscale.detach()).clone(),
-                    inverse_softplus(self.noise_std.detach().pow(2) - NOISE_FLOOR).clone()]
+            raws = [
+                inverse_softplus(self.outputscale.detach()).clone(),
+                inverse_softplus(self.lengthscale.detach()).clone(),
+                inverse_softplus(self.noise_std.detach().pow(2) - NOISE_FLOOR).clone(),
+            ]
         learned = raws if learn_noise else raws[:2]
 
         def closure() -> Tensor:
@@ -249,9 +283,15 @@ class GPMembership(MembershipLayer):
                     closure()
                     adam.step()
             else:
-                lbfgs = torch.optim.LBFGS(learned, lr=1.0, max_iter=n_iter, history_size=20,
-                                          tolerance_grad=1e-9, tolerance_change=1e-12,
-                                          line_search_fn="strong_wolfe")
+                lbfgs = torch.optim.LBFGS(
+                    learned,
+                    lr=1.0,
+                    max_iter=n_iter,
+                    history_size=20,
+                    tolerance_grad=1e-9,
+                    tolerance_change=1e-12,
+                    line_search_fn="strong_wolfe",
+                )
                 lbfgs.step(closure)
             raw_os, raw_ell, raw_noise = raws
             self.raw_outputscale.copy_(inverse_softplus(F.softplus(raw_os)))
@@ -266,8 +306,14 @@ class GPMembership(MembershipLayer):
             residual = self.train_y - self.prior(self.train_x).transpose(0, 1)
             raw_noise = inverse_softplus(self.noise_std.pow(2) - NOISE_FLOOR)
             sqdist = torch.cdist(self.train_x, self.train_x).square()
-            return -_negative_mll(sqdist, residual, self.raw_outputscale, self.raw_lengthscale,
-                                  raw_noise, with_grad=False)[0]
+            return -_negative_mll(
+                sqdist,
+                residual,
+                self.raw_outputscale,
+                self.raw_lengthscale,
+                raw_noise,
+                with_grad=False,
+            )[0]
 
     def factorize(self) -> tuple[Tensor, Tensor]:
         """Cholesky factor of ``K + sigma_eps^2 I`` and the posterior weights, differentiably.
@@ -306,8 +352,9 @@ class GPMembership(MembershipLayer):
         """
         chol, weights = self.factorize() if refactorize else (self.chol, self.weights)
         flat = z.reshape(-1, z.shape[-1])
-        correction, std = rbf_posterior(flat, self.train_x, chol, weights, self.outputscale,
-                                        self.lengthscale)
+        correction, std = rbf_posterior(
+            flat, self.train_x, chol, weights, self.outputscale, self.lengthscale
+        )
         mean = self.prior(flat) + correction
         shape = z.shape[:-1] + (self.n_rules,)
         return mean.reshape(shape), std.reshape(shape)

@@ -58,8 +58,10 @@ def cholesky_with_jitter(matrix: Tensor, max_tries: int = 6) -> Tensor:
         if not bool((info > 0).any()):
             return chol
         jitter = jitter * 10.0
-    raise ValueError("GP covariance is not positive definite even with jitter "
-                     f"{float(jitter):.3g}; check the kernel hyperparameters")
+    raise ValueError(
+        "GP covariance is not positive definite even with jitter "
+        f"{float(jitter):.3g}; check the kernel hyperparameters"
+    )
 
 
 def rbf_posterior(

@@ -35,12 +35,20 @@ class FCMMembership(MembershipLayer):
     n_rules: int
     n_inputs: int
 
-    def __init__(self, centers: Tensor, chi: float = 2.0, *, learn_centers: bool = False,
-                 learn_chi: bool = False) -> None:
+    def __init__(
+        self,
+        centers: Tensor,
+        chi: float = 2.0,
+        *,
+        learn_centers: bool = False,
+        learn_chi: bool = False,
+    ) -> None:
         super().__init__()
         if not isinstance(centers, Tensor) or centers.dim() != 2 or min(centers.shape) < 1:
-            raise ValueError("centers must be a tensor of shape (l, n) with l, n >= 1, got "
-                             f"{getattr(centers, 'shape', type(centers).__name__)}")
+            raise ValueError(
+                "centers must be a tensor of shape (l, n) with l, n >= 1, got "
+                f"{getattr(centers, 'shape', type(centers).__name__)}"
+            )
         if not centers.is_floating_point() or not bool(torch.isfinite(centers).all()):
             raise ValueError("centers must be finite and floating")
         if not 1.0 < float(chi) < math.inf:

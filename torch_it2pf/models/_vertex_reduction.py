@@ -34,8 +34,9 @@ def vertex_matrix(n_rules: int, dtype: torch.dtype) -> Tensor:
     return ((codes >> torch.arange(n_rules)) & 1).to(dtype)
 
 
-def reduce_vertices(y: Tensor, w_lower: Tensor, w_upper: Tensor, vertices: Tensor
-                    ) -> tuple[Tensor, Tensor]:
+def reduce_vertices(
+    y: Tensor, w_lower: Tensor, w_upper: Tensor, vertices: Tensor
+) -> tuple[Tensor, Tensor]:
     """Endpoints ``(y_l, y_r)`` of the type-reduced interval, each ``(*batch,)`` (eq 21-22).
 
     Args:

@@ -111,8 +111,16 @@ class GPIT2PFLConfig:
         self.terms = tuple(self.terms)
         if self.n_rules is not None and self.n_rules < 1:
             raise ValueError(f"n_rules must be >= 1 or None, got {self.n_rules}")
-        _positive(self, "cluster_radius", "alpha", "sigma_eps", "rls_delta", "process_noise",
-                  "measurement_noise", "fcm_tol")
+        _positive(
+            self,
+            "cluster_radius",
+            "alpha",
+            "sigma_eps",
+            "rls_delta",
+            "process_noise",
+            "measurement_noise",
+            "fcm_tol",
+        )
         if self.chi <= 1.0:
             raise ValueError(f"chi must be > 1, got {self.chi}")
         if self.degree < 1:
@@ -130,14 +138,18 @@ class GPIT2PFLConfig:
             raise ValueError(f"beta0 must be in (0, 1], got {self.beta0}")
         if self.beta_star < 0.0:
             raise ValueError(f"beta_star must be >= 0, got {self.beta_star}")
-        for name in ("kernel_outputscale", "kernel_lengthscale", "input_margin",
-                     "output_margin", "innovation_gate"):
+        for name in (
+            "kernel_outputscale",
+            "kernel_lengthscale",
+            "input_margin",
+            "output_margin",
+            "innovation_gate",
+        ):
             value = getattr(self, name)
             if value is not None and not value > 0.0:
                 raise ValueError(f"{name} must be > 0 or None, got {value}")
         if self.type_reducer == "soft" and (self.temperature is None or self.temperature <= 0):
-            raise ValueError("type_reducer='soft' needs a temperature > 0, got "
-                             f"{self.temperature}")
+            raise ValueError(f"type_reducer='soft' needs a temperature > 0, got {self.temperature}")
         for name in ("gp_observations", "fcm_max_iter"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -148,9 +160,18 @@ class GPIT2PFLConfig:
     def paper(cls, **overrides) -> GPIT2PFLConfig:
         """The paper's settings (l = 4 rules, chi = 2, alpha = 1.96, sigma_eps = 0.1) and its
         unbounded consequents (no input or output saturation, no innovation gate)."""
-        return cls(**{"n_rules": 4, "chi": 2.0, "alpha": 1.96, "sigma_eps": 0.1,
-                      "input_margin": None, "output_margin": None, "innovation_gate": None,
-                      **overrides})
+        return cls(
+            **{
+                "n_rules": 4,
+                "chi": 2.0,
+                "alpha": 1.96,
+                "sigma_eps": 0.1,
+                "input_margin": None,
+                "output_margin": None,
+                "innovation_gate": None,
+                **overrides,
+            }
+        )
 
     @property
     def gate(self) -> float:

@@ -114,13 +114,25 @@ class GPIT2PFL(nn.Module):
         self.register_buffer("output_upper", torch.zeros(p, dtype=dtype))
         self.register_buffer("output_margin", torch.ones(p, dtype=dtype))
         self.membership = GPMembership(
-            torch.zeros(l, n, dtype=dtype), cfg.chi, alpha=cfg.alpha,
+            torch.zeros(l, n, dtype=dtype),
+            cfg.chi,
+            alpha=cfg.alpha,
             outputscale=cfg.kernel_outputscale or 0.01,
-            lengthscale=cfg.kernel_lengthscale or 0.5, noise_std=cfg.sigma_eps, n_observations=m)
+            lengthscale=cfg.kernel_lengthscale or 0.5,
+            noise_std=cfg.sigma_eps,
+            n_observations=m,
+        )
         width = self.n_regressors(n)
         rls_rules, rls_width = (1, l * width) if cfg.rls_mode == "global" else (l, width)
-        self.rls = RLSDFF(rls_rules, rls_width, p, beta0=cfg.beta0, beta_star=cfg.beta_star,
-                          delta=cfg.rls_delta, dtype=dtype)
+        self.rls = RLSDFF(
+            rls_rules,
+            rls_width,
+            p,
+            beta0=cfg.beta0,
+            beta_star=cfg.beta_star,
+            delta=cfg.rls_delta,
+            dtype=dtype,
+        )
         self.type_reducer = TypeReducer(cfg.type_reducer, cfg.temperature)
         if self.type_reducer.raw_temperature is not None:  # re-made, not moved: .to() cannot
             raw = self.type_reducer.raw_temperature.detach().to(dtype)  # swap fake tensors
@@ -138,19 +150,28 @@ class GPIT2PFL(nn.Module):
     # ------------------------------------------------------------------ features
     def _kinematics(self, z: Tensor, dt: float, episodes: Tensor, causal: bool) -> Kinematics:
         cfg = self.config
-        return kinematics(z, dt, episodes, causal=causal, process_noise=cfg.process_noise,
-                          measurement_noise=cfg.measurement_noise, gate=cfg.gate)
+        return kinematics(
+            z,
+            dt,
+            episodes,
+            causal=causal,
+            process_noise=cfg.process_noise,
+            measurement_noise=cfg.measurement_noise,
+            gate=cfg.gate,
+        )
 
     def regressor(self, kin: Kinematics) -> Tensor:
         """Z_i of eq 11 (or ``[z, 1]`` for the linear ablation), ``(N, D)``."""
         cfg = self.config
         if cfg.regressor == "linear":
             return linear_regressor(kin.position, bias=cfg.bias)
-        return polynomial_regressor_core(kin.position, kin.velocity, kin.acceleration,
-                                         cfg.degree, cfg.bias, list(cfg.terms))
+        return polynomial_regressor_core(
+            kin.position, kin.velocity, kin.acceleration, cfg.degree, cfg.bias, list(cfg.terms)
+        )
 
-    def firing_interval(self, z_filtered: Tensor, refactorize: bool = False) -> tuple[Tensor,
-                                                                                      Tensor]:
+    def firing_interval(
+        self, z_filtered: Tensor, refactorize: bool = False
+    ) -> tuple[Tensor, Tensor]:
         """LMF and UMF ``(N, l)`` at filtered z-scores (eq 19); equal for the type-1 ablation."""
         if self.config.membership == "type1":
             grade = self.membership.prior(z_filtered)
@@ -175,8 +196,10 @@ class GPIT2PFL(nn.Module):
         n, p = x_t.shape[1], y_t.shape[1]
         width = self.n_regressors(n)
         if x_t.shape[0] < width:
-            raise ValueError(f"too few samples for the regressor: got {x_t.shape[0]}, need at "
-                             f"least D = {width} (the width of Z_i for n = {n} inputs)")
+            raise ValueError(
+                f"too few samples for the regressor: got {x_t.shape[0]}, need at "
+                f"least D = {width} (the width of Z_i for n = {n} inputs)"
+            )
         with tqdm(total=4, desc="GP-IT2PFL fit", disable=not cfg.progress) as bar:
             scaler = ZScore(n, dtype=self.dtype_).fit(x_t)
             z = scaler.transform(x_t)
@@ -210,8 +233,15 @@ class GPIT2PFL(nn.Module):
             n_rules = init.shape[0]
         if n_rules > z.shape[0]:
             raise ValueError(f"n_rules = {n_rules} exceeds the number of samples {z.shape[0]}")
-        result = fuzzy_c_means(z, n_rules, chi=cfg.chi, max_iter=cfg.fcm_max_iter,
-                               tol=cfg.fcm_tol, init=init, seed=cfg.seed)
+        result = fuzzy_c_means(
+            z,
+            n_rules,
+            chi=cfg.chi,
+            max_iter=cfg.fcm_max_iter,
+            tol=cfg.fcm_tol,
+            init=init,
+            seed=cfg.seed,
+        )
         return result.centers
 
     def _fit_output_scaling(self, y: Tensor) -> None:
@@ -241,10 +271,16 @@ class GPIT2PFL(nn.Module):
         if cfg.membership == "type1":
             return
         learn = cfg.kernel_outputscale is None or cfg.kernel_lengthscale is None
-        self.membership.fit(z_filtered, z_measured, n_observations=cfg.gp_observations,
-                            seed=cfg.seed, learn_hyperparameters=learn and cfg.gp_iterations > 0,
-                            learn_noise=cfg.learn_noise, n_iter=cfg.gp_iterations,
-                            optimizer=cfg.gp_optimizer)
+        self.membership.fit(
+            z_filtered,
+            z_measured,
+            n_observations=cfg.gp_observations,
+            seed=cfg.seed,
+            learn_hyperparameters=learn and cfg.gp_iterations > 0,
+            learn_noise=cfg.learn_noise,
+            n_iter=cfg.gp_iterations,
+            optimizer=cfg.gp_optimizer,
+        )
 
     def consequents(self) -> Tensor:
         """The fitted rule consequents H^j stacked, ``(l, p, D)`` (eq 11)."""
@@ -252,8 +288,14 @@ class GPIT2PFL(nn.Module):
             return split_global(self.rls.H, self.membership.n_rules)
         return self.rls.H
 
-    def _fit_consequents(self, regressors: Tensor, targets: Tensor, weights: Tensor,
-                         bar: tqdm | None = None, differentiable: bool = False) -> RLSState:
+    def _fit_consequents(
+        self,
+        regressors: Tensor,
+        targets: Tensor,
+        weights: Tensor,
+        bar: tqdm | None = None,
+        differentiable: bool = False,
+    ) -> RLSState:
         """Runs RLS-DFF over the whole sequence (eq 12-14), in chunks for the progress bar.
 
         The public :class:`~torch_it2pf.optim.RLSDFFOptimizer` fits the consequents from the
@@ -268,11 +310,21 @@ class GPIT2PFL(nn.Module):
             weights = torch.ones_like(weights[:, :1])
         rls = self.rls
         with torch.set_grad_enabled(differentiable):
-            consequents = torch.zeros(rls.n_rules, rls.n_outputs, rls.n_features,
-                                      dtype=regressors.dtype, device=regressors.device)
-            optimizer = RLSDFFOptimizer([consequents], beta0=rls.beta0, beta_star=rls.beta_star,
-                                        delta=rls.delta, max_trace_ratio=rls.max_trace_ratio,
-                                        differentiable=differentiable)
+            consequents = torch.zeros(
+                rls.n_rules,
+                rls.n_outputs,
+                rls.n_features,
+                dtype=regressors.dtype,
+                device=regressors.device,
+            )
+            optimizer = RLSDFFOptimizer(
+                [consequents],
+                beta0=rls.beta0,
+                beta_star=rls.beta_star,
+                delta=rls.delta,
+                max_trace_ratio=rls.max_trace_ratio,
+                differentiable=differentiable,
+            )
             for start in range(0, regressors.shape[0], _RLS_CHUNK):
                 stop = start + _RLS_CHUNK
                 optimizer.step(regressors[start:stop], targets[start:stop], weights[start:stop])
@@ -295,8 +347,9 @@ class GPIT2PFL(nn.Module):
             object.__setattr__(self, "_core_key", key)
         return self._core
 
-    def infer(self, kin: Kinematics, consequents: Tensor | None = None,
-              refactorize: bool = False) -> Prediction:
+    def infer(
+        self, kin: Kinematics, consequents: Tensor | None = None, refactorize: bool = False
+    ) -> Prediction:
         """Rules, firing intervals and type reduction on precomputed kinematics, in output units.
 
         Runs :meth:`inference`; with ``consequents`` or ``refactorize`` its buffers are replaced
@@ -314,18 +367,25 @@ class GPIT2PFL(nn.Module):
         tensors = inference_tensors(self, consequents, refactorize)
         return Prediction(*functional_call(core, tensors, tuple(kin), strict=False))
 
-    def features(self, x: object, dt: float, episode_index: object = None,
-                 causal: bool | None = None) -> Kinematics:
+    def features(
+        self, x: object, dt: float, episode_index: object = None, causal: bool | None = None
+    ) -> Kinematics:
         """Validated z-scores and their per-episode derivatives, each ``(N, n)``."""
         self._require_fitted()
-        x_t, dt, episodes = validate_predict_data(x, dt, episode_index, self.n_inputs,
-                                                  self.dtype_)
+        x_t, dt, episodes = validate_predict_data(x, dt, episode_index, self.n_inputs, self.dtype_)
         causal = self.config.derivatives == "causal" if causal is None else causal
         return self._kinematics(self.input_scaler.transform(x_t), dt, episodes, causal)
 
     @torch.no_grad()
-    def predict(self, x: object, dt: float, episode_index: object = None, *,
-                causal: bool | None = None, details: bool = False) -> Tensor | Prediction:
+    def predict(
+        self,
+        x: object,
+        dt: float,
+        episode_index: object = None,
+        *,
+        causal: bool | None = None,
+        details: bool = False,
+    ) -> Tensor | Prediction:
         """Predicts the assisted limb.
 
         Args:
@@ -348,9 +408,11 @@ class GPIT2PFL(nn.Module):
         check_batch_size(batch_size)
         n, dtype = self.n_inputs, self.dtype_
         device = self.rls.H.device
-        return StreamState(torch.zeros(batch_size, n, 3, dtype=dtype, device=device),
-                           torch.zeros(batch_size, n, 3, 3, dtype=dtype, device=device),
-                           torch.zeros(batch_size, dtype=torch.bool, device=device))
+        return StreamState(
+            torch.zeros(batch_size, n, 3, dtype=dtype, device=device),
+            torch.zeros(batch_size, n, 3, 3, dtype=dtype, device=device),
+            torch.zeros(batch_size, dtype=torch.bool, device=device),
+        )
 
     @torch.no_grad()
     def step(self, x_t: object, state: StreamState) -> tuple[Tensor, StreamState]:
@@ -363,15 +425,17 @@ class GPIT2PFL(nn.Module):
         Returns:
             ``(y_t (B, p), new_state)``.
         """
-        out, (mean, cov, started) = self.inference().step(self._stream_input(x_t, state),
-                                                          tuple(state))
+        out, (mean, cov, started) = self.inference().step(
+            self._stream_input(x_t, state), tuple(state)
+        )
         return out[0], StreamState(mean, cov, started)
 
     @torch.no_grad()
     def step_details(self, x_t: object, state: StreamState) -> tuple[Prediction, StreamState]:
         """:meth:`step` with the interval, firing bounds and rule outputs of the step."""
-        out, (mean, cov, started) = self.inference().step(self._stream_input(x_t, state),
-                                                          tuple(state))
+        out, (mean, cov, started) = self.inference().step(
+            self._stream_input(x_t, state), tuple(state)
+        )
         return Prediction(*out), StreamState(mean, cov, started)
 
     def _stream_input(self, x_t: object, state: StreamState) -> Tensor:
@@ -379,39 +443,60 @@ class GPIT2PFL(nn.Module):
         self._require_fitted()
         x_t = as_float_tensor(x_t, "x_t", self.dtype_).to(self.rls.H.device)
         check_matrix(x_t, "x_t", n_columns=self.n_inputs)
-        if not (isinstance(state, tuple) and len(state) == 3
-                and all(isinstance(t, Tensor) for t in state)):
-            raise ValueError(f"state must be the StreamState of init_state / step (mean, cov, "
-                             f"started), got {type(state).__name__}")
+        if not (
+            isinstance(state, tuple)
+            and len(state) == 3
+            and all(isinstance(t, Tensor) for t in state)
+        ):
+            raise ValueError(
+                f"state must be the StreamState of init_state / step (mean, cov, "
+                f"started), got {type(state).__name__}"
+            )
         state = StreamState(*state)
         if state.mean.dtype != self.dtype_ or state.cov.dtype != self.dtype_:
-            raise ValueError(f"state has dtype {state.mean.dtype}, the model {self.dtype_}; "
-                             "use the state init_state returned")
+            raise ValueError(
+                f"state has dtype {state.mean.dtype}, the model {self.dtype_}; "
+                "use the state init_state returned"
+            )
         if state.mean.shape != (x_t.shape[0], self.n_inputs, 3):
-            raise ValueError(f"state is for a batch of {tuple(state.mean.shape[:2])} but x_t is "
-                             f"{tuple(x_t.shape)}; call init_state({x_t.shape[0]})")
+            raise ValueError(
+                f"state is for a batch of {tuple(state.mean.shape[:2])} but x_t is "
+                f"{tuple(x_t.shape)}; call init_state({x_t.shape[0]})"
+            )
         return x_t
 
     # ------------------------------------------------------------------ checkpoints
     def save(self, path: str | Path) -> Path:
         """Writes ``model.safetensors`` and ``config.json`` into directory ``path``."""
         self._require_fitted()
-        extra = {"n_inputs": self.n_inputs, "n_outputs": self.n_outputs, "dt": self.dt,
-                 "n_rules": self.n_rules, "n_observations": self.membership.train_x.shape[0],
-                 "metadata": self.metadata}
-        return save_checkpoint(path, self.kind, self.config.to_dict(), dict(self.state_dict()),
-                               extra)
+        extra = {
+            "n_inputs": self.n_inputs,
+            "n_outputs": self.n_outputs,
+            "dt": self.dt,
+            "n_rules": self.n_rules,
+            "n_observations": self.membership.train_x.shape[0],
+            "metadata": self.metadata,
+        }
+        return save_checkpoint(
+            path, self.kind, self.config.to_dict(), dict(self.state_dict()), extra
+        )
 
     @classmethod
     def load(cls, path: str | Path) -> GPIT2PFL:
         """Restores a model written by :meth:`save`; raises ``CheckpointError`` if it cannot."""
+
         def build(config: dict, extra: dict) -> GPIT2PFL:
             model = cls(GPIT2PFLConfig.from_dict(config))
-            model._allocate(int(extra["n_inputs"]), int(extra["n_outputs"]),
-                            int(extra["n_rules"]), int(extra["n_observations"]),
-                            float(extra["dt"]))
+            model._allocate(
+                int(extra["n_inputs"]),
+                int(extra["n_outputs"]),
+                int(extra["n_rules"]),
+                int(extra["n_observations"]),
+                float(extra["dt"]),
+            )
             return model
 
         # beta0 = 1 is a raw +inf (logit of 1)
-        return restore_module(path, cls.kind, build, infinite_ok=("rls.raw_beta0",
-                                                                  "rls.raw_beta_star"))
+        return restore_module(
+            path, cls.kind, build, infinite_ok=("rls.raw_beta0", "rls.raw_beta_star")
+        )

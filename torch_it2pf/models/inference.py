@@ -20,7 +20,6 @@ Streaming state: ``(mean (B, n, 3), cov (B, n, 3, 3), started (B,) bool)`` of th
 filter (eq 7); ``started = False`` restarts a stream's filter on its next sample.
 """
 
-
 import torch
 from torch import Tensor, nn
 
@@ -40,8 +39,13 @@ from torch_it2pf.models._vertex_reduction import (
 from torch_it2pf.polynomial import polynomial_regressor_core
 from torch_it2pf.type_reduction import type_reduce
 
-__all__ = ["FuzzyInference", "InferenceOutput", "StreamTuple", "inference_tensors",
-           "low_rank_inference"]
+__all__ = [
+    "FuzzyInference",
+    "InferenceOutput",
+    "StreamTuple",
+    "inference_tensors",
+    "low_rank_inference",
+]
 
 #: Streaming state ``(mean, cov, started)``.
 StreamTuple = tuple[Tensor, Tensor, Tensor]
@@ -67,26 +71,37 @@ def _saturate(x: Tensor, lower: Tensor, upper: Tensor, margin: Tensor) -> Tensor
     return inside + margin * torch.tanh((x - inside) / margin)
 
 
-def _regressor_map(linear: bool, degree: int, bias: bool, terms: list[str], n: int,
-                   dtype: torch.dtype, device: torch.device) -> Tensor | None:
+def _regressor_map(
+    linear: bool,
+    degree: int,
+    bias: bool,
+    terms: list[str],
+    n: int,
+    dtype: torch.dtype,
+    device: torch.device,
+) -> Tensor | None:
     """``(3 n + 1, D)`` matrix ``A`` with ``Z_i = [pos, vel, acc, 1] A`` where the regressor is
     affine in the kinematics (the linear TSK regressor, the polynomial one for ``d <= 2``,
     whose block entries are ``alpha_p + z_g`` or 1), else None."""
     if not linear and degree > 2:
         return None
-    basis = torch.cat([torch.zeros(1, 3 * n, dtype=dtype, device=device),
-                       torch.eye(3 * n, dtype=dtype, device=device)]).reshape(-1, 3, n)
+    basis = torch.cat(
+        [
+            torch.zeros(1, 3 * n, dtype=dtype, device=device),
+            torch.eye(3 * n, dtype=dtype, device=device),
+        ]
+    ).reshape(-1, 3, n)
     if linear:
         pos = basis[:, 0]
         reg = torch.cat([pos, torch.ones_like(pos[:, :1])], -1) if bias else pos
     else:
-        reg = polynomial_regressor_core(basis[:, 0], basis[:, 1], basis[:, 2], degree, bias,
-                                        terms)
+        reg = polynomial_regressor_core(basis[:, 0], basis[:, 1], basis[:, 2], degree, bias, terms)
     return torch.cat([reg[1:] - reg[:1], reg[:1]])
 
 
-def inference_tensors(model, consequents: Tensor | None = None, refactorize: bool = False
-                      ) -> dict[str, Tensor]:
+def inference_tensors(
+    model, consequents: Tensor | None = None, refactorize: bool = False
+) -> dict[str, Tensor]:
     """Every tensor :class:`FuzzyInference` holds, computed from a fitted ``GPIT2PFL``.
 
     Args:
@@ -101,15 +116,22 @@ def inference_tensors(model, consequents: Tensor | None = None, refactorize: boo
     gp = model.membership
     temperature = model.type_reducer.temperature
     tensors = {
-        "input_mean": model.input_scaler.mean, "input_std": model.input_scaler.std,
-        "output_shift": model.output_mean, "output_scale": model.output_std,
-        "centers": gp.centers, "chi": gp.chi.reshape(()),
+        "input_mean": model.input_scaler.mean,
+        "input_std": model.input_scaler.std,
+        "output_shift": model.output_mean,
+        "output_scale": model.output_std,
+        "centers": gp.centers,
+        "chi": gp.chi.reshape(()),
         "consequents": h.permute(2, 1, 0).reshape(h.shape[2], -1),
-        "temperature": gp.centers.new_zeros(()) if temperature is None
+        "temperature": gp.centers.new_zeros(())
+        if temperature is None
         else temperature.to(gp.centers.dtype).reshape(()),
-        "support_lower": model.support_lower, "support_upper": model.support_upper,
-        "support_margin": model.support_margin, "output_lower": model.output_lower,
-        "output_upper": model.output_upper, "output_margin": model.output_margin,
+        "support_lower": model.support_lower,
+        "support_upper": model.support_upper,
+        "support_margin": model.support_margin,
+        "output_lower": model.output_lower,
+        "output_upper": model.output_upper,
+        "output_margin": model.output_margin,
     }
     factors = posterior_factors(gp, used=model.config.membership == "gp", refactorize=refactorize)
     tensors.update({f"gp.{name}": value for name, value in factors.items()})
@@ -156,20 +178,31 @@ class FuzzyInference(nn.Module):
             if not name.startswith("gp."):
                 self.register_buffer(name, value.detach().clone())
         m = self.gp.chol.shape[-1]
-        self.block_rows = min(_MAX_BLOCK_ROWS,
-                              max(16, _BLOCK_ELEMENTS // max(1, self.n_rules * m)))
+        self.block_rows = min(_MAX_BLOCK_ROWS, max(16, _BLOCK_ELEMENTS // max(1, self.n_rules * m)))
         self.vertex_reduction = self.method == "exact" and self.n_rules <= MAX_VERTEX_RULES
         vertices = vertex_matrix(min(self.n_rules, MAX_VERTEX_RULES), self.centers.dtype)
         self.vertex_rows = VERTEX_BUDGET // vertices.size(0)  # largest block reduced by vertices
         self.register_buffer("vertices", vertices.to(self.centers.device))
-        regressor_map = _regressor_map(self.linear, self.degree, self.bias, self.terms,
-                                       self.n_inputs, self.centers.dtype, self.centers.device)
+        regressor_map = _regressor_map(
+            self.linear,
+            self.degree,
+            self.bias,
+            self.terms,
+            self.n_inputs,
+            self.centers.dtype,
+            self.centers.device,
+        )
         self.affine = regressor_map is not None
-        self.register_buffer("regressor_map", self.centers.new_zeros(0, 0)
-                             if regressor_map is None else regressor_map)
+        self.register_buffer(
+            "regressor_map",
+            self.centers.new_zeros(0, 0) if regressor_map is None else regressor_map,
+        )
         self.derivative_filter = DerivativeFilter(
-            float(model.dt), process_noise=cfg.process_noise,
-            measurement_noise=cfg.measurement_noise, gate=cfg.gate, dtype=self.centers.dtype
+            float(model.dt),
+            process_noise=cfg.process_noise,
+            measurement_noise=cfg.measurement_noise,
+            gate=cfg.gate,
+            dtype=self.centers.dtype,
         ).to(self.centers.device)
 
     # ------------------------------------------------------------------ rows
@@ -187,8 +220,9 @@ class FuzzyInference(nn.Module):
             folded = self.regressor_map @ self.consequents  # (3 n + 1, p l)
             out = torch.addmm(folded[-1], kin.reshape(rows, -1), folded[:-1])
         else:
-            reg = polynomial_regressor_core(kin[:, 0], kin[:, 1], kin[:, 2], self.degree,
-                                            self.bias, self.terms)
+            reg = polynomial_regressor_core(
+                kin[:, 0], kin[:, 1], kin[:, 2], self.degree, self.bias, self.terms
+            )
             out = reg @ self.consequents
         return out.reshape(rows, self.n_outputs, self.n_rules)
 
@@ -204,23 +238,30 @@ class FuzzyInference(nn.Module):
         rules = self._rules(kin)
         lower, upper = self.firing(kin[:, 0])
         if self.vertex_reduction and kin.size(0) <= self.vertex_rows:
-            y_l, y_r = reduce_vertices(rules, lower.unsqueeze(-2), upper.unsqueeze(-2),
-                                       self.vertices)
+            y_l, y_r = reduce_vertices(
+                rules, lower.unsqueeze(-2), upper.unsqueeze(-2), self.vertices
+            )
         else:
             temperature: Tensor | None = None
             if self.method == "soft":
                 temperature = self.temperature
-            y_l, y_r = type_reduce(self.method, rules, lower.unsqueeze(-2), upper.unsqueeze(-2),
-                                   temperature)
+            y_l, y_r = type_reduce(
+                self.method, rules, lower.unsqueeze(-2), upper.unsqueeze(-2), temperature
+            )
         interval = torch.stack([y_l, y_r], 1)  # (N, 2, p)
         if self.guard_outputs:
-            interval = _saturate(interval, self.output_lower, self.output_upper,
-                                 self.output_margin)
+            interval = _saturate(interval, self.output_lower, self.output_upper, self.output_margin)
         scale, shift = self.output_scale, self.output_shift
         # crisp output (eq 23) beside the interval, all three rescaled by one product
         outputs = torch.cat([interval.mean(1, keepdim=True), interval], 1) * scale + shift
-        return (outputs[:, 0], outputs[:, 1], outputs[:, 2], lower, upper,
-                rules * scale.unsqueeze(-1) + shift.unsqueeze(-1))
+        return (
+            outputs[:, 0],
+            outputs[:, 1],
+            outputs[:, 2],
+            lower,
+            upper,
+            rules * scale.unsqueeze(-1) + shift.unsqueeze(-1),
+        )
 
     def forward(self, pos: Tensor, vel: Tensor, acc: Tensor) -> InferenceOutput:
         """Prediction from filtered z-scores and their derivatives, each ``(N, n)``.
@@ -237,7 +278,7 @@ class FuzzyInference(nn.Module):
             return self._block(kin)
         parts: list[InferenceOutput] = []
         for start in range(0, kin.size(0), self.block_rows):
-            parts.append(self._block(kin[start:start + self.block_rows]))
+            parts.append(self._block(kin[start : start + self.block_rows]))
         out: list[Tensor] = []
         for k in range(6):
             out.append(torch.cat([part[k] for part in parts]))
@@ -256,8 +297,11 @@ class FuzzyInference(nn.Module):
     def init_state(self, batch: int) -> StreamTuple:
         """State of ``batch`` streams before their first sample."""
         like, n = self.input_mean, self.n_inputs
-        return (like.new_zeros([batch, n, 3]), like.new_zeros([batch, n, 3, 3]),
-                torch.zeros([batch], dtype=torch.bool, device=like.device))
+        return (
+            like.new_zeros([batch, n, 3]),
+            like.new_zeros([batch, n, 3, 3]),
+            torch.zeros([batch], dtype=torch.bool, device=like.device),
+        )
 
     @torch.jit.export
     def advance(self, x_t: Tensor, state: StreamTuple) -> StreamTuple:
@@ -281,8 +325,9 @@ class FuzzyInference(nn.Module):
         return self._rows(state[0].transpose(1, 2)), state
 
 
-def low_rank_inference(core: FuzzyInference, probes: Tensor | None = None,
-                       tolerance: float = 1e-12) -> int:
+def low_rank_inference(
+    core: FuzzyInference, probes: Tensor | None = None, tolerance: float = 1e-12
+) -> int:
     """Opt-in, on a deployed copy: ``core``'s GP variance by a rank-``r`` projection instead of
     the triangular solve (:func:`~torch_it2pf.membership.cached_posterior.low_rank_variance`).
 

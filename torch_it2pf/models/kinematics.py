@@ -28,16 +28,25 @@ def episode_bounds(episode_index: Tensor) -> list[int]:
 
 
 @functools.lru_cache(maxsize=8)
-def _scripted_filter(dt: float, process_noise: float, measurement_noise: float, gate: float,
-                     dtype: torch.dtype) -> torch.jit.ScriptModule:
-    module = DerivativeFilter(dt, process_noise=process_noise,
-                              measurement_noise=measurement_noise, gate=gate, dtype=dtype)
+def _scripted_filter(
+    dt: float, process_noise: float, measurement_noise: float, gate: float, dtype: torch.dtype
+) -> torch.jit.ScriptModule:
+    module = DerivativeFilter(
+        dt, process_noise=process_noise, measurement_noise=measurement_noise, gate=gate, dtype=dtype
+    )
     return torch.jit.script(module)
 
 
-def kinematics(z: Tensor, dt: float, episode_index: Tensor, *, causal: bool,
-               process_noise: float, measurement_noise: float,
-               gate: float = float("inf")) -> Kinematics:
+def kinematics(
+    z: Tensor,
+    dt: float,
+    episode_index: Tensor,
+    *,
+    causal: bool,
+    process_noise: float,
+    measurement_noise: float,
+    gate: float = float("inf"),
+) -> Kinematics:
     """Derivatives of ``z (N, n)`` by the constant-acceleration filter, restarted per episode.
 
     Causal mode gives the forward filter's states, what a streaming predictor sees. The model is
@@ -50,11 +59,18 @@ def kinematics(z: Tensor, dt: float, episode_index: Tensor, *, causal: bool,
     bounds = episode_bounds(episode_index)
     if not causal:
         position, velocity, acceleration = estimate_derivatives(
-            z, dt, causal=False, process_noise=process_noise,
-            measurement_noise=measurement_noise, episode_starts=bounds[1:-1])
+            z,
+            dt,
+            causal=False,
+            process_noise=process_noise,
+            measurement_noise=measurement_noise,
+            episode_starts=bounds[1:-1],
+        )
         return Kinematics(position, velocity, acceleration)
-    filt = _scripted_filter(float(dt), float(process_noise), float(measurement_noise),
-                            float(gate), z.dtype)
-    parts = [filt.filter(z[start:stop]) for start, stop in zip(bounds[:-1], bounds[1:],
-                                                                 strict=True)]
+    filt = _scripted_filter(
+        float(dt), float(process_noise), float(measurement_noise), float(gate), z.dtype
+    )
+    parts = [
+        filt.filter(z[start:stop]) for start, stop in zip(bounds[:-1], bounds[1:], strict=True)
+    ]
     return Kinematics(*(torch.cat([part[k] for part in parts]) for k in range(3)))

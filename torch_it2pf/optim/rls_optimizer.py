@@ -41,12 +41,14 @@ _Batch = tuple[Tensor, Tensor] | tuple[Tensor, Tensor, Tensor | None]
 def _as_float(name: str, value: float | Tensor) -> float:
     if isinstance(value, Tensor):
         if value.numel() != 1:
-            raise ValueError(f"{name} must be a number or a one-element tensor, got shape "
-                             f"{tuple(value.shape)}")
+            raise ValueError(
+                f"{name} must be a number or a one-element tensor, got shape {tuple(value.shape)}"
+            )
         return float(value.detach())
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{name} must be a number or a one-element tensor, got "
-                         f"{type(value).__name__}")
+        raise ValueError(
+            f"{name} must be a number or a one-element tensor, got {type(value).__name__}"
+        )
     return float(value)
 
 
@@ -57,16 +59,17 @@ def _check_group(group: dict) -> None:
     if not 0.0 <= beta_star < float("inf"):
         raise ValueError(f"beta_star must be finite and >= 0, got {beta_star}")
     if not 0.0 < delta < float("inf") or not 0.0 < ratio < float("inf"):
-        raise ValueError(f"delta and max_trace_ratio must be finite and > 0, got {delta}, "
-                         f"{ratio}")
+        raise ValueError(f"delta and max_trace_ratio must be finite and > 0, got {delta}, {ratio}")
     if group["mode"] not in RLS_MODES:
         raise ValueError(f"unknown RLS mode {group['mode']!r}; valid modes: {', '.join(RLS_MODES)}")
     if isinstance(group["max_trace_ratio"], Tensor):
         raise ValueError("max_trace_ratio must be a number (it is not differentiable)")
     for param in group["params"]:
         if param.dim() not in (2, 3) or min(param.shape) < 1 or not param.is_floating_point():
-            raise ValueError("RLSDFFOptimizer fits a floating parameter of shape (l, p, D) or "
-                             f"(p, D), got shape {tuple(param.shape)} dtype {param.dtype}")
+            raise ValueError(
+                "RLSDFFOptimizer fits a floating parameter of shape (l, p, D) or "
+                f"(p, D), got shape {tuple(param.shape)} dtype {param.dtype}"
+            )
 
 
 class RLSDFFOptimizer(torch.optim.Optimizer):
@@ -91,14 +94,26 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
             or ``(p, D)``, an unknown mode, or hyperparameters outside their domains.
     """
 
-    def __init__(self, params: Iterable[Tensor] | Iterable[dict], *, beta0: float | Tensor = 0.99,
-                 beta_star: float | Tensor = 1.0, delta: float | Tensor = 1000.0,
-                 max_trace_ratio: float = 1.0, differentiable: bool = False,
-                 mode: str = "local") -> None:
+    def __init__(
+        self,
+        params: Iterable[Tensor] | Iterable[dict],
+        *,
+        beta0: float | Tensor = 0.99,
+        beta_star: float | Tensor = 1.0,
+        delta: float | Tensor = 1000.0,
+        max_trace_ratio: float = 1.0,
+        differentiable: bool = False,
+        mode: str = "local",
+    ) -> None:
         self._graph: dict[Tensor, RLSState] = {}
-        defaults = {"beta0": beta0, "beta_star": beta_star, "delta": delta,
-                    "max_trace_ratio": max_trace_ratio, "differentiable": bool(differentiable),
-                    "mode": mode}
+        defaults = {
+            "beta0": beta0,
+            "beta_star": beta_star,
+            "delta": delta,
+            "max_trace_ratio": max_trace_ratio,
+            "differentiable": bool(differentiable),
+            "mode": mode,
+        }
         super().__init__(params, defaults)
 
     def add_param_group(self, param_group: dict) -> None:
@@ -108,8 +123,10 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
         group = self.param_groups[-1]
         if held + len(group["params"]) != 1:
             self.param_groups.pop()
-            raise ValueError("RLSDFFOptimizer fits exactly one parameter (regressors, targets and "
-                             "weights belong to one layer); use one optimizer per layer")
+            raise ValueError(
+                "RLSDFFOptimizer fits exactly one parameter (regressors, targets and "
+                "weights belong to one layer); use one optimizer per layer"
+            )
         try:
             _check_group(group)
         except ValueError:
@@ -146,9 +163,10 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
 
     def _hyperparameters(self) -> tuple[Tensor, Tensor, Tensor, float]:
         group, param = self.param_groups[0], self.parameter
-        beta0, beta_star, delta = (torch.as_tensor(group[k], dtype=param.dtype,
-                                                   device=param.device)
-                                   for k in ("beta0", "beta_star", "delta"))
+        beta0, beta_star, delta = (
+            torch.as_tensor(group[k], dtype=param.dtype, device=param.device)
+            for k in ("beta0", "beta_star", "delta")
+        )
         return beta0, beta_star, delta, float(group["max_trace_ratio"])
 
     def _prior_covariance(self, delta: Tensor) -> Tensor:
@@ -173,13 +191,15 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
         prior = stored if stored is not None else self._prior_covariance(self._hyperparameters()[2])
         return RLSState(param.view(self._shape()), prior)
 
-    def _check_batch(self, regressors: Tensor, targets: Tensor,
-                     weights: Tensor | None) -> tuple[Tensor, Tensor, Tensor]:
+    def _check_batch(
+        self, regressors: Tensor, targets: Tensor, weights: Tensor | None
+    ) -> tuple[Tensor, Tensor, Tensor]:
         n_rules, n_outputs, n_features = self._shape()
         dtype = self.parameter.dtype
         if not isinstance(regressors, Tensor) or regressors.dim() not in (1, 2):
-            raise ValueError(f"regressors must be a tensor of shape (N, {n_features}) or "
-                             f"({n_features},)")
+            raise ValueError(
+                f"regressors must be a tensor of shape (N, {n_features}) or ({n_features},)"
+            )
         single = regressors.dim() == 1
         if single:
             regressors = regressors.unsqueeze(0)
@@ -195,8 +215,13 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
             raise ValueError("weights must lie in [0, 1] (normalised firing strengths)")
         return regressors, targets, weights
 
-    def step(self, regressors: Tensor | None = None, targets: Tensor | None = None,
-             weights: Tensor | None = None, closure: Callable[[], _Batch] | None = None) -> None:
+    def step(
+        self,
+        regressors: Tensor | None = None,
+        targets: Tensor | None = None,
+        weights: Tensor | None = None,
+        closure: Callable[[], _Batch] | None = None,
+    ) -> None:
         """Runs eq 12-14 over samples in order, updating the parameter and ``P`` in place.
 
         Args:
@@ -217,8 +242,10 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
                 raise ValueError("give either regressors/targets/weights or a closure, not both")
             batch = closure()
             if not isinstance(batch, tuple) or len(batch) not in (2, 3):
-                raise ValueError("the closure must return (regressors, targets) or "
-                                 "(regressors, targets, weights)")
+                raise ValueError(
+                    "the closure must return (regressors, targets) or "
+                    "(regressors, targets, weights)"
+                )
             regressors, targets = batch[0], batch[1]
             weights = batch[2] if len(batch) == 3 else None
         if regressors is None or targets is None:
@@ -237,8 +264,9 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
                 zs, ws = global_regressor(zs, ws), torch.ones_like(ws[:, :1])
             n_features = self._fit_shape()[2]
             inv_max_trace = 1.0 / (ratio * n_features * delta)
-            h, p = rls_dff_fit_loop(self._to_fit_layout(h), p, zs, ys, ws, beta0, beta_star,
-                                    inv_max_trace)
+            h, p = rls_dff_fit_loop(
+                self._to_fit_layout(h), p, zs, ys, ws, beta0, beta_star, inv_max_trace
+            )
         with torch.no_grad():
             param.copy_(self._to_rule_layout(h.detach()).view_as(param))
         state = self.state[param]
@@ -261,8 +289,9 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
         try:
             _check_group(self.param_groups[0])
             if stored is not None:
-                check_tensor("state P", stored, (n_rules, n_features, n_features),
-                             self.parameter.dtype)
+                check_tensor(
+                    "state P", stored, (n_rules, n_features, n_features), self.parameter.dtype
+                )
         except ValueError:
             self.param_groups[0].update(previous[0])
             self.state.clear()

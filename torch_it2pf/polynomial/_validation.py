@@ -26,14 +26,16 @@ def check_degree(degree: object) -> int:
 def check_terms(terms: object) -> list[str]:
     """Requires a non-empty sequence of distinct block names from :data:`POLYNOMIAL_TERMS`."""
     if isinstance(terms, str) or not isinstance(terms, (tuple, list)):
-        raise ValueError(f"terms must be a tuple of block names from {POLYNOMIAL_TERMS}, got "
-                         f"{terms!r}")
+        raise ValueError(
+            f"terms must be a tuple of block names from {POLYNOMIAL_TERMS}, got {terms!r}"
+        )
     if not terms:
         raise ValueError(f"terms must name at least one block from {POLYNOMIAL_TERMS}")
     unknown = [term for term in terms if term not in POLYNOMIAL_TERMS]
     if unknown:
-        raise ValueError(f"unknown polynomial terms {unknown}; valid terms: "
-                         f"{', '.join(POLYNOMIAL_TERMS)}")
+        raise ValueError(
+            f"unknown polynomial terms {unknown}; valid terms: {', '.join(POLYNOMIAL_TERMS)}"
+        )
     if len(set(terms)) != len(terms):
         raise ValueError(f"terms must not repeat a block, got {tuple(terms)}")
     return list(terms)
@@ -51,8 +53,9 @@ def check_vectors(named: dict[str, Tensor | None]) -> None:
         if not tensor.is_floating_point():
             raise ValueError(f"{name} must have a floating dtype, got {tensor.dtype}")
         if tensor.ndim == 0 or tensor.shape[-1] == 0:
-            raise ValueError(f"{name} must have shape (*batch, n) with n >= 1, got "
-                             f"{tuple(tensor.shape)}")
+            raise ValueError(
+                f"{name} must have shape (*batch, n) with n >= 1, got {tuple(tensor.shape)}"
+            )
         if not all_finite(tensor.detach()):
             raise ValueError(f"{name} contains NaN or inf")
     shapes = {name: tuple(tensor.shape) for name, tensor in present.items()}

@@ -42,8 +42,14 @@ class LayerOutput(NamedTuple):
 
 
 @torch.jit.unused
-def _check_kinematics(z: Tensor, v: Tensor | None, a: Tensor | None, terms: list[str],
-                      n_inputs: int, dtype: torch.dtype) -> None:
+def _check_kinematics(
+    z: Tensor,
+    v: Tensor | None,
+    a: Tensor | None,
+    terms: list[str],
+    n_inputs: int,
+    dtype: torch.dtype,
+) -> None:
     """Eager-mode checks of the regressor inputs (the scripted module skips them); ``terms``
     lists the blocks whose inputs are needed (none for the linear regressor)."""
     for term, name, tensor in (("zv", "v", v), ("za", "a", a)):
@@ -57,14 +63,22 @@ def _check_kinematics(z: Tensor, v: Tensor | None, a: Tensor | None, terms: list
 
 
 @torch.jit.unused
-def _check_rules(regressors: Tensor, consequents: Tensor | None, shape: torch.Size,
-                 dtype: torch.dtype) -> None:
+def _check_rules(
+    regressors: Tensor, consequents: Tensor | None, shape: torch.Size, dtype: torch.dtype
+) -> None:
     """Eager-mode checks of the regressors and substitute consequents."""
-    if not isinstance(regressors, Tensor) or regressors.dim() < 1 \
-            or regressors.shape[-1] != shape[-1] or regressors.dtype != dtype:
+    if (
+        not isinstance(regressors, Tensor)
+        or regressors.dim() < 1
+        or regressors.shape[-1] != shape[-1]
+        or regressors.dtype != dtype
+    ):
         raise ValueError(f"regressors must be a {dtype} tensor of shape (*batch, {shape[-1]})")
-    if consequents is not None and (not isinstance(consequents, Tensor)
-                                    or consequents.shape != shape or consequents.dtype != dtype):
+    if consequents is not None and (
+        not isinstance(consequents, Tensor)
+        or consequents.shape != shape
+        or consequents.dtype != dtype
+    ):
         raise ValueError(f"consequents must be a {dtype} tensor of shape {tuple(shape)}")
 
 
@@ -74,8 +88,10 @@ def _check_firing(lower: Tensor, upper: Tensor, batch: tuple[int, ...], n_rules:
     expected = tuple(batch) + (n_rules,)
     for name, bound in (("lower", lower), ("upper", upper)):
         if not isinstance(bound, Tensor) or tuple(bound.shape) != expected:
-            raise ValueError(f"{name} must have shape (*batch, l) = {expected}, got "
-                             f"{tuple(getattr(bound, 'shape', ()))}")
+            raise ValueError(
+                f"{name} must have shape (*batch, l) = {expected}, got "
+                f"{tuple(getattr(bound, 'shape', ()))}"
+            )
 
 
 class PolynomialOperatorLayer(nn.Module):
@@ -118,10 +134,20 @@ class PolynomialOperatorLayer(nn.Module):
     terms: list[str]
     linear: bool
 
-    def __init__(self, n_inputs: int, n_outputs: int, n_rules: int, *, degree: int = 2,
-                 bias: bool = True, terms: tuple[str, ...] = POLYNOMIAL_TERMS,
-                 regressor: str = "polynomial", reducer: str = "exact",
-                 temperature: float | None = None, dtype: torch.dtype = torch.float64) -> None:
+    def __init__(
+        self,
+        n_inputs: int,
+        n_outputs: int,
+        n_rules: int,
+        *,
+        degree: int = 2,
+        bias: bool = True,
+        terms: tuple[str, ...] = POLYNOMIAL_TERMS,
+        regressor: str = "polynomial",
+        reducer: str = "exact",
+        temperature: float | None = None,
+        dtype: torch.dtype = torch.float64,
+    ) -> None:
         super().__init__()
         sizes = {"n_inputs": n_inputs, "n_outputs": n_outputs, "n_rules": n_rules}
         for name, size in sizes.items():
@@ -132,13 +158,16 @@ class PolynomialOperatorLayer(nn.Module):
         self.bias = bool(bias)
         self.terms = check_terms(terms)
         if regressor not in CONSEQUENT_REGRESSORS:
-            raise ValueError(f"unknown regressor {regressor!r}; valid regressors: "
-                             f"{', '.join(CONSEQUENT_REGRESSORS)}")
+            raise ValueError(
+                f"unknown regressor {regressor!r}; valid regressors: "
+                f"{', '.join(CONSEQUENT_REGRESSORS)}"
+            )
         self.linear = regressor == "linear"
         width = n_inputs if self.linear else len(self.terms) * n_inputs * n_inputs
         self.n_features = width + int(self.bias)
         self.consequents = nn.Parameter(
-            torch.zeros(n_rules, n_outputs, self.n_features, dtype=dtype))
+            torch.zeros(n_rules, n_outputs, self.n_features, dtype=dtype)
+        )
         self.type_reducer = TypeReducer(reducer, temperature).to(dtype)
 
     def regressor(self, z: Tensor, v: Tensor | None = None, a: Tensor | None = None) -> Tensor:
@@ -206,8 +235,15 @@ class PolynomialOperatorLayer(nn.Module):
         y, y_l, y_r = self.type_reducer(rule_outputs, lower.unsqueeze(-2), upper.unsqueeze(-2))
         return LayerOutput(y, y_l, y_r, rule_outputs)
 
-    def forward(self, z: Tensor, v: Tensor | None, a: Tensor | None, lower: Tensor,
-                upper: Tensor, consequents: Tensor | None = None) -> LayerOutput:
+    def forward(
+        self,
+        z: Tensor,
+        v: Tensor | None,
+        a: Tensor | None,
+        lower: Tensor,
+        upper: Tensor,
+        consequents: Tensor | None = None,
+    ) -> LayerOutput:
         """Rule outputs (eq 11) and the type-reduced output (eq 21-23).
 
         Args:

@@ -37,8 +37,9 @@ class PolynomialRegressor(nn.Module):
     bias: bool
     terms: list[str]
 
-    def __init__(self, degree: int, bias: bool = False,
-                 terms: tuple[str, ...] = POLYNOMIAL_TERMS) -> None:
+    def __init__(
+        self, degree: int, bias: bool = False, terms: tuple[str, ...] = POLYNOMIAL_TERMS
+    ) -> None:
         super().__init__()
         self.degree = check_degree(degree)
         self.bias = bool(bias)

@@ -103,8 +103,9 @@ def polynomial_regressor(
     for term, name, tensor in (("zv", "v", v), ("za", "a", a)):
         if term in term_list and tensor is None:
             raise ValueError(f"terms include {term!r} but {name} is None")
-    check_vectors({"z": z, "v": v if "zv" in term_list else None,
-                   "a": a if "za" in term_list else None})
+    check_vectors(
+        {"z": z, "v": v if "zv" in term_list else None, "a": a if "za" in term_list else None}
+    )
     return polynomial_regressor_core(z, v, a, degree, bool(bias), term_list)
 
 

@@ -22,7 +22,26 @@ from torch_it2pf.training.trainer import TrainResult, train
 from torch_it2pf.training.tuner import TuneResult, tune
 from torch_it2pf.training.tuning import TUNABLE, TuningData, tuning_data, tuning_objective
 
-__all__ = ["TUNABLE", "DataConfig", "DatasetConfig", "EvalConfig", "EvalResult",
-           "ForwardKinematicsConfig", "ModelConfig", "Part", "PreparedData", "SplitConfig",
-           "TrainConfig", "TrainResult", "TuneConfig", "TuneResult", "TuningData", "evaluate",
-           "prepare_data", "train", "tune", "tuning_data", "tuning_objective"]
+__all__ = [
+    "TUNABLE",
+    "DataConfig",
+    "DatasetConfig",
+    "EvalConfig",
+    "EvalResult",
+    "ForwardKinematicsConfig",
+    "ModelConfig",
+    "Part",
+    "PreparedData",
+    "SplitConfig",
+    "TrainConfig",
+    "TrainResult",
+    "TuneConfig",
+    "TuneResult",
+    "TuningData",
+    "evaluate",
+    "prepare_data",
+    "train",
+    "tune",
+    "tuning_data",
+    "tuning_objective",
+]

@@ -22,12 +22,21 @@ __all__ = ["parse_args", "run_cli"]
 
 
 def _help(cls: type, prog: str, description: str) -> str:
-    rows = [("--config FILE", "JSON or YAML file of options; later options override it"),
-            *option_rows(cls)]
+    rows = [
+        ("--config FILE", "JSON or YAML file of options; later options override it"),
+        *option_rows(cls),
+    ]
     width = max(len(option) for option, _ in rows) + 2
-    return "\n".join([f"usage: {prog} [--config FILE] [--OPTION VALUE ...]", "", description, "",
-                      "options (dotted, as in LeRobot; lists as a,b or [a, b]):",
-                      *(f"  {option.ljust(width)}{text}" for option, text in rows)])
+    return "\n".join(
+        [
+            f"usage: {prog} [--config FILE] [--OPTION VALUE ...]",
+            "",
+            description,
+            "",
+            "options (dotted, as in LeRobot; lists as a,b or [a, b]):",
+            *(f"  {option.ljust(width)}{text}" for option, text in rows),
+        ]
+    )
 
 
 def parse_args(cls: type, argv: Sequence[str], prog: str, description: str) -> object:
@@ -60,8 +69,9 @@ def parse_args(cls: type, argv: Sequence[str], prog: str, description: str) -> o
     while i < len(argv):
         token = argv[i]
         if not token.startswith("--") or token == "--":
-            raise ValueError(f"unexpected argument {token!r}; options are --KEY VALUE (see "
-                             f"{prog} --help)")
+            raise ValueError(
+                f"unexpected argument {token!r}; options are --KEY VALUE (see {prog} --help)"
+            )
         key, eq, value = token[2:].partition("=")
         if not eq:
             has_value = i + 1 < len(argv) and not argv[i + 1].startswith("--")

@@ -44,9 +44,12 @@ Part = tuple[np.ndarray, np.ndarray, np.ndarray]  # x (N, n), y (N, p), episode 
 
 
 def _synthetic_part(spec: dict) -> tuple[Part, float]:
-    data = make_coupled_limb_benchmark(n_episodes=int(spec["episodes"]),
-                                       samples_per_episode=int(spec.get("samples", 1000)),
-                                       seed=int(spec["seed"]), profile=spec["profile"])
+    data = make_coupled_limb_benchmark(
+        n_episodes=int(spec["episodes"]),
+        samples_per_episode=int(spec.get("samples", 1000)),
+        seed=int(spec["seed"]),
+        profile=spec["profile"],
+    )
     return (data.x.numpy(), data.y.numpy(), data.episode_index.numpy()), data.dt
 
 
@@ -58,7 +61,7 @@ def _lerobot_parts(spec: dict) -> tuple[Part, Part, float]:
     x, y = select_columns(columns, inputs), select_columns(columns, outputs)
     episode = np.zeros(source.n_frames, dtype=np.int64)
     for segment in source.episodes:
-        episode[segment.start:segment.stop] = segment.episode
+        episode[segment.start : segment.stop] = segment.episode
 
     def part(episodes: list[int]) -> Part:
         rows = np.isin(episode, episodes)
@@ -98,16 +101,25 @@ def _score_split(job: tuple[dict, dict[str, dict]]) -> dict:
         seconds[label] = time.perf_counter() - start
         scores[label] = mean_axis_rmse(y_test, pred)
         excess[label] = float(np.max(np.maximum(pred - y.max(0), y.min(0) - pred) / span))
-    return {"rmse": scores, "output_excess": excess, "seconds": seconds,
-            "n_train": int(len(x)), "n_test": int(len(x_test))}
+    return {
+        "rmse": scores,
+        "output_excess": excess,
+        "seconds": seconds,
+        "n_train": int(len(x)),
+        "n_test": int(len(x_test)),
+    }
 
 
 def _geomean(values: list[float]) -> float:
     return float(math.exp(np.mean(np.log(values))))
 
 
-def summarise(splits: dict[str, dict], gp: str = "GP-IT2PFL", nn: str = "Neural network",
-              type1: str = "type-1 PFL") -> dict:
+def summarise(
+    splits: dict[str, dict],
+    gp: str = "GP-IT2PFL",
+    nn: str = "Neural network",
+    type1: str = "type-1 PFL",
+) -> dict:
     """The recipe's ``summary`` from its per-split results (see the module docstring)."""
     rows = list(splits.values())
     summary = {
@@ -118,30 +130,50 @@ def summarise(splits: dict[str, dict], gp: str = "GP-IT2PFL", nn: str = "Neural 
     }
     if all(type1 in r["rmse"] for r in rows):
         summary["geomean_ratio_it2_vs_type1"] = _geomean(
-            [r["rmse"][gp] / r["rmse"][type1] for r in rows])
+            [r["rmse"][gp] / r["rmse"][type1] for r in rows]
+        )
     return summary
 
 
 def _markdown(recipe: dict, splits: dict[str, dict], summary: dict) -> str:
     labels = ["training mean", *recipe["models"]]
-    lines = [f"# {recipe['experiment']}", "", recipe.get("description", ""), "",
-             "Mean of the per-axis RMSEs on the test operator (output units); regenerate with "
-             "`python -m torch_it2pf.training.cross_operator trainers/cross_operator.json`.", "",
-             "| split | " + " | ".join(labels) + " | GP-IT2PFL output excess |",
-             "|---" * (len(labels) + 2) + "|"]
+    lines = [
+        f"# {recipe['experiment']}",
+        "",
+        recipe.get("description", ""),
+        "",
+        "Mean of the per-axis RMSEs on the test operator (output units); regenerate with "
+        "`python -m torch_it2pf.training.cross_operator trainers/cross_operator.json`.",
+        "",
+        "| split | " + " | ".join(labels) + " | GP-IT2PFL output excess |",
+        "|---" * (len(labels) + 2) + "|",
+    ]
     for name, row in splits.items():
         best = min(row["rmse"][label] for label in labels)
-        cells = [f"**{row['rmse'][label]:.4f}**" if row["rmse"][label] == best
-                 else f"{row['rmse'][label]:.4f}" for label in labels]
-        lines.append(f"| {name} | " + " | ".join(cells)
-                     + f" | {row['output_excess']['GP-IT2PFL']:.2f} |")
-    lines += ["", "Summary: " + ", ".join(f"`{k}` = {v:.3f}" if isinstance(v, float)
-                                          else f"`{k}` = {v}" for k, v in summary.items()), ""]
+        cells = [
+            f"**{row['rmse'][label]:.4f}**"
+            if row["rmse"][label] == best
+            else f"{row['rmse'][label]:.4f}"
+            for label in labels
+        ]
+        lines.append(
+            f"| {name} | " + " | ".join(cells) + f" | {row['output_excess']['GP-IT2PFL']:.2f} |"
+        )
+    lines += [
+        "",
+        "Summary: "
+        + ", ".join(
+            f"`{k}` = {v:.3f}" if isinstance(v, float) else f"`{k}` = {v}"
+            for k, v in summary.items()
+        ),
+        "",
+    ]
     return "\n".join(lines)
 
 
-def run_cross_operator(path: str | Path, output_dir: str | None = None, log=print,
-                       ray: RayConfig | None = None) -> dict:
+def run_cross_operator(
+    path: str | Path, output_dir: str | None = None, log=print, ray: RayConfig | None = None
+) -> dict:
     """Runs a cross-operator recipe; writes ``results.json`` and ``results.md``; returns both.
 
     Each split is one task of :func:`~torch_it2pf.parallel.parallel_map` (``ray``; default
@@ -151,14 +183,21 @@ def run_cross_operator(path: str | Path, output_dir: str | None = None, log=prin
     out = Path(output_dir or recipe["output_dir"])
     out.mkdir(parents=True, exist_ok=True)
     names = list(recipe["splits"])
-    scored = parallel_map(_score_split, [(recipe["splits"][n], recipe["models"]) for n in names],
-                          ray or RayConfig(off=True, threads=torch.get_num_threads()))
+    scored = parallel_map(
+        _score_split,
+        [(recipe["splits"][n], recipe["models"]) for n in names],
+        ray or RayConfig(off=True, threads=torch.get_num_threads()),
+    )
     splits = dict(zip(names, scored, strict=True))
     for name in names:
         log(f"{name}: " + ", ".join(f"{k} {v:.4f}" for k, v in splits[name]["rmse"].items()))
     summary = summarise(splits)
-    results = {"experiment": recipe["experiment"], "splits": splits, "summary": summary,
-               "torch_threads": torch.get_num_threads()}
+    results = {
+        "experiment": recipe["experiment"],
+        "splits": splits,
+        "summary": summary,
+        "torch_threads": torch.get_num_threads(),
+    }
     (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
     (out / "results.md").write_text(_markdown(recipe, splits, summary))
     log(f"summary: {summary}\nwrote {out / 'results.json'} and {out / 'results.md'}")
@@ -170,14 +209,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("recipe", help="recipe JSON, e.g. trainers/cross_operator.json")
     parser.add_argument("--output_dir", default=None, help="default: the recipe's output_dir")
-    parser.add_argument("--threads", type=int, default=1,
-                        help="torch CPU threads per split (default 1)")
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch CPU threads per split (default 1)"
+    )
     add_ray_arguments(parser)
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     config = ray_config(args)
-    run_cross_operator(args.recipe, args.output_dir,
-                       ray=RayConfig(config.address, config.off, config.num_cpus, args.threads))
+    run_cross_operator(
+        args.recipe,
+        args.output_dir,
+        ray=RayConfig(config.address, config.off, config.num_cpus, args.threads),
+    )
     return 0
 
 

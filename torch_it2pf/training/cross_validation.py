@@ -43,25 +43,34 @@ _KEYS = {"experiment", "description", "output_dir", "input", "output", "tasks", 
 def _episodes(data: PreparedData, exclude: tuple[int, ...]) -> list[int]:
     episodes = [s.episode for s in data.source.episodes if s.episode not in exclude]
     if len(episodes) < 2:
-        raise ValueError(f"{data.source.root}: leave-one-episode-out needs >= 2 episodes, "
-                         f"the dataset has {len(episodes)}")
+        raise ValueError(
+            f"{data.source.root}: leave-one-episode-out needs >= 2 episodes, "
+            f"the dataset has {len(episodes)}"
+        )
     return episodes
 
 
 def _fold(job: tuple[PreparedData, ModelConfig, list[int], int]) -> dict:
     """One fold: fit ``spec`` on every episode but ``held_out``, score it on ``held_out``."""
     data, spec, episodes, held_out = job
-    split = split_dataset(data.source.episodes, data.fps,
-                          train_episodes=[e for e in episodes if e != held_out],
-                          test_episodes=[held_out])
+    split = split_dataset(
+        data.source.episodes,
+        data.fps,
+        train_episodes=[e for e in episodes if e != held_out],
+        test_episodes=[held_out],
+    )
     fold = data.with_split(split)
     model = fit_model(spec, fold, progress=False)
     metrics = part_metrics(model, fold.part("test"), fold.dt, fold.output_names)
     return {"episode": held_out, **metrics}
 
 
-def cross_validate(data: PreparedData, spec: ModelConfig, exclude: tuple[int, ...] = (),
-                   ray: RayConfig | None = None) -> list[dict]:
+def cross_validate(
+    data: PreparedData,
+    spec: ModelConfig,
+    exclude: tuple[int, ...] = (),
+    ray: RayConfig | None = None,
+) -> list[dict]:
     """Leave-one-episode-out scores of one candidate on one dataset.
 
     Args:
@@ -74,18 +83,25 @@ def cross_validate(data: PreparedData, spec: ModelConfig, exclude: tuple[int, ..
         one dict per held-out episode: ``{"episode": e, **part_metrics on episode e}``.
     """
     episodes = _episodes(data, exclude)
-    return parallel_map(_fold, [(data, spec, episodes, e) for e in episodes],
-                        ray or RayConfig(off=True))
+    return parallel_map(
+        _fold, [(data, spec, episodes, e) for e in episodes], ray or RayConfig(off=True)
+    )
 
 
 def _markdown(recipe: dict, tasks: dict) -> str:
     labels = list(next(iter(tasks.values()))["candidates"])
-    lines = [f"# {recipe.get('experiment', 'cross-validation')}", "",
-             recipe.get("description", ""), "",
-             "Mean axis RMSE (Table I's metric, output units) averaged over the held-out "
-             "episodes, leave one episode out; best per task in bold; `(+- s)` is the standard "
-             "deviation over folds.", "",
-             "| task | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
+    lines = [
+        f"# {recipe.get('experiment', 'cross-validation')}",
+        "",
+        recipe.get("description", ""),
+        "",
+        "Mean axis RMSE (Table I's metric, output units) averaged over the held-out "
+        "episodes, leave one episode out; best per task in bold; `(+- s)` is the standard "
+        "deviation over folds.",
+        "",
+        "| task | " + " | ".join(labels) + " |",
+        "|---" * (len(labels) + 1) + "|",
+    ]
     for task, entry in tasks.items():
         scores = {c: entry["candidates"][c]["mean_axis_rmse"] for c in labels}
         best = min(scores, key=scores.get)
@@ -101,8 +117,9 @@ def _markdown(recipe: dict, tasks: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_cross_validation(path: str | Path, output_dir: str | None = None, log=print,
-                         ray: RayConfig | None = None) -> dict:
+def run_cross_validation(
+    path: str | Path, output_dir: str | None = None, log=print, ray: RayConfig | None = None
+) -> dict:
     """Runs the recipe at ``path`` (module docstring) and writes its results.
 
     Every (candidate, fold) of a task is one task of :func:`~torch_it2pf.parallel.parallel_map`
@@ -123,9 +140,13 @@ def run_cross_validation(path: str | Path, output_dir: str | None = None, log=pr
         if not Path(task["root"]).exists():
             log(f"[{label}] skipped: {task['root']} does not exist")
             continue
-        data = prepare_data(DataConfig(dataset=DatasetConfig(task["root"], task.get("repo_id")),
-                                       input=task.get("input", recipe.get("input")),
-                                       output=task.get("output", recipe.get("output"))))
+        data = prepare_data(
+            DataConfig(
+                dataset=DatasetConfig(task["root"], task.get("repo_id")),
+                input=task.get("input", recipe.get("input")),
+                output=task.get("output", recipe.get("output")),
+            )
+        )
         exclude = tuple(int(e) for e in task.get("exclude_episodes", ()))
         episodes = _episodes(data, exclude)
         specs = {}
@@ -140,10 +161,16 @@ def run_cross_validation(path: str | Path, output_dir: str | None = None, log=pr
         for name in specs:
             folds = [next(results) for _ in episodes]
             scores = np.array([f["mean_axis_rmse"] for f in folds])
-            candidates[name] = {"mean_axis_rmse": float(scores.mean()),
-                                "fold_std": float(scores.std()), "folds": folds}
-        tasks[label] = {"dataset": data.source.describe(), "candidates": candidates,
-                        "excluded_episodes": list(exclude)}
+            candidates[name] = {
+                "mean_axis_rmse": float(scores.mean()),
+                "fold_std": float(scores.std()),
+                "folds": folds,
+            }
+        tasks[label] = {
+            "dataset": data.source.describe(),
+            "candidates": candidates,
+            "excluded_episodes": list(exclude),
+        }
     if not tasks:
         raise ValueError(f"recipe {path}: none of its datasets exists")
     write_json(out / "results.json", {"recipe": str(path), "tasks": tasks})
@@ -154,8 +181,10 @@ def run_cross_validation(path: str | Path, output_dir: str | None = None, log=pr
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m torch_it2pf.training.cross_validation RECIPE [--output-dir DIR]``."""
-    parser = argparse.ArgumentParser(prog="python -m torch_it2pf.training.cross_validation",
-                                     description="Leave-one-episode-out cross-validation.")
+    parser = argparse.ArgumentParser(
+        prog="python -m torch_it2pf.training.cross_validation",
+        description="Leave-one-episode-out cross-validation.",
+    )
     parser.add_argument("recipe", help="recipe file, e.g. trainers/defaults_cv.json")
     parser.add_argument("--output-dir", default=None, help="override the recipe's output_dir")
     add_ray_arguments(parser)

@@ -18,8 +18,14 @@ from torch_it2pf.metrics import mean_fou_width, regression_metrics
 from torch_it2pf.models import Prediction
 from torch_it2pf.training.prepared import Part
 
-__all__ = ["ANGLE_NAMES", "comparison_table", "is_angle", "part_metrics", "predict_part",
-           "prediction_metrics"]
+__all__ = [
+    "ANGLE_NAMES",
+    "comparison_table",
+    "is_angle",
+    "part_metrics",
+    "predict_part",
+    "prediction_metrics",
+]
 
 ANGLE_NAMES = ("roll", "pitch", "yaw", "theta", "angle", "jaw", "gripper")
 
@@ -30,8 +36,7 @@ def is_angle(label: str) -> bool:
     return any(name == a or name.endswith(f"_{a}") for a in ANGLE_NAMES)
 
 
-def predict_part(model: nn.Module, part: Part, dt: float) -> tuple[np.ndarray,
-                                                                  Prediction | None]:
+def predict_part(model: nn.Module, part: Part, dt: float) -> tuple[np.ndarray, Prediction | None]:
     """Predictions ``(N, p)`` on a part and, for models with a type-2 interval, the full
     :class:`~torch_it2pf.protocol.Prediction` (firing interval, rule outputs)."""
     if len(part) == 0:
@@ -41,8 +46,12 @@ def predict_part(model: nn.Module, part: Part, dt: float) -> tuple[np.ndarray,
     return details.y.numpy(), details if model.has_interval else None
 
 
-def prediction_metrics(y_true: np.ndarray, y_pred: np.ndarray, names: list[str],
-                       firing: tuple[object, object] | None = None) -> dict[str, float]:
+def prediction_metrics(
+    y_true: np.ndarray,
+    y_pred: np.ndarray,
+    names: list[str],
+    firing: tuple[object, object] | None = None,
+) -> dict[str, float]:
     """RMSE summaries (module docstring) of ``(N, p)`` predictions keyed by output ``names``;
     ``firing = (lower, upper)``, each ``(N, l)``, adds the mean FOU width."""
     out = regression_metrics(y_true, y_pred, axes=tuple(names))
@@ -62,8 +71,9 @@ def part_metrics(model: nn.Module, part: Part, dt: float, names: list[str]) -> d
     return prediction_metrics(part.y, y_pred, names, firing)
 
 
-def comparison_table(results: dict[str, dict[str, float]], names: list[str],
-                     precision: int = 4) -> str:
+def comparison_table(
+    results: dict[str, dict[str, float]], names: list[str], precision: int = 4
+) -> str:
     """Markdown table: one row per metric (per-axis RMSE, mean, eq 24, FOU width), one column
     per model, as in the paper's Table I.
 
@@ -73,8 +83,11 @@ def comparison_table(results: dict[str, dict[str, float]], names: list[str],
     """
     rows = [(f"RMSE {n}" + (" (rad)" if is_angle(n) else ""), f"rmse_{n}") for n in names]
     rows += [(f"RMSE {n} (deg)", f"rmse_{n}_deg") for n in names if is_angle(n)]
-    rows += [("mean axis RMSE (Table I)", "mean_axis_rmse"), ("RMSE eq 24", "rmse_eq24"),
-             ("mean FOU width", "mean_fou_width")]
+    rows += [
+        ("mean axis RMSE (Table I)", "mean_axis_rmse"),
+        ("RMSE eq 24", "rmse_eq24"),
+        ("mean FOU width", "mean_fou_width"),
+    ]
     labels = list(results)
     lines = ["| metric | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
     for title, key in rows:

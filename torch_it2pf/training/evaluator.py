@@ -43,8 +43,10 @@ def _labels(config: EvalConfig, models: list[nn.Module]) -> list[str]:
         return list(config.labels)
     labels = [model_name(m) for m in models]
     if len(set(labels)) < len(labels):
-        labels = [f"{label} ({Path(path).resolve().parent.name})"
-                  for label, path in zip(labels, config.checkpoints, strict=True)]
+        labels = [
+            f"{label} ({Path(path).resolve().parent.name})"
+            for label, path in zip(labels, config.checkpoints, strict=True)
+        ]
     if len(set(labels)) < len(labels):
         raise ValueError(f"checkpoint labels {labels} are not unique; give --labels a,b,...")
     return labels
@@ -61,31 +63,44 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> EvalResu
     n, p = len(data.input_names), len(data.output_names)
     for path, model in zip(config.checkpoints, models, strict=True):
         if (model.n_inputs, model.n_outputs) != (n, p):
-            raise ValueError(f"checkpoint {path} maps {model.n_inputs} inputs to "
-                             f"{model.n_outputs} outputs, the selected data has {n} -> {p}")
+            raise ValueError(
+                f"checkpoint {path} maps {model.n_inputs} inputs to "
+                f"{model.n_outputs} outputs, the selected data has {n} -> {p}"
+            )
         if abs(model.dt - data.dt) > 1e-9 * data.dt:
-            raise ValueError(f"checkpoint {path} was fitted at dt = {model.dt} s, the dataset "
-                             f"runs at {data.fps:g} fps (dt = {data.dt} s)")
+            raise ValueError(
+                f"checkpoint {path} was fitted at dt = {model.dt} s, the dataset "
+                f"runs at {data.fps:g} fps (dt = {data.dt} s)"
+            )
     if not data.split.part(config.part):
-        raise ValueError(f"empty split: the {config.part} part has no episodes "
-                         f"({data.split.describe(data.fps)}); choose --part or --split.*")
+        raise ValueError(
+            f"empty split: the {config.part} part has no episodes "
+            f"({data.split.describe(data.fps)}); choose --part or --split.*"
+        )
     log(data.source.describe())
     log(data.split.describe(data.fps))
     labels = _labels(config, models)
     part = data.part(config.part)
-    results = {label: part_metrics(model, part, data.dt, data.output_names)
-               for label, model in zip(labels, models, strict=True)}
+    results = {
+        label: part_metrics(model, part, data.dt, data.output_names)
+        for label, model in zip(labels, models, strict=True)
+    }
     table = comparison_table(results, data.output_names)
     out = Path(config.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     heading = f"{config.part} part of {data.source.describe()}; {data.split.describe(data.fps)}"
     (out / "results.md").write_text(f"{heading}\n\n{table}\n")
-    write_json(out / "results.json", {"dataset": data.source.describe(),
-                                      "split": data.split.describe(data.fps),
-                                      "part": config.part, "output_names": data.output_names,
-                                      "checkpoints": dict(zip(labels, config.checkpoints,
-                                                              strict=True)),
-                                      "results": results})
+    write_json(
+        out / "results.json",
+        {
+            "dataset": data.source.describe(),
+            "split": data.split.describe(data.fps),
+            "part": config.part,
+            "output_names": data.output_names,
+            "checkpoints": dict(zip(labels, config.checkpoints, strict=True)),
+            "results": results,
+        },
+    )
     if config.plots:
         write_plots(dict(zip(labels, models, strict=True)), data, out / "plots", config.part)
     log(table)

@@ -41,12 +41,24 @@ from torch_it2pf.training.tuner import tune
 
 __all__ = ["main", "run_recipe"]
 
-_KEYS = {"experiment", "description", "output_dir", "runs_dir", "input", "output", "split",
-         "tasks", "models", "tuned", "handover"}
+_KEYS = {
+    "experiment",
+    "description",
+    "output_dir",
+    "runs_dir",
+    "input",
+    "output",
+    "split",
+    "tasks",
+    "models",
+    "tuned",
+    "handover",
+}
 
 
-def _handover_rows(models: dict, data: PreparedData, axis: str, threshold: float | None,
-                   hold_s: float) -> dict:
+def _handover_rows(
+    models: dict, data: PreparedData, axis: str, threshold: float | None, hold_s: float
+) -> dict:
     names = data.output_names
     if axis not in names:
         raise ValueError(f"handover axis {axis!r} is not an output; outputs are {names}")
@@ -59,77 +71,114 @@ def _handover_rows(models: dict, data: PreparedData, axis: str, threshold: float
         episode = {}
         for label, model in models.items():
             sub = Part(test.x[piece], test.y[piece], test.episode_index[piece], (segment,))
-            episode[label] = handover_timing(test.y[piece, k], predict_part(model, sub,
-                                                                             data.dt)[0][:, k],
-                                             level, data.dt, hold_s)
+            episode[label] = handover_timing(
+                test.y[piece, k], predict_part(model, sub, data.dt)[0][:, k], level, data.dt, hold_s
+            )
         rows["episodes"][str(segment.episode)] = episode
     return rows
 
 
 def _task(label: str, task: dict, recipe: dict, out: Path, runs_dir: Path, log) -> dict:
-    split = build_config(SplitConfig, {**recipe.get("split", {}), **task.get("split", {})},
-                         "split.")
+    split = build_config(
+        SplitConfig, {**recipe.get("split", {}), **task.get("split", {})}, "split."
+    )
     runs, models, data = {}, {}, None
     for name, spec in recipe["models"].items():
         spec = dict(spec)
         select = spec.pop("select", None)
-        config = TrainConfig(dataset=DatasetConfig(task["root"], task.get("repo_id")),
-                             input=recipe["input"], output=recipe["output"], split=split,
-                             model=ModelConfig(spec.pop("name"), spec), plots=False,
-                             output_dir=str(runs_dir / slug(label) / slug(name)),
-                             select=None if select is None else SelectConfig(**select))
+        config = TrainConfig(
+            dataset=DatasetConfig(task["root"], task.get("repo_id")),
+            input=recipe["input"],
+            output=recipe["output"],
+            split=split,
+            model=ModelConfig(spec.pop("name"), spec),
+            plots=False,
+            output_dir=str(runs_dir / slug(label) / slug(name)),
+            select=None if select is None else SelectConfig(**select),
+        )
         log(f"[{label}] training {name}")
         runs[name] = train(config, log=lambda _m: None, data=data)
         models[name], data = runs[name].model, runs[name].data
     results = {name: run.metrics["test"] for name, run in runs.items()}
-    selections = {name: run.metrics["selection"]["chosen"] for name, run in runs.items()
-                  if "selection" in run.metrics}
+    selections = {
+        name: run.metrics["selection"]["chosen"]
+        for name, run in runs.items()
+        if "selection" in run.metrics
+    }
     for name, spec in recipe.get("tuned", {}).items():
         spec = dict(spec)
         source = spec.pop("from")
         log(f"[{label}] tuning {source} -> {name}")
-        tuned = tune(TuneConfig(checkpoint=str(runs[source].checkpoint), plots=False,
-                                output_dir=str(runs_dir / slug(label) / slug(name)),
-                                progress=False, **spec), log=lambda _m: None, data=data)
+        tuned = tune(
+            TuneConfig(
+                checkpoint=str(runs[source].checkpoint),
+                plots=False,
+                output_dir=str(runs_dir / slug(label) / slug(name)),
+                progress=False,
+                **spec,
+            ),
+            log=lambda _m: None,
+            data=data,
+        )
         results[name] = tuned.report["after"]["test"]
         models[name] = tuned.model
     figures = write_plots(models, data, out / "figures" / slug(label))
-    entry = {"dataset": data.source.describe(), "split": data.split.describe(data.fps),
-             "output_names": data.output_names, "results": results, "selections": selections,
-             "figures": [str(f.relative_to(out)) for f in figures]}
+    entry = {
+        "dataset": data.source.describe(),
+        "split": data.split.describe(data.fps),
+        "output_names": data.output_names,
+        "results": results,
+        "selections": selections,
+        "figures": [str(f.relative_to(out)) for f in figures],
+    }
     if "handover" in recipe:
         ho = recipe["handover"]
-        entry["handover"] = _handover_rows(models, data, ho.get("axis", "theta"),
-                                           ho.get("threshold"), ho.get("hold_s", HOLD_S))
+        entry["handover"] = _handover_rows(
+            models, data, ho.get("axis", "theta"), ho.get("threshold"), ho.get("hold_s", HOLD_S)
+        )
     return entry
 
 
 def _markdown(recipe: dict, tasks: dict) -> str:
     models = list(next(iter(tasks.values()))["results"])
-    lines = [f"# {recipe.get('experiment', 'experiment')}", "", recipe.get("description", ""),
-             "", "Mean axis RMSE on the test episodes (Table I's metric, output units):", "",
-             "| task | " + " | ".join(models) + " |", "|---" * (len(models) + 1) + "|"]
+    lines = [
+        f"# {recipe.get('experiment', 'experiment')}",
+        "",
+        recipe.get("description", ""),
+        "",
+        "Mean axis RMSE on the test episodes (Table I's metric, output units):",
+        "",
+        "| task | " + " | ".join(models) + " |",
+        "|---" * (len(models) + 1) + "|",
+    ]
     for label, entry in tasks.items():
         cells = [f"{entry['results'][m]['mean_axis_rmse']:.4g}" for m in models]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     for label, entry in tasks.items():
         lines += ["", f"## {label}", "", f"{entry['dataset']}; {entry['split']}.", ""]
         if entry.get("selections"):
-            lines += ["Chosen inside the training episodes: " + "; ".join(
-                f"{m}: {c}" for m, c in entry["selections"].items()) + ".", ""]
+            lines += [
+                "Chosen inside the training episodes: "
+                + "; ".join(f"{m}: {c}" for m, c in entry["selections"].items())
+                + ".",
+                "",
+            ]
         lines += [comparison_table(entry["results"], entry["output_names"])]
         if "handover" in entry:
             ho = entry["handover"]
-            lines += ["", f"Jaw opening time (first rise through {ho['threshold_rad']:.3g} rad "
-                      f"that stays above it for {ho['hold_s']:g} s), s from the episode start; "
-                      "difference = predicted - true:", "",
-                      "| episode | true | " + " | ".join(f"{m} (diff)" for m in models) + " |",
-                      "|---" * (len(models) + 2) + "|"]
+            lines += [
+                "",
+                f"Jaw opening time (first rise through {ho['threshold_rad']:.3g} rad "
+                f"that stays above it for {ho['hold_s']:g} s), s from the episode start; "
+                "difference = predicted - true:",
+                "",
+                "| episode | true | " + " | ".join(f"{m} (diff)" for m in models) + " |",
+                "|---" * (len(models) + 2) + "|",
+            ]
             for episode, row in ho["episodes"].items():
                 first = next(iter(row.values()))
                 cells = [_timing(row[m]) for m in models]
-                lines.append(f"| {episode} | {_fmt(first['true_s'])} | " + " | ".join(cells)
-                             + " |")
+                lines.append(f"| {episode} | {_fmt(first['true_s'])} | " + " | ".join(cells) + " |")
         lines += ["", *(f"![{f}]({f})" for f in entry["figures"])]
     return "\n".join(lines) + "\n"
 
@@ -173,8 +222,10 @@ def run_recipe(path: str | Path, output_dir: str | None = None, log=print) -> di
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m torch_it2pf.training.experiments RECIPE [--output-dir DIR]``."""
-    parser = argparse.ArgumentParser(prog="python -m torch_it2pf.training.experiments",
-                                     description="Run a paper experiment recipe.")
+    parser = argparse.ArgumentParser(
+        prog="python -m torch_it2pf.training.experiments",
+        description="Run a paper experiment recipe.",
+    )
     parser.add_argument("recipe", help="recipe file, e.g. trainers/table1_hand_foot.json")
     parser.add_argument("--output-dir", default=None, help="override the recipe's output_dir")
     args = parser.parse_args(argv)

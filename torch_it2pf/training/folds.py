@@ -35,23 +35,25 @@ class FoldKinematics:
 
     def __init__(self, model: GPIT2PFL, data: PreparedData, splits: list[DatasetSplit]) -> None:
         self.data = data
-        segments = dict.fromkeys(s for split in splits for s in split.train + split.val +
-                                 split.test)
-        self.cache = {s: model.features(data.x_all[s.start:s.stop], data.dt) for s in segments}
+        segments = dict.fromkeys(
+            s for split in splits for s in split.train + split.val + split.test
+        )
+        self.cache = {s: model.features(data.x_all[s.start : s.stop], data.dt) for s in segments}
 
     def part(self, segments: tuple[Segment, ...]) -> tuple[Kinematics, np.ndarray]:
         """Stacked kinematics (each ``(N, n)``) and targets ``(N, p)`` of ``segments``."""
         kins = [self.cache[s] for s in segments]
         kin = Kinematics(*(torch.cat([k[i] for k in kins]) for i in range(3)))
-        return kin, np.concatenate([self.data.y_all[s.start:s.stop] for s in segments])
+        return kin, np.concatenate([self.data.y_all[s.start : s.stop] for s in segments])
 
     def metrics(self, model: GPIT2PFL, segments: tuple[Segment, ...]) -> dict:
         """:func:`~torch_it2pf.training.evaluation.prediction_metrics` of ``model`` there."""
         kin, y = self.part(segments)
         with torch.no_grad():
             pred = model.infer(kin)
-        return prediction_metrics(y, pred.y.numpy(), self.data.output_names,
-                                  (pred.firing_lower, pred.firing_upper))
+        return prediction_metrics(
+            y, pred.y.numpy(), self.data.output_names, (pred.firing_lower, pred.firing_upper)
+        )
 
 
 def cross_validated(model: GPIT2PFL, kin: FoldKinematics, folds: list[DatasetSplit]) -> dict:
@@ -66,5 +68,9 @@ def cross_validated(model: GPIT2PFL, kin: FoldKinematics, folds: list[DatasetSpl
         y_pred.append(pred.y.numpy())
         lower.append(pred.firing_lower)
         upper.append(pred.firing_upper)
-    return prediction_metrics(np.concatenate(y_true), np.concatenate(y_pred),
-                              kin.data.output_names, (torch.cat(lower), torch.cat(upper)))
+    return prediction_metrics(
+        np.concatenate(y_true),
+        np.concatenate(y_pred),
+        kin.data.output_names,
+        (torch.cat(lower), torch.cat(upper)),
+    )

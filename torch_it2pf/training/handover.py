@@ -24,8 +24,9 @@ __all__ = ["HOLD_S", "first_opening_time", "handover_timing"]
 HOLD_S = 0.25
 
 
-def first_opening_time(theta: np.ndarray, threshold: float, dt: float,
-                       hold_s: float = HOLD_S) -> float | None:
+def first_opening_time(
+    theta: np.ndarray, threshold: float, dt: float, hold_s: float = HOLD_S
+) -> float | None:
     """Seconds from the start to the first rise of ``theta (N,)`` through ``threshold`` (a sample
     above it after one at or below it) after which it stays above for ``hold_s`` seconds (or to
     the end of the episode), or None if there is none.
@@ -43,13 +44,18 @@ def first_opening_time(theta: np.ndarray, threshold: float, dt: float,
     above = theta > threshold
     hold = max(1, int(round(hold_s / dt)))
     for rise in np.flatnonzero(above[1:] & ~above[:-1]) + 1:
-        if above[rise:rise + hold].all():
+        if above[rise : rise + hold].all():
             return float(rise * dt)
     return None
 
 
-def handover_timing(theta_true: np.ndarray, theta_pred: np.ndarray, threshold: float,
-                    dt: float, hold_s: float = HOLD_S) -> dict[str, float | None]:
+def handover_timing(
+    theta_true: np.ndarray,
+    theta_pred: np.ndarray,
+    threshold: float,
+    dt: float,
+    hold_s: float = HOLD_S,
+) -> dict[str, float | None]:
     """Opening times of the true and predicted jaw angle of one episode and their difference.
 
     Args:
@@ -63,8 +69,10 @@ def handover_timing(theta_true: np.ndarray, theta_pred: np.ndarray, threshold: f
         when either never opens.
     """
     if np.shape(theta_true) != np.shape(theta_pred):
-        raise ValueError(f"theta_true and theta_pred differ in shape: {np.shape(theta_true)} and "
-                         f"{np.shape(theta_pred)}")
+        raise ValueError(
+            f"theta_true and theta_pred differ in shape: {np.shape(theta_true)} and "
+            f"{np.shape(theta_pred)}"
+        )
     true_s = first_opening_time(theta_true, threshold, dt, hold_s)
     pred_s = first_opening_time(theta_pred, threshold, dt, hold_s)
     diff = None if true_s is None or pred_s is None else pred_s - true_s

@@ -39,11 +39,15 @@ def load_config_file(path: str | Path) -> dict:
     if not path.is_file():
         raise ValueError(f"config file {path} does not exist")
     try:
-        data = json.loads(path.read_text()) if path.suffix == ".json" else \
-            yaml.safe_load(path.read_text())
+        data = (
+            json.loads(path.read_text())
+            if path.suffix == ".json"
+            else yaml.safe_load(path.read_text())
+        )
     except (json.JSONDecodeError, yaml.YAMLError) as err:
-        raise ValueError(f"config file {path} does not parse: {' '.join(str(err).split())}") \
-            from err
+        raise ValueError(
+            f"config file {path} does not parse: {' '.join(str(err).split())}"
+        ) from err
     if not isinstance(data, dict):
         raise ValueError(f"config file {path} must hold a mapping of options")
     return data
@@ -61,10 +65,14 @@ def option_rows(cls: type, prefix: str = "") -> list[tuple[str, str]]:
             rows += option_rows(hint, f"{prefix}{f.name}.")
         elif typing.get_origin(hint) is dict and args and dataclasses.is_dataclass(args[1]):
             docs, item_hints = _attribute_docs(args[1]), typing.get_type_hints(args[1])
-            rows += [(f"{name}.NAME.{g.name}",
-                      f"{_type_name(item_hints[g.name])}, default {_default(g)!r}: "
-                      + docs.get(g.name, f"{args[1].__name__}.{g.name}").replace("``", ""))
-                     for g in dataclasses.fields(args[1])]
+            rows += [
+                (
+                    f"{name}.NAME.{g.name}",
+                    f"{_type_name(item_hints[g.name])}, default {_default(g)!r}: "
+                    + docs.get(g.name, f"{args[1].__name__}.{g.name}").replace("``", ""),
+                )
+                for g in dataclasses.fields(args[1])
+            ]
         else:
             rows.append((name, f"{_type_name(hint)}, default {_default(f)!r}"))
     return rows
@@ -84,15 +92,23 @@ def _model_rows(option: str) -> list[tuple[str, str]]:
     users: dict[type, list[str]] = {}
     for model in MODEL_NAMES:
         users.setdefault(config_class(model), []).append(model)
-    rows = [(f"{option}.name", f"registry model, default gp_it2pfl; one of "
-                               f"{', '.join(MODEL_NAMES)}")]
+    rows = [
+        (f"{option}.name", f"registry model, default gp_it2pfl; one of {', '.join(MODEL_NAMES)}")
+    ]
     for cls, models in users.items():
         hints = typing.get_type_hints(cls)
-        where = models[0] if len(models) == 1 else \
-            f"{models[0]}; {', '.join(models[1:])} preset some fields"
-        rows += [(f"{option}.{f.name}", f"{_type_name(hints[f.name])}, default {_default(f)!r}"
-                                        f" [{where}]")
-                 for f in dataclasses.fields(cls)]
+        where = (
+            models[0]
+            if len(models) == 1
+            else f"{models[0]}; {', '.join(models[1:])} preset some fields"
+        )
+        rows += [
+            (
+                f"{option}.{f.name}",
+                f"{_type_name(hints[f.name])}, default {_default(f)!r} [{where}]",
+            )
+            for f in dataclasses.fields(cls)
+        ]
     return rows
 
 
@@ -139,8 +155,9 @@ def _coerce(value: object, hint: object, where: str) -> object:
         if isinstance(value, str):
             items = split_top_level(value)
             wants_str = args and args[0] is str
-            value = items if wants_str or not value.strip().startswith("[") else \
-                yaml.safe_load(value)
+            value = (
+                items if wants_str or not value.strip().startswith("[") else yaml.safe_load(value)
+            )
         if not isinstance(value, list | tuple):
             raise ValueError(f"--{where} must be a list, got {value!r}")
         if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
@@ -192,8 +209,10 @@ def _model_config(data: dict, where: str) -> ModelConfig:
     hints = typing.get_type_hints(cls)
     unknown = sorted(set(data) - set(hints))
     if unknown:
-        raise ValueError(f"unknown option --{where}.{unknown[0]} for model {name!r}; valid: "
-                         + ", ".join(f"--{where}.{k}" for k in ("name", *hints)))
+        raise ValueError(
+            f"unknown option --{where}.{unknown[0]} for model {name!r}; valid: "
+            + ", ".join(f"--{where}.{k}" for k in ("name", *hints))
+        )
     return ModelConfig(name, {k: _coerce(v, hints[k], f"{where}.{k}") for k, v in data.items()})
 
 
@@ -208,8 +227,10 @@ def build_config(cls: type, data: dict, prefix: str = "") -> object:
     names = [f.name for f in dataclasses.fields(cls)]
     unknown = [k for k in data if k not in names]
     if unknown:
-        raise ValueError(f"unknown option --{prefix}{unknown[0]}; valid options: "
-                         + ", ".join(_options(cls, prefix)))
+        raise ValueError(
+            f"unknown option --{prefix}{unknown[0]}; valid options: "
+            + ", ".join(_options(cls, prefix))
+        )
     kwargs = {}
     for key, value in data.items():
         if hints[key] is ModelConfig:
@@ -228,5 +249,3 @@ def merge_configs(base: dict, new: dict) -> dict:
         both = isinstance(value, dict) and isinstance(out.get(key), dict)
         out[key] = merge_configs(out[key], value) if both else value
     return out
-
-

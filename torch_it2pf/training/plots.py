@@ -26,8 +26,9 @@ from torch_it2pf.training.evaluation import is_angle  # noqa: E402
 __all__ = ["plot_membership", "plot_predictions", "save_figure"]
 
 
-def plot_membership(model: GPIT2PFL, x: np.ndarray, dt: float, path: str | Path,
-                    title: str = "") -> Path:
+def plot_membership(
+    model: GPIT2PFL, x: np.ndarray, dt: float, path: str | Path, title: str = ""
+) -> Path:
     """Writes the FOU of every rule along one episode ``x (N, n)`` to ``path``.
 
     Returns:
@@ -37,14 +38,23 @@ def plot_membership(model: GPIT2PFL, x: np.ndarray, dt: float, path: str | Path,
     with torch.no_grad():
         lower, upper = model.firing_interval(kin.position)
         prior = model.membership.prior(kin.position)
-        mean = model.membership.posterior(kin.position)[0] if model.config.membership == "gp" \
+        mean = (
+            model.membership.posterior(kin.position)[0]
+            if model.config.membership == "gp"
             else prior
+        )
     t = np.arange(x.shape[0]) * dt
     l = lower.shape[1]
     fig, axes = plt.subplots(l, 1, figsize=(8, 1.8 * l + 0.6), sharex=True, squeeze=False)
     for j, ax in enumerate(axes[:, 0]):
-        ax.fill_between(t, lower[:, j].numpy(), upper[:, j].numpy(), color="gold", alpha=0.6,
-                        label="FOU (LMF..UMF)")
+        ax.fill_between(
+            t,
+            lower[:, j].numpy(),
+            upper[:, j].numpy(),
+            color="gold",
+            alpha=0.6,
+            label="FOU (LMF..UMF)",
+        )
         ax.plot(t, lower[:, j].numpy(), "k-", lw=0.6)
         ax.plot(t, upper[:, j].numpy(), "k-", lw=0.6)
         ax.plot(t, prior[:, j].numpy(), "b--", lw=0.8, label="FCM grade (prior mean)")
@@ -57,8 +67,14 @@ def plot_membership(model: GPIT2PFL, x: np.ndarray, dt: float, path: str | Path,
     return save_figure(fig, path)
 
 
-def plot_predictions(y_true: np.ndarray, predictions: dict[str, np.ndarray], names: list[str],
-                     dt: float, path: str | Path, title: str = "") -> Path:
+def plot_predictions(
+    y_true: np.ndarray,
+    predictions: dict[str, np.ndarray],
+    names: list[str],
+    dt: float,
+    path: str | Path,
+    title: str = "",
+) -> Path:
     """Writes actual vs predicted ``(N, p)`` trajectories, one panel per axis, to ``path``.
 
     Args:

@@ -31,8 +31,9 @@ def _fit(spec: ModelConfig, data: PreparedData):
     return fit_model(spec, data, progress=False)
 
 
-def select_model(spec: ModelConfig, data: PreparedData, config: SelectConfig,
-                 log: Callable[[str], None] = print) -> tuple[ModelConfig, dict]:
+def select_model(
+    spec: ModelConfig, data: PreparedData, config: SelectConfig, log: Callable[[str], None] = print
+) -> tuple[ModelConfig, dict]:
     """The best candidate by validation inside ``data``'s training part.
 
     Args:
@@ -50,10 +51,17 @@ def select_model(spec: ModelConfig, data: PreparedData, config: SelectConfig,
     """
     if not config.candidates:
         raise ValueError("select.candidates is empty: give at least one candidate")
-    inner = DatasetSplit(data.split.train, in_time=data.split.in_time,
-                         gap_frames=data.split.gap_frames)  # no val, no test
-    folds = validation_folds(inner, data.fps, folds=config.folds, fraction=config.validation,
-                             seed=config.seed, gap_s=config.gap_s)
+    inner = DatasetSplit(
+        data.split.train, in_time=data.split.in_time, gap_frames=data.split.gap_frames
+    )  # no val, no test
+    folds = validation_folds(
+        inner,
+        data.fps,
+        folds=config.folds,
+        fraction=config.validation,
+        seed=config.seed,
+        gap_s=config.gap_s,
+    )
     scores = {}
     for label, overrides in config.candidates.items():
         candidate = ModelConfig(spec.name, {**spec.params, **overrides})
@@ -61,13 +69,13 @@ def select_model(spec: ModelConfig, data: PreparedData, config: SelectConfig,
         for fold in folds:
             fold_data = data.with_split(dataclasses.replace(fold, test=fold.val, val=()))
             model = _fit(candidate, fold_data)
-            metrics = part_metrics(model, fold_data.part("test"), fold_data.dt,
-                                   fold_data.output_names)
+            metrics = part_metrics(
+                model, fold_data.part("test"), fold_data.dt, fold_data.output_names
+            )
             fold_rmse.append(float(metrics["mean_axis_rmse"]))
         geomean = math.exp(float(np.mean(np.log(fold_rmse))))
         scores[label] = {"geomean_rmse": geomean, "fold_rmse": fold_rmse}
         log(f"select: {label} {geomean:.5g} over {len(folds)} fold(s)")
     chosen = min(scores, key=lambda k: scores[k]["geomean_rmse"])
-    report = {"chosen": chosen, "folds": [f.describe(data.fps) for f in folds],
-              "scores": scores}
+    report = {"chosen": chosen, "folds": [f.describe(data.fps) for f in folds], "scores": scores}
     return ModelConfig(spec.name, {**spec.params, **config.candidates[chosen]}), report

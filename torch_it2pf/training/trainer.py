@@ -46,8 +46,17 @@ from torch_it2pf.training.plots import plot_membership, plot_predictions
 from torch_it2pf.training.prepared import PreparedData, prepare_data
 from torch_it2pf.training.selection import select_model
 
-__all__ = ["RUN_FILES", "TrainResult", "check_output_dir", "evaluate_parts", "fit_model", "slug",
-           "train", "write_json", "write_plots"]
+__all__ = [
+    "RUN_FILES",
+    "TrainResult",
+    "check_output_dir",
+    "evaluate_parts",
+    "fit_model",
+    "slug",
+    "train",
+    "write_json",
+    "write_plots",
+]
 
 #: what :func:`train` writes; a directory holding anything else is never replaced
 RUN_FILES = ("checkpoint", "train_config.json", "metrics.json", "plots")
@@ -92,30 +101,47 @@ def fit_model(spec: ModelConfig, data: PreparedData, progress: bool = True) -> n
 
 def evaluate_parts(model: nn.Module, data: PreparedData) -> dict[str, dict[str, float]]:
     """:func:`~torch_it2pf.training.evaluation.part_metrics` of every non-empty part."""
-    return {name: part_metrics(model, data.part(name), data.dt, data.output_names)
-            for name in ("train", "val", "test") if data.split.part(name)}
+    return {
+        name: part_metrics(model, data.part(name), data.dt, data.output_names)
+        for name in ("train", "val", "test")
+        if data.split.part(name)
+    }
 
 
-def write_plots(models: dict[str, nn.Module], data: PreparedData, directory: Path,
-                part: str = "test") -> list[Path]:
+def write_plots(
+    models: dict[str, nn.Module], data: PreparedData, directory: Path, part: str = "test"
+) -> list[Path]:
     """Predictions of ``models`` on the first episode of ``part`` (train if it is empty), and
     the FOUs of the models with GP membership functions; returns the files written."""
     chosen = data.part(part) if data.split.part(part) else data.part("train")
     piece = chosen.pieces()[0]
     episode = chosen.segments[0].episode
     x, y = chosen.x[piece], chosen.y[piece]
-    sub = dataclasses.replace(chosen, x=x, y=y, episode_index=chosen.episode_index[piece],
-                              segments=chosen.segments[:1])
+    sub = dataclasses.replace(
+        chosen, x=x, y=y, episode_index=chosen.episode_index[piece], segments=chosen.segments[:1]
+    )
     predictions = {label: predict_part(m, sub, data.dt)[0] for label, m in models.items()}
-    files = [plot_predictions(y, predictions, data.output_names, data.dt,
-                              directory / f"predictions_episode{episode}.png",
-                              f"episode {episode}: actual vs predicted")]
+    files = [
+        plot_predictions(
+            y,
+            predictions,
+            data.output_names,
+            data.dt,
+            directory / f"predictions_episode{episode}.png",
+            f"episode {episode}: actual vs predicted",
+        )
+    ]
     for label, model in models.items():
         if isinstance(model, GPIT2PFL) and model.config.membership == "gp":
-            files.append(plot_membership(model, x, data.dt,
-                                         directory / f"membership_{slug(label)}_episode"
-                                                     f"{episode}.png",
-                                         f"{label}: membership FOU per rule, episode {episode}"))
+            files.append(
+                plot_membership(
+                    model,
+                    x,
+                    data.dt,
+                    directory / f"membership_{slug(label)}_episode{episode}.png",
+                    f"{label}: membership FOU per rule, episode {episode}",
+                )
+            )
     return files
 
 
@@ -132,11 +158,15 @@ def check_output_dir(path: str | Path, overwrite: bool) -> Path:
     entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
     foreign = [name for name in entries if name not in RUN_FILES]
     if foreign:
-        raise ValueError(f"output_dir {out} holds files that are not an it2pf-train run "
-                         f"({', '.join(foreign[:5])}); choose another --output_dir")
+        raise ValueError(
+            f"output_dir {out} holds files that are not an it2pf-train run "
+            f"({', '.join(foreign[:5])}); choose another --output_dir"
+        )
     if entries and not overwrite:
-        raise ValueError(f"output_dir {out} already holds a run; pass --overwrite to replace it "
-                         f"or choose another --output_dir")
+        raise ValueError(
+            f"output_dir {out} already holds a run; pass --overwrite to replace it "
+            f"or choose another --output_dir"
+        )
     return out
 
 
@@ -158,8 +188,10 @@ def _run_lock(out: Path) -> Iterator[None]:
                 except (OSError, ValueError):
                     pid = 0
                 if pid and process_alive(pid):
-                    raise ValueError(f"another run (process {pid}) is writing {out}; wait for "
-                                     f"it or choose another --output_dir") from None
+                    raise ValueError(
+                        f"another run (process {pid}) is writing {out}; wait for "
+                        f"it or choose another --output_dir"
+                    ) from None
                 lock.unlink(missing_ok=True)  # left by a run that was killed
         else:
             raise ValueError(f"cannot take the lock {lock} of {out}")
@@ -171,8 +203,13 @@ def _run_lock(out: Path) -> Iterator[None]:
         lock.unlink(missing_ok=True)
 
 
-def train(config: TrainConfig, log: Callable[[str], None] = print,
-          data: PreparedData | None = None, *, replace: bool = True) -> TrainResult:
+def train(
+    config: TrainConfig,
+    log: Callable[[str], None] = print,
+    data: PreparedData | None = None,
+    *,
+    replace: bool = True,
+) -> TrainResult:
     """Fits ``config.model`` on the dataset and writes checkpoint, config, metrics and plots.
 
     Args:
@@ -194,8 +231,10 @@ def train(config: TrainConfig, log: Callable[[str], None] = print,
         data = prepare_data(config) if data is None else data
         log(data.source.describe())
         log(data.split.describe(data.fps))
-        log(f"input {data.input_names} -> output {data.output_names}, "
-            f"{len(data.part('train'))} training samples")
+        log(
+            f"input {data.input_names} -> output {data.output_names}, "
+            f"{len(data.part('train'))} training samples"
+        )
         spec, selection = config.model, None
         if config.select is not None:
             spec, selection = select_model(config.model, data, config.select, log)
@@ -207,13 +246,18 @@ def train(config: TrainConfig, log: Callable[[str], None] = print,
         stage = temporary_sibling(out)
         try:
             model.save(stage / "checkpoint")
-            resolved = dataclasses.replace(config, overwrite=False,
-                                           model=ModelConfig(name, config_to_dict(model.config)))
+            resolved = dataclasses.replace(
+                config, overwrite=False, model=ModelConfig(name, config_to_dict(model.config))
+            )
             write_json(stage / "train_config.json", config_to_dict(resolved))
-            metrics = {"model": name, "dataset": data.source.describe(),
-                       "split": data.split.describe(data.fps), "output_names": data.output_names,
-                       **({"selection": selection} if selection else {}),
-                       **evaluate_parts(model, data)}
+            metrics = {
+                "model": name,
+                "dataset": data.source.describe(),
+                "split": data.split.describe(data.fps),
+                "output_names": data.output_names,
+                **({"selection": selection} if selection else {}),
+                **evaluate_parts(model, data),
+            }
             write_json(stage / "metrics.json", metrics)
             if config.plots:
                 write_plots({name: model}, data, stage / "plots")
@@ -223,8 +267,10 @@ def train(config: TrainConfig, log: Callable[[str], None] = print,
                 shutil.rmtree(stage)
     for part in ("train", "val", "test"):
         if part in metrics:
-            log(f"{part}: mean axis RMSE {metrics[part]['mean_axis_rmse']:.4g}, per axis "
-                + ", ".join(f"{n} {metrics[part][f'rmse_{n}']:.4g}" for n in data.output_names))
+            log(
+                f"{part}: mean axis RMSE {metrics[part]['mean_axis_rmse']:.4g}, per axis "
+                + ", ".join(f"{n} {metrics[part][f'rmse_{n}']:.4g}" for n in data.output_names)
+            )
     checkpoint = out / "checkpoint"
     log(f"wrote {checkpoint} and metrics to {out}")
     return TrainResult(model, data, metrics, out, checkpoint)

@@ -56,9 +56,15 @@ class TuneResult:
     checkpoint: Path
 
 
-def optimize(model: GPIT2PFL, data: TuningData | list[TuningData], names: list[str] | None = None,
-             steps: int = 40, lr: float = 0.05, progress: bool = False,
-             fold_mean: str = "geometric") -> dict:
+def optimize(
+    model: GPIT2PFL,
+    data: TuningData | list[TuningData],
+    names: list[str] | None = None,
+    steps: int = 40,
+    lr: float = 0.05,
+    progress: bool = False,
+    fold_mean: str = "geometric",
+) -> dict:
     """Adam on the raw hyperparameters ``names`` (default all applicable) against
     :func:`~torch_it2pf.training.tuning.tuning_objective`; the best iterate is kept.
 
@@ -74,8 +80,9 @@ def optimize(model: GPIT2PFL, data: TuningData | list[TuningData], names: list[s
     # Adam moves each raw value by about lr per step. A softplus parameter far above 1 (delta =
     # 1000 has raw ~ 1000) would then change by 0.005 % per step: its rate is scaled by its raw
     # size, so every hyperparameter moves by roughly a fraction lr of its value per step.
-    optimizer = torch.optim.Adam([{"params": [p], "lr": lr * max(1.0, float(p.detach().max()))}
-                                  for p in params.values()])
+    optimizer = torch.optim.Adam(
+        [{"params": [p], "lr": lr * max(1.0, float(p.detach().max()))} for p in params.values()]
+    )
     history, best, stopped = [], (math.inf, -1, {}), None
     try:
         for step in tqdm(range(steps + 1), desc="tuning", disable=not progress):
@@ -102,8 +109,13 @@ def optimize(model: GPIT2PFL, data: TuningData | list[TuningData], names: list[s
     with torch.no_grad():
         for name, value in best[2].items():
             params[name].copy_(value)
-    return {"history": history, "initial_loss": history[0], "best_loss": best[0],
-            "best_step": best[1], "stopped": stopped}
+    return {
+        "history": history,
+        "initial_loss": history[0],
+        "best_loss": best[0],
+        "best_step": best[1],
+        "stopped": stopped,
+    }
 
 
 def _move_off_boundary(model: GPIT2PFL) -> list[str]:
@@ -122,14 +134,20 @@ def _sync_config(model: GPIT2PFL) -> None:
     """Copies the tuned scalar hyperparameters into the config (the per-rule GP values live in
     the state dict)."""
     values = hyperparameters(model)
-    update = {"chi": values["chi"], "alpha": values["alpha"], "beta0": values["beta0"],
-              "beta_star": values["beta_star"], "rls_delta": values["delta"],
-              "temperature": values.get("temperature", model.config.temperature)}
+    update = {
+        "chi": values["chi"],
+        "alpha": values["alpha"],
+        "beta0": values["beta0"],
+        "beta_star": values["beta_star"],
+        "rls_delta": values["delta"],
+        "temperature": values.get("temperature", model.config.temperature),
+    }
     model.config = GPIT2PFLConfig.from_dict({**model.config.to_dict(), **update})
 
 
-def tune(config: TuneConfig, log: Callable[[str], None] = print,
-         data: PreparedData | None = None) -> TuneResult:
+def tune(
+    config: TuneConfig, log: Callable[[str], None] = print, data: PreparedData | None = None
+) -> TuneResult:
     """Tunes ``config.checkpoint``; writes the tuned checkpoint, ``report.json`` and plots.
 
     Args:
@@ -143,12 +161,19 @@ def tune(config: TuneConfig, log: Callable[[str], None] = print,
     """
     original = load_model(config.checkpoint)
     if not isinstance(original, GPIT2PFL):
-        raise ValueError(f"it2pf-tune tunes GP-IT2PFL models; {config.checkpoint} holds a "
-                         f"{original.kind} model")
+        raise ValueError(
+            f"it2pf-tune tunes GP-IT2PFL models; {config.checkpoint} holds a {original.kind} model"
+        )
     if data is None:
         data = prepare_data(*config_from_metadata(original.metadata, config))
-    folds = validation_folds(data.split, data.fps, folds=config.folds,
-                             fraction=config.validation, seed=config.seed, gap_s=config.gap_s)
+    folds = validation_folds(
+        data.split,
+        data.fps,
+        folds=config.folds,
+        fraction=config.validation,
+        seed=config.seed,
+        gap_s=config.gap_s,
+    )
     for fold in folds:
         log(f"fold: {fold.describe(data.fps)}")
     kin = FoldKinematics(original, data, [data.split, *folds])
@@ -159,40 +184,71 @@ def tune(config: TuneConfig, log: Callable[[str], None] = print,
     use_soft_reducer(model, config.temperature)
     notes = _move_off_boundary(model)
     initial = hyperparameters(model)
-    fold_data = [tuning_data(model, *kin.part(f.train), *kin.part(f.val),
-                             config.max_fit_samples) for f in folds]
+    fold_data = [
+        tuning_data(model, *kin.part(f.train), *kin.part(f.val), config.max_fit_samples)
+        for f in folds
+    ]
     strides = [d.stride for d in fold_data]
     log(f"{len(folds)} fold(s); unrolled RLS on every {strides}-th fit sample")
-    result = optimize(model, fold_data, config.parameters, config.steps, config.lr,
-                      config.progress, config.fold_mean)
+    result = optimize(
+        model,
+        fold_data,
+        config.parameters,
+        config.steps,
+        config.lr,
+        config.progress,
+        config.fold_mean,
+    )
     after = {"val": cross_validated(model, kin, folds)}
     gain = 1.0 - after["val"]["mean_axis_rmse"] / before["val"]["mean_axis_rmse"]
     kept = gain >= config.min_improvement
     if not kept:  # validation says the tuned values do not generalise: keep the original ones
-        notes.append(f"tuning changed the validation RMSE by {-100 * gain:+.1f} % (needs "
-                     f"-{100 * config.min_improvement:.1f} %): kept the untuned model")
+        notes.append(
+            f"tuning changed the validation RMSE by {-100 * gain:+.1f} % (needs "
+            f"-{100 * config.min_improvement:.1f} %): kept the untuned model"
+        )
         model, after["val"] = copy.deepcopy(original), before["val"]
     else:
         refit_consequents(model, *kin.part(data.split.train))
         _sync_config(model)
-    model.metadata = {**original.metadata, "tuned": {
-        "validation_episodes": [f.episodes("val") for f in folds], "steps": config.steps,
-        "lr": config.lr, "fit_strides": strides, "fold_mean": config.fold_mean,
-        "kept": kept}}
+    model.metadata = {
+        **original.metadata,
+        "tuned": {
+            "validation_episodes": [f.episodes("val") for f in folds],
+            "steps": config.steps,
+            "lr": config.lr,
+            "fit_strides": strides,
+            "fold_mean": config.fold_mean,
+            "kept": kept,
+        },
+    }
     if data.split.test:
         after["test"] = kin.metrics(model, data.split.test)
     out = Path(config.output_dir)
     checkpoint = model.save(out / "checkpoint")
-    report = {"checkpoint": str(config.checkpoint), "folds": [f.describe(data.fps) for f in folds],
-              "fit_strides": strides, "notes": notes, "kept_tuned": kept, **result,
-              "hyperparameters_before": initial, "hyperparameters_after": hyperparameters(model),
-              "before": before, "after": after, "output_names": data.output_names}
+    report = {
+        "checkpoint": str(config.checkpoint),
+        "folds": [f.describe(data.fps) for f in folds],
+        "fit_strides": strides,
+        "notes": notes,
+        "kept_tuned": kept,
+        **result,
+        "hyperparameters_before": initial,
+        "hyperparameters_after": hyperparameters(model),
+        "before": before,
+        "after": after,
+        "output_names": data.output_names,
+    }
     write_json(out / "report.json", report)
     if config.plots:
         write_plots({"before": original, "tuned": model}, data, out / "plots")
     for part in after:
-        log(f"{part}: mean axis RMSE {before[part]['mean_axis_rmse']:.4g} -> "
-            f"{after[part]['mean_axis_rmse']:.4g}")
-    log(f"objective {result['initial_loss']:.4g} -> {result['best_loss']:.4g} (best step "
-        f"{result['best_step']} of {config.steps}); wrote {checkpoint}")
+        log(
+            f"{part}: mean axis RMSE {before[part]['mean_axis_rmse']:.4g} -> "
+            f"{after[part]['mean_axis_rmse']:.4g}"
+        )
+    log(
+        f"objective {result['initial_loss']:.4g} -> {result['best_loss']:.4g} (best step "
+        f"{result['best_step']} of {config.steps}); wrote {checkpoint}"
+    )
     return TuneResult(model, report, out, checkpoint)

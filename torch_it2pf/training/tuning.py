@@ -42,8 +42,17 @@ from torch_it2pf.models.kinematics import Kinematics
 from torch_it2pf.optim import split_global
 from torch_it2pf.type_reduction import TypeReducer
 
-__all__ = ["FOLD_MEANS", "TUNABLE", "TuningData", "hyperparameters", "refit_consequents",
-           "tunable_parameters", "tuning_data", "tuning_objective", "use_soft_reducer"]
+__all__ = [
+    "FOLD_MEANS",
+    "TUNABLE",
+    "TuningData",
+    "hyperparameters",
+    "refit_consequents",
+    "tunable_parameters",
+    "tuning_data",
+    "tuning_objective",
+    "use_soft_reducer",
+]
 
 #: Tunable hyperparameter -> (submodule, raw parameter).
 TUNABLE = {
@@ -91,13 +100,21 @@ def _check(model: object) -> GPIT2PFL:
 def _targets(model: GPIT2PFL, y: object, n: int, name: str) -> Tensor:
     y_t = torch.as_tensor(np.asarray(y), dtype=model.dtype_)
     if y_t.shape != (n, model.n_outputs):
-        raise ValueError(f"{name} must be ({n}, {model.n_outputs}) to match its kinematics, got "
-                         f"{tuple(y_t.shape)}")
+        raise ValueError(
+            f"{name} must be ({n}, {model.n_outputs}) to match its kinematics, got "
+            f"{tuple(y_t.shape)}"
+        )
     return y_t
 
 
-def tuning_data(model: GPIT2PFL, fit_kin: Kinematics, fit_y: object, val_kin: Kinematics,
-                val_y: object, max_fit_samples: int | None = None) -> TuningData:
+def tuning_data(
+    model: GPIT2PFL,
+    fit_kin: Kinematics,
+    fit_y: object,
+    val_kin: Kinematics,
+    val_y: object,
+    max_fit_samples: int | None = None,
+) -> TuningData:
     """Regressors and scaled targets of the fit sequence and the validation targets, once.
 
     Args:
@@ -114,8 +131,9 @@ def tuning_data(model: GPIT2PFL, fit_kin: Kinematics, fit_y: object, val_kin: Ki
         targets = (_targets(model, fit_y, n_fit, "fit_y") - model.output_mean) / model.output_std
     stride = 1 if not max_fit_samples else max(1, math.ceil(n_fit / max_fit_samples))
     val_t = _targets(model, val_y, val_kin.position.shape[0], "val_y")
-    return TuningData(fit_kin.position[::stride], regressors[::stride], targets[::stride],
-                      val_kin, val_t, stride)
+    return TuningData(
+        fit_kin.position[::stride], regressors[::stride], targets[::stride], val_kin, val_t, stride
+    )
 
 
 def use_soft_reducer(model: GPIT2PFL, temperature: float) -> None:
@@ -135,13 +153,19 @@ def tunable_parameters(model: GPIT2PFL, names: list[str] | None = None) -> dict[
         ValueError: on an unknown or inapplicable name.
     """
     model = _check(model)
-    applicable = [n for n in TUNABLE if not (n in _GP_ONLY and model.config.membership != "gp")
-                  and not (n == "temperature" and model.config.type_reducer != "soft")]
+    applicable = [
+        n
+        for n in TUNABLE
+        if not (n in _GP_ONLY and model.config.membership != "gp")
+        and not (n == "temperature" and model.config.type_reducer != "soft")
+    ]
     names = applicable if names is None else list(names)
     bad = [n for n in names if n not in applicable]
     if bad:
-        raise ValueError(f"cannot tune {bad}: tunable here are {applicable} (temperature needs "
-                         "the soft type reducer, GP terms the gp membership)")
+        raise ValueError(
+            f"cannot tune {bad}: tunable here are {applicable} (temperature needs "
+            "the soft type reducer, GP terms the gp membership)"
+        )
     return {n: getattr(getattr(model, TUNABLE[n][0]), TUNABLE[n][1]) for n in names}
 
 
@@ -149,17 +173,20 @@ def hyperparameters(model: GPIT2PFL) -> dict[str, float | list[float]]:
     """The constrained values of every tunable hyperparameter (for reports)."""
     model = _check(model)
     values = {
-        "alpha": model.membership.alpha, "outputscale": model.membership.outputscale,
-        "lengthscale": model.membership.lengthscale, "noise_std": model.membership.noise_std,
-        "chi": model.membership.chi, "beta0": model.rls.beta0,
-        "beta_star": model.rls.beta_star, "delta": model.rls.delta,
+        "alpha": model.membership.alpha,
+        "outputscale": model.membership.outputscale,
+        "lengthscale": model.membership.lengthscale,
+        "noise_std": model.membership.noise_std,
+        "chi": model.membership.chi,
+        "beta0": model.rls.beta0,
+        "beta_star": model.rls.beta_star,
+        "delta": model.rls.delta,
         "temperature": model.type_reducer.temperature,
     }
     return {k: v.detach().tolist() for k, v in values.items() if v is not None}
 
 
-def _consequents(model: GPIT2PFL, position: Tensor, regressors: Tensor,
-                 targets: Tensor) -> Tensor:
+def _consequents(model: GPIT2PFL, position: Tensor, regressors: Tensor, targets: Tensor) -> Tensor:
     weights = model.membership.prior(position)
     state = model._fit_consequents(regressors, targets, weights, differentiable=True)
     if model.config.rls_mode == "global":
@@ -167,8 +194,9 @@ def _consequents(model: GPIT2PFL, position: Tensor, regressors: Tensor,
     return state.H
 
 
-def tuning_objective(model: GPIT2PFL, data: TuningData | Sequence[TuningData],
-                     fold_mean: str = "geometric") -> Tensor:
+def tuning_objective(
+    model: GPIT2PFL, data: TuningData | Sequence[TuningData], fold_mean: str = "geometric"
+) -> Tensor:
     """Validation MSE (output z-score units, 0-d) of ``model`` with H re-fitted on the fit data.
 
     Differentiable in every raw hyperparameter of :data:`TUNABLE` (module docstring).
@@ -204,8 +232,9 @@ def refit_consequents(model: GPIT2PFL, kin: Kinematics, y: object) -> GPIT2PFL:
     model = _check(model)
     if model.config.membership == "gp":
         model.membership.refresh()
-    targets = (_targets(model, y, kin.position.shape[0], "y") - model.output_mean) / \
-        model.output_std
+    targets = (
+        _targets(model, y, kin.position.shape[0], "y") - model.output_mean
+    ) / model.output_std
     weights = model.membership.prior(kin.position)
     model.rls.store_state(model._fit_consequents(model.regressor(kin), targets, weights))
     return model

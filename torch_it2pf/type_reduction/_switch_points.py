@@ -19,8 +19,13 @@ Conventions shared by all reducers:
 import torch
 from torch import Tensor
 
-__all__ = ["admissible_range", "settle_left", "sort_rules", "switch_point_candidates",
-           "vertex_average"]
+__all__ = [
+    "admissible_range",
+    "settle_left",
+    "sort_rules",
+    "switch_point_candidates",
+    "vertex_average",
+]
 
 
 def sort_rules(y: Tensor, w_lower: Tensor, w_upper: Tensor) -> tuple[Tensor, Tensor, Tensor]:
@@ -129,8 +134,14 @@ def vertex_average(y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor, k: Tensor
     return (weights * y_sorted).sum(-1, keepdim=True) / weights.sum(-1, keepdim=True)
 
 
-def _near_tie_candidates(y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor, y_prime: Tensor,
-                         k_min: Tensor, k_max: Tensor) -> tuple[Tensor, Tensor]:
+def _near_tie_candidates(
+    y_sorted: Tensor,
+    w_lower: Tensor,
+    w_upper: Tensor,
+    y_prime: Tensor,
+    k_min: Tensor,
+    k_max: Tensor,
+) -> tuple[Tensor, Tensor]:
     """Lowest left candidate over the switch points between the rules within rounding of ``y'``.
 
     Returns ``(k, average)``, each ``(*batch, 1)``.
@@ -154,8 +165,9 @@ def _near_tie_candidates(y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor, y_p
     return best_k, best
 
 
-def settle_left(y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor, k: Tensor, k_min: Tensor,
-                k_max: Tensor) -> Tensor:
+def settle_left(
+    y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor, k: Tensor, k_min: Tensor, k_max: Tensor
+) -> Tensor:
     """Left endpoint by KM steps from switch point ``k``, each kept only if it lowers the average.
 
     The KM stopping test ``y_(k-1) <= y' < y_k`` is fooled where ``y'`` lies within rounding of a
@@ -184,8 +196,7 @@ def settle_left(y_sorted: Tensor, w_lower: Tensor, w_upper: Tensor, k: Tensor, k
         y_next = vertex_average(y_sorted, w_lower, w_upper, k_next)
         lower = y_next < y_prime
         if not bool(lower.any()):
-            k_next, y_next = _near_tie_candidates(y_sorted, w_lower, w_upper, y_prime, k_min,
-                                                  k_max)
+            k_next, y_next = _near_tie_candidates(y_sorted, w_lower, w_upper, y_prime, k_min, k_max)
             lower = y_next < y_prime
             if not bool(lower.any()):
                 break

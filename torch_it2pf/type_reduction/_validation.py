@@ -33,30 +33,39 @@ def check_rule_tensors(y: Tensor, w_lower: Tensor, w_upper: Tensor) -> torch.Siz
         if not tensor.is_floating_point():
             raise ValueError(f"{name} must have a floating dtype, got {tensor.dtype}")
         if tensor.ndim == 0:
-            raise ValueError(f"{name} must have a trailing rule dimension (*batch, R), got a 0-d "
-                             "tensor")
+            raise ValueError(
+                f"{name} must have a trailing rule dimension (*batch, R), got a 0-d tensor"
+            )
     y, w_lower, w_upper = y.detach(), w_lower.detach(), w_upper.detach()
     named = (("y", y), ("w_lower", w_lower), ("w_upper", w_upper))
     if not (y.dtype == w_lower.dtype == w_upper.dtype):
-        raise ValueError(f"y, w_lower and w_upper must share a dtype, got {y.dtype}, "
-                         f"{w_lower.dtype} and {w_upper.dtype}")
+        raise ValueError(
+            f"y, w_lower and w_upper must share a dtype, got {y.dtype}, "
+            f"{w_lower.dtype} and {w_upper.dtype}"
+        )
     try:
         shape = torch.broadcast_shapes(y.shape, w_lower.shape, w_upper.shape)
     except RuntimeError as err:
-        raise ValueError(f"shapes do not broadcast: y {tuple(y.shape)}, w_lower "
-                         f"{tuple(w_lower.shape)}, w_upper {tuple(w_upper.shape)}") from err
+        raise ValueError(
+            f"shapes do not broadcast: y {tuple(y.shape)}, w_lower "
+            f"{tuple(w_lower.shape)}, w_upper {tuple(w_upper.shape)}"
+        ) from err
     if shape[-1] == 0:
         raise ValueError(f"need at least one rule, got rule dimension R = 0 (shape {tuple(shape)})")
     for name, tensor in named:
         if not all_finite(tensor):
             raise ValueError(f"{name} contains NaN or inf")
     if w_lower.numel() and float(w_lower.min()) < 0:
-        raise ValueError(f"w_lower has negative entries (min {float(w_lower.min()):.3g}); firing "
-                         "strengths must be >= 0")
+        raise ValueError(
+            f"w_lower has negative entries (min {float(w_lower.min()):.3g}); firing "
+            "strengths must be >= 0"
+        )
     inverted = w_lower > w_upper
     if bool(inverted.any()):
-        raise ValueError(f"w_lower > w_upper in {int(inverted.sum())} entries; each firing "
-                         "interval must satisfy 0 <= w_lower <= w_upper")
+        raise ValueError(
+            f"w_lower > w_upper in {int(inverted.sum())} entries; each firing "
+            "interval must satisfy 0 <= w_lower <= w_upper"
+        )
     return shape[:-1]
 
 
@@ -83,8 +92,9 @@ def check_temperature(
             raise ValueError(f"temperature must be finite and > 0, got {temperature}")
         tensor = torch.tensor(float(temperature), dtype=like.dtype, device=like.device)
     else:
-        raise ValueError(f"temperature must be a positive number or tensor, got "
-                         f"{type(temperature).__name__}")
+        raise ValueError(
+            f"temperature must be a positive number or tensor, got {type(temperature).__name__}"
+        )
     if not all_finite(tensor.detach()) or bool((tensor.detach() <= 0).any()):
         raise ValueError("temperature must be finite and > 0 everywhere")
     try:
@@ -92,6 +102,8 @@ def check_temperature(
     except RuntimeError:
         broadcast = None
     if broadcast != batch_shape:
-        raise ValueError(f"temperature of shape {tuple(tensor.shape)} does not broadcast to the "
-                         f"batch shape {tuple(batch_shape)}")
+        raise ValueError(
+            f"temperature of shape {tuple(tensor.shape)} does not broadcast to the "
+            f"batch shape {tuple(batch_shape)}"
+        )
     return tensor

@@ -33,8 +33,9 @@ def _reduce_block(
         return reduce_km(y, w_lower, w_upper)
     if method == "ekm":
         return reduce_ekm(y, w_lower, w_upper)
-    raise ValueError("unknown type-reduction method " + method
-                     + "; valid methods: km, ekm, exact, soft")
+    raise ValueError(
+        "unknown type-reduction method " + method + "; valid methods: km, ekm, exact, soft"
+    )
 
 
 def type_reduce(
@@ -80,9 +81,14 @@ def type_reduce(
     for start in range(0, y.shape[0], rows):
         block_temperature = temperature
         if temperature is not None and temperature.dim() > 0:
-            block_temperature = temperature[start:start + rows]
-        y_l, y_r = _reduce_block(method, y[start:start + rows], w_lower[start:start + rows],
-                                 w_upper[start:start + rows], block_temperature)
+            block_temperature = temperature[start : start + rows]
+        y_l, y_r = _reduce_block(
+            method,
+            y[start : start + rows],
+            w_lower[start : start + rows],
+            w_upper[start : start + rows],
+            block_temperature,
+        )
         lefts.append(y_l)
         rights.append(y_r)
     return torch.cat(lefts).reshape(batch_shape), torch.cat(rights).reshape(batch_shape)
@@ -127,8 +133,10 @@ def karnik_mendel(
             negative weights, ``w_lower > w_upper``, mismatched dtypes or non-broadcastable shapes.
     """
     if method not in TYPE_REDUCTION_METHODS:
-        raise ValueError(f"unknown type-reduction method {method!r}; valid methods: "
-                         f"{', '.join(TYPE_REDUCTION_METHODS)}")
+        raise ValueError(
+            f"unknown type-reduction method {method!r}; valid methods: "
+            f"{', '.join(TYPE_REDUCTION_METHODS)}"
+        )
     batch_shape = check_rule_tensors(y, w_lower, w_upper)
     temperature_tensor = check_temperature(temperature, method, y, batch_shape)
     return type_reduce(method, y, w_lower, w_upper, temperature_tensor)

@@ -13,8 +13,9 @@ __all__ = ["TypeReducer"]
 
 
 @torch.jit.unused
-def _validate(method: str, y: Tensor, w_lower: Tensor, w_upper: Tensor,
-              temperature: Tensor | None) -> None:
+def _validate(
+    method: str, y: Tensor, w_lower: Tensor, w_upper: Tensor, temperature: Tensor | None
+) -> None:
     """Eager-mode input checks (the scripted module skips them)."""
     batch_shape = check_rule_tensors(y, w_lower, w_upper)
     check_temperature(temperature, method, y, batch_shape)
@@ -41,8 +42,10 @@ class TypeReducer(nn.Module):
     def __init__(self, method: str = "exact", temperature: float | None = None) -> None:
         super().__init__()
         if method not in TYPE_REDUCTION_METHODS:
-            raise ValueError(f"unknown type-reduction method {method!r}; valid methods: "
-                             f"{', '.join(TYPE_REDUCTION_METHODS)}")
+            raise ValueError(
+                f"unknown type-reduction method {method!r}; valid methods: "
+                f"{', '.join(TYPE_REDUCTION_METHODS)}"
+            )
         check_temperature(temperature, method, torch.empty(()), torch.Size())
         self.method = method
         if temperature is None:

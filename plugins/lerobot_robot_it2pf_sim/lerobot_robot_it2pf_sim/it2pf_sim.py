@@ -38,8 +38,9 @@ class It2pfSim(Robot):
         known = [self.env.model.camera(i).name for i in range(self.env.model.ncam)]
         unknown = [c for c in config.camera_names if c not in known]
         if unknown:
-            raise ValueError(f"scene {config.task!r} has no camera {unknown}; its cameras: "
-                             f"{', '.join(known)}")
+            raise ValueError(
+                f"scene {config.task!r} has no camera {unknown}; its cameras: {', '.join(known)}"
+            )
         self.cameras = tuple(config.camera_names)
         if not config.shadows:
             self.env.model.vis.quality.shadowsize = 0
@@ -102,11 +103,13 @@ class It2pfSim(Robot):
         self._require()
         missing = [j for j in self._joints if j not in action]
         if missing:
-            raise ValueError(f"action lacks joints {missing}; {self.name} needs "
-                             f"{', '.join(self._joints)}")
+            raise ValueError(
+                f"action lacks joints {missing}; {self.name} needs {', '.join(self._joints)}"
+            )
         self.env.step_joints(np.array([float(action[j]) for j in self._joints]))
-        sent = self.env.data.ctrl[np.concatenate([self.env.leader.act_ids,
-                                                  self.env.follower.act_ids])]
+        sent = self.env.data.ctrl[
+            np.concatenate([self.env.leader.act_ids, self.env.follower.act_ids])
+        ]
         return dict(zip(self._joints, sent.tolist(), strict=True))
 
     def disconnect(self) -> None:

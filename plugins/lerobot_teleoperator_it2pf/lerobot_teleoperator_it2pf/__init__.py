@@ -10,5 +10,10 @@ from lerobot_teleoperator_it2pf.config_it2pf_replay_leader import It2pfReplayLea
 from lerobot_teleoperator_it2pf.it2pf_assisted import It2pfAssisted, load_predictor
 from lerobot_teleoperator_it2pf.it2pf_replay_leader import It2pfReplayLeader
 
-__all__ = ["It2pfAssisted", "It2pfAssistedConfig", "It2pfReplayLeader",
-           "It2pfReplayLeaderConfig", "load_predictor"]
+__all__ = [
+    "It2pfAssisted",
+    "It2pfAssistedConfig",
+    "It2pfReplayLeader",
+    "It2pfReplayLeaderConfig",
+    "load_predictor",
+]

@@ -38,8 +38,10 @@ def load_predictor(path: str | Path):
 
     path = Path(path)
     if not path.exists():
-        raise ValueError(f"model {path} does not exist: give a checkpoint directory "
-                         "(it2pf-train) or a TorchScript file (it2pf-export)")
+        raise ValueError(
+            f"model {path} does not exist: give a checkpoint directory "
+            "(it2pf-train) or a TorchScript file (it2pf-export)"
+        )
     model = torch.jit.load(str(path)) if path.is_file() else load_model(path)
     return StreamingPredictor(model)
 
@@ -64,8 +66,10 @@ class It2pfAssisted(Teleoperator):
     @property
     def action_features(self) -> dict[str, type]:
         lead, help_ = self.config.leader_prefix, self.config.assisted_prefix
-        return {**{lead + k: float for k in self.leader.action_features},
-                **{help_ + k: float for k in self._assisted_keys}}
+        return {
+            **{lead + k: float for k in self.leader.action_features},
+            **{help_ + k: float for k in self._assisted_keys},
+        }
 
     @property
     def feedback_features(self) -> dict[str, type]:
@@ -89,12 +93,21 @@ class It2pfAssisted(Teleoperator):
         predictor = load_predictor(self.config.checkpoint)
         safety = None
         if self.config.safety:
-            fields = (json.loads(Path(self.config.safety_config).read_text())
-                      if self.config.safety_config else {})
+            fields = (
+                json.loads(Path(self.config.safety_config).read_text())
+                if self.config.safety_config
+                else {}
+            )
             safety = SafetyConfig(**fields)
-        assist = BimanualAssist(predictor, list(self.leader.action_features),
-                                self._assisted_keys, self.config.leader_prefix,
-                                self.config.assisted_prefix, self.config.start_joints, safety)
+        assist = BimanualAssist(
+            predictor,
+            list(self.leader.action_features),
+            self._assisted_keys,
+            self.config.leader_prefix,
+            self.config.assisted_prefix,
+            self.config.start_joints,
+            safety,
+        )
         assist.warm_up()
         self.leader.connect(calibrate)
         self.assist, self.missed, self.reads = assist, 0, 0
@@ -127,8 +140,9 @@ class It2pfAssisted(Teleoperator):
     def send_feedback(self, feedback: dict[str, float]) -> None:
         """Forward the leader's part of ``feedback`` (keys under ``leader_prefix``) to it."""
         prefix = self.config.leader_prefix
-        self.leader.send_feedback({k.removeprefix(prefix): v for k, v in feedback.items()
-                                   if k.startswith(prefix)})
+        self.leader.send_feedback(
+            {k.removeprefix(prefix): v for k, v in feedback.items() if k.startswith(prefix)}
+        )
 
     def disconnect(self) -> None:
         """Disconnect the leader and drop the model's stream."""

@@ -53,8 +53,9 @@ class It2pfReplayLeader(Teleoperator):
         """Read the episode's joint columns; the replay starts at its first frame."""
         from torch_it2pf.assist.data import load_columns
 
-        (self._frames,) = load_columns(self.config.dataset, self.config.joints,
-                                       [self.config.episode])
+        (self._frames,) = load_columns(
+            self.config.dataset, self.config.joints, [self.config.episode]
+        )
         self.frame = 0
 
     def calibrate(self) -> None:
