@@ -6,7 +6,7 @@ The posterior (eq 18) gives the lower and upper membership functions
 ``clamp(mean -/+ alpha * std, 0, 1)`` (eq 19-20).
 
 What the GP observes. If the observed grades were computed by the same function, at the same
-points, as the prior mean, the posterior mean would equal the prior mean. Following DESIGN.md
+points, as the prior mean, the posterior mean would equal the prior mean. Following docs/design.md
 (section 1, step 7), the m observations are the grades of the *measured* (noisy) inputs, placed at
 the *filtered* inputs where the prior mean and all queries are evaluated: the GP learns how
 measurement noise and filter lag perturb the grades, and its posterior standard deviation grows
