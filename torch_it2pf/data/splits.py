@@ -1,8 +1,8 @@
 """Train / validation / test splits of a dataset by episode, or in time for a single episode.
 
 Split by episode where the data has episodes (docs/design.md, section 2: a split inside one
-trajectory flatters every method). Episodes go to the parts by explicit lists or by seeded fractions. A
-dataset of one episode is split in time instead, ``train | gap | val | gap | test`` with gaps of
+trajectory flatters every method). Episodes go to the parts by explicit lists or by seeded
+fractions. A dataset of one episode is split in time instead, ``train | gap | val | gap | test`` with gaps of
 ``gap_s`` seconds, so that the test samples are not the immediate neighbours of training samples;
 :attr:`DatasetSplit.in_time` records that and :meth:`DatasetSplit.describe` says so.
 
