@@ -2,9 +2,10 @@
 
 Split by episode where the data has episodes (docs/design.md, section 2: a split inside one
 trajectory flatters every method). Episodes go to the parts by explicit lists or by seeded
-fractions. A dataset of one episode is split in time instead, ``train | gap | val | gap | test`` with gaps of
-``gap_s`` seconds, so that the test samples are not the immediate neighbours of training samples;
-:attr:`DatasetSplit.in_time` records that and :meth:`DatasetSplit.describe` says so.
+fractions. A dataset of one episode is split in time instead, ``train | gap | val | gap |
+test`` with gaps of ``gap_s`` seconds, so that the test samples are not the immediate
+neighbours of training samples; :attr:`DatasetSplit.in_time` records that and
+:meth:`DatasetSplit.describe` says so.
 
 Every part is a tuple of :class:`Segment`, a contiguous block ``[start, stop)`` of dataset rows of
 one episode, so episode splits and time splits are handled alike downstream.
