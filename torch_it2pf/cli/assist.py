@@ -23,10 +23,10 @@ import dataclasses
 import json
 import sys
 from pathlib import Path
-from typing import NoReturn
 
 import numpy as np
 
+from torch_it2pf.cli._errors import fail
 from torch_it2pf.sim.env import TASKS
 
 __all__ = ["build_parser", "main"]
@@ -61,12 +61,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _fail(err: BaseException) -> NoReturn:
-    """Prints ``err`` as one ``error: ...`` line (TorchScript errors end with the Python one) and
-    exits with status 2."""
-    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
-    print(f"error: {lines[-1] if lines else type(err).__name__}", file=sys.stderr)
-    raise SystemExit(2)
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -156,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(args.threads)
         describe, build = _assistant_factory(args)
     except (ValueError, OSError, RuntimeError) as err:
-        _fail(err)
+        fail(err)
     from torch_it2pf.assist import EpisodeMetrics, FrameRecorder, run_episode, summarise
     from torch_it2pf.sim import make_env, make_operator
 
@@ -169,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
             episode = run_episode(env, make_operator(env, seed), build(env, seed),
                                   max_steps=args.max_steps, on_step=recorder)
         except ValueError as err:
-            _fail(err)
+            fail(err)
         m = EpisodeMetrics.of(episode)
         metrics.append(m)
         print(f"seed {seed}: {'success' if m.success else 'failure'} after "

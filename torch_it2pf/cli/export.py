@@ -19,6 +19,7 @@ from pathlib import Path
 
 import torch
 
+from torch_it2pf.cli._errors import one_line
 from torch_it2pf.export import export_model
 from torch_it2pf.export.verify import check_parity, probe_inputs
 from torch_it2pf.registry import load_model
@@ -96,12 +97,6 @@ def _summary(module: torch.jit.ScriptModule, path: Path) -> str:
     return "\n".join(lines)
 
 
-def _one_line(err: BaseException) -> str:
-    """The message of ``err`` on one line (TorchScript errors end with the Python one)."""
-    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
-    return lines[-1] if lines else type(err).__name__
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     args = build_parser().parse_args(argv)
@@ -132,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         os.replace(temp, args.output)
     except (ValueError, OSError, RuntimeError) as err:  # torch.jit.Error is a RuntimeError
-        print(f"error: {_one_line(err)}", file=sys.stderr)
+        print(f"error: {one_line(err)}", file=sys.stderr)
         return 2
     finally:
         temp.unlink(missing_ok=True)

@@ -23,11 +23,11 @@ import shlex
 import sys
 import time
 from pathlib import Path
-from typing import NoReturn
 
 import numpy as np
 import torch
 
+from torch_it2pf.cli._errors import fail
 from torch_it2pf.data.recording import EpisodeStats, create_dataset, write_card
 from torch_it2pf.sim.env import CONTROL_DT, TASKS, TeleopEnv, make_env
 
@@ -55,12 +55,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _fail(err: BaseException) -> NoReturn:
-    """Prints ``err`` as one ``error: ...`` line (TorchScript errors end with the Python one) and
-    exits with status 2."""
-    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
-    print(f"error: {lines[-1] if lines else type(err).__name__}", file=sys.stderr)
-    raise SystemExit(2)
 
 
 class _DropTorchcodecNotice(logging.Filter):
@@ -160,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         _check(args)
     except ValueError as err:
-        _fail(err)
+        fail(err)
     torch.set_num_threads(args.threads)
     _quiet_third_party()
     repo_id = args.repo_id or f"torch-it2pf/{args.task}"
