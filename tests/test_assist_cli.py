@@ -22,27 +22,48 @@ def checkpoint(tmp_path_factory):
     rec = record_episode(env, make_operator(env, 0), max_frames=STEPS)
     model = make_model("neural_network", progress=False, max_epochs=10)
     model.fit(rec.leader_target, rec.follower_target, CONTROL_DT)
-    model.metadata = {"model_name": "neural_network", "input_features": ["action"],
-                      "input_names": ["leader_x", "leader_y", "leader_z"],
-                      "output_features": ["action"],
-                      "output_names": ["follower_x", "follower_y", "follower_z"],
-                      "dataset": {"root": str(BALL)}, "train_episodes": [0]}
+    model.metadata = {
+        "model_name": "neural_network",
+        "input_features": ["action"],
+        "input_names": ["leader_x", "leader_y", "leader_z"],
+        "output_features": ["action"],
+        "output_names": ["follower_x", "follower_y", "follower_z"],
+        "dataset": {"root": str(BALL)},
+        "train_episodes": [0],
+    }
     return model.save(tmp_path_factory.mktemp("assist_cli") / "nn")
 
 
 def _run(args, tmp_path, steps=RUN):
     out = tmp_path / "out.json"
-    assert main(["--task", "ball", "--episodes", "1", "--seed", "0", "--max-steps", str(steps),
-                 "--json", str(out), *args]) == 0
+    assert (
+        main(
+            [
+                "--task",
+                "ball",
+                "--episodes",
+                "1",
+                "--seed",
+                "0",
+                "--max-steps",
+                str(steps),
+                "--json",
+                str(out),
+                *args,
+            ]
+        )
+        == 0
+    )
     return json.loads(out.read_text())
 
 
-def test_safety_is_calibrated_on_the_training_data_of_the_metadata(checkpoint, tmp_path,
-                                                                     capsys):
+def test_safety_is_calibrated_on_the_training_data_of_the_metadata(checkpoint, tmp_path, capsys):
     result = _run(["--checkpoint", str(checkpoint)], tmp_path)
     assert result["driver"] == "neural_network, eager, safety on"
-    assert "it2pf-assist ball (neural_network, eager, safety on): success 0/1" in \
-        capsys.readouterr().out
+    assert (
+        "it2pf-assist ball (neural_network, eager, safety on): success 0/1"
+        in capsys.readouterr().out
+    )
     # seed 0 replays the training episode: in distribution, never held
     assert result["summary"]["hold_fraction"] == 0.0
     assert result["summary"]["episodes"] == 1
@@ -65,11 +86,14 @@ def test_reference_mode_needs_no_model(tmp_path, capsys):
     assert "reference (scripted second limb)" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("args, match", [
-    (["--episodes", "0", "--reference"], "--episodes must be >= 1"),
-    ([], "give --checkpoint or --exported"),
-    (["--checkpoint", "/nonexistent/model"], "does not exist"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--episodes", "0", "--reference"], "--episodes must be >= 1"),
+        ([], "give --checkpoint or --exported"),
+        (["--checkpoint", "/nonexistent/model"], "does not exist"),
+    ],
+)
 def test_argument_errors_exit_2(args, match, capsys):
     with pytest.raises(SystemExit) as err:
         main(["--task", "ball", *args])

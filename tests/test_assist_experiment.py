@@ -9,20 +9,26 @@ from torch_it2pf.assist.experiment_config import ExperimentConfig, TaskData
 from torch_it2pf.assist.fitting import selection_spec, task_columns
 from torch_it2pf.assist.report import markdown
 
-BALL = {"dataset": "datasets/hand_foot_ball", "recording_seed": 0, "train_episodes": [0, 1],
-        "test_episodes": [2]}
+BALL = {
+    "dataset": "datasets/hand_foot_ball",
+    "recording_seed": 0,
+    "train_episodes": [0, 1],
+    "test_episodes": [2],
+}
 
 
 def _write(tmp_path, **raw):
     path = tmp_path / "cfg.json"
-    path.write_text(json.dumps({"seeds": {"first": 1000, "count": 3}, "tasks": {"ball": BALL},
-                                **raw}))
+    path.write_text(
+        json.dumps({"seeds": {"first": 1000, "count": 3}, "tasks": {"ball": BALL}, **raw})
+    )
     return path
 
 
 def test_config_from_json(tmp_path):
-    cfg = ExperimentConfig.from_json(_write(tmp_path, models={"gp_it2pfl": {"n_rules": 8}},
-                                            safety={"max_speed": 0.5}))
+    cfg = ExperimentConfig.from_json(
+        _write(tmp_path, models={"gp_it2pfl": {"n_rules": 8}}, safety={"max_speed": 0.5})
+    )
     assert cfg.seeds == (1000, 1001, 1002)
     assert cfg.safety.max_speed == 0.5 and cfg.tasks["ball"].train_episodes == (0, 1)
     assert cfg.check_tasks(None) == ["ball"]
@@ -30,16 +36,19 @@ def test_config_from_json(tmp_path):
         cfg.check_tasks(["block"])
 
 
-@pytest.mark.parametrize("raw, match", [
-    ({"seeds": [0, 1000]}, "recorded the ball dataset"),
-    ({"seeds": []}, "seeds must not be empty"),
-    ({"models": {"svm": {}}}, "unknown models"),
-    ({"select": {"neural_network": [{}]}}, "not listed in models"),
-    ({"input_feature": "observation.state"}, "input_feature"),
-    ({"output_feature": "observation.leader_ee"}, "output_feature"),
-    ({"safety": {"max_speed": -1}}, "max_speed"),
-    ({"colour": "red"}, "colour"),
-])
+@pytest.mark.parametrize(
+    "raw, match",
+    [
+        ({"seeds": [0, 1000]}, "recorded the ball dataset"),
+        ({"seeds": []}, "seeds must not be empty"),
+        ({"models": {"svm": {}}}, "unknown models"),
+        ({"select": {"neural_network": [{}]}}, "not listed in models"),
+        ({"input_feature": "observation.state"}, "input_feature"),
+        ({"output_feature": "observation.leader_ee"}, "output_feature"),
+        ({"safety": {"max_speed": -1}}, "max_speed"),
+        ({"colour": "red"}, "colour"),
+    ],
+)
 def test_config_errors_name_the_problem(tmp_path, raw, match):
     with pytest.raises(ValueError, match=match):
         ExperimentConfig.from_json(_write(tmp_path, **raw))
@@ -54,12 +63,17 @@ def test_task_data_rejects_overlapping_or_empty_splits():
 
 def test_task_columns_follow_the_feature_names(tmp_path):
     cfg = ExperimentConfig.from_json(_write(tmp_path))
-    peg = ExperimentConfig(tasks={"peg_transfer": TaskData("d", 0, (0,), (1,))}, seeds=(5,),
-                           input_feature="observation.leader_ee")
+    peg = ExperimentConfig(
+        tasks={"peg_transfer": TaskData("d", 0, (0,), (1,))},
+        seeds=(5,),
+        input_feature="observation.leader_ee",
+    )
     cols = task_columns(peg, "peg_transfer")
     assert cols["input"] == ("observation.leader_ee", ["x", "y", "z", "theta"])
-    assert cols["output"] == ("action", ["follower_x", "follower_y", "follower_z",
-                                         "follower_theta"])
+    assert cols["output"] == (
+        "action",
+        ["follower_x", "follower_y", "follower_z", "follower_theta"],
+    )
     ball = task_columns(cfg, "ball")
     assert selection_spec(*ball["input"]) == "action[leader_x,leader_y,leader_z]"
 
@@ -67,22 +81,38 @@ def test_task_columns_follow_the_feature_names(tmp_path):
 def _run(success, rmse_y, end):
     episode = {"object_end": end}
     zero = dict.fromkeys(INTERVENTIONS, 0.0)
-    return {"summary": {"episodes": 1, "successes": int(success), "completion_time_mean": 8.0,
-                        "completion_time_std": 0.0, "rmse": {"x": 0.001, "y": rmse_y, "z": 0.002},
-                        "interventions": {**zero, "ood_hold": 2.0, "velocity": 1.0},
-                        "follower_lift_rate": 1.0},
-            "episodes": [episode]}
+    return {
+        "summary": {
+            "episodes": 1,
+            "successes": int(success),
+            "completion_time_mean": 8.0,
+            "completion_time_std": 0.0,
+            "rmse": {"x": 0.001, "y": rmse_y, "z": 0.002},
+            "interventions": {**zero, "ood_hold": 2.0, "velocity": 1.0},
+            "follower_lift_rate": 1.0,
+        },
+        "episodes": [episode],
+    }
 
 
 def test_markdown_rows():
-    result = {"seeds": [1000], "dataset": "d", "recording_seed": 0, "train_episodes": [0],
-              "test_episodes": [1], "input": {"feature": "action", "names": ["leader_x"]},
-              "output": {"feature": "action", "names": ["follower_x"]},
-              "runs": {"reference": _run(True, 0.0, [0.0, 0.0, 0.0]),
-                       "gp_it2pfl": {**_run(False, 0.025, [0.03, 0.04, 0.0]),
-                                     "selected": {"n_rules": 8},
-                                     "held_out_rmse": {"follower_x": 0.001, "follower_y": 0.02,
-                                                       "follower_z": 0.003}}}}
+    result = {
+        "seeds": [1000],
+        "dataset": "d",
+        "recording_seed": 0,
+        "train_episodes": [0],
+        "test_episodes": [1],
+        "input": {"feature": "action", "names": ["leader_x"]},
+        "output": {"feature": "action", "names": ["follower_x"]},
+        "runs": {
+            "reference": _run(True, 0.0, [0.0, 0.0, 0.0]),
+            "gp_it2pfl": {
+                **_run(False, 0.025, [0.03, 0.04, 0.0]),
+                "selected": {"n_rules": 8},
+                "held_out_rmse": {"follower_x": 0.001, "follower_y": 0.02, "follower_z": 0.003},
+            },
+        },
+    }
     text = markdown({"ball": result}, "CMD")
     rows = [line for line in text.splitlines() if line.startswith("| gp_it2pfl")]
     cells = [c.strip() for c in rows[0].strip("|").split("|")]
@@ -103,11 +133,21 @@ def test_plot_traces_writes_a_png(tmp_path):
     n = 50
     ref = np.stack([np.linspace(0, 0.1, n)] * 3, axis=1)
     episode = AssistEpisode(
-        task="ball", assisted=True, leader_target=ref, follower_command=ref + 0.01,
-        follower_reference=ref, success=np.zeros(n, bool), distance=np.zeros(n),
-        width=np.zeros(n), interventions=np.zeros((n, len(INTERVENTIONS)), bool),
-        contact=np.ones((n, 2), bool), object_pos=np.zeros((n, 3)) + [0, 0, 0.1],
-        object_z0=0.0, follower_names=("x", "y", "z"), predicted_index=(0, 1, 2))
+        task="ball",
+        assisted=True,
+        leader_target=ref,
+        follower_command=ref + 0.01,
+        follower_reference=ref,
+        success=np.zeros(n, bool),
+        distance=np.zeros(n),
+        width=np.zeros(n),
+        interventions=np.zeros((n, len(INTERVENTIONS)), bool),
+        contact=np.ones((n, 2), bool),
+        object_pos=np.zeros((n, 3)) + [0, 0, 0.1],
+        object_z0=0.0,
+        follower_names=("x", "y", "z"),
+        predicted_index=(0, 1, 2),
+    )
     path = plot_traces({"model": episode}, ["y", "z"], tmp_path / "t.png", title="T")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

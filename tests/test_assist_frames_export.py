@@ -23,16 +23,27 @@ TRACKING = TrackerConfig(noise=0.002, latency=0.02, dropout=0.1)
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("frame_run")
-    config = build_config(TrainConfig, {
-        "dataset": {"root": str(ROOT)}, "output_dir": str(out / "run"), "plots": False,
-        "progress": False, "split": {"train_episodes": [0, 1], "test_episodes": [4]},
-        "input": ["action[leader_x,leader_y,leader_z]"],
-        "output": ["action[follower_x,follower_y,follower_z]"],
-        "context": {"start": {"source": "observation.object_pose[x,y]"}},
-        "frames": {"object": {"origin": ["context.start[x,y]"],
-                              "input": ["action[leader_x,leader_y]"],
-                              "output": ["action[follower_x,follower_y]"]}},
-        "model": {"name": "gp_it2pfl", "n_rules": 4}})
+    config = build_config(
+        TrainConfig,
+        {
+            "dataset": {"root": str(ROOT)},
+            "output_dir": str(out / "run"),
+            "plots": False,
+            "progress": False,
+            "split": {"train_episodes": [0, 1], "test_episodes": [4]},
+            "input": ["action[leader_x,leader_y,leader_z]"],
+            "output": ["action[follower_x,follower_y,follower_z]"],
+            "context": {"start": {"source": "observation.object_pose[x,y]"}},
+            "frames": {
+                "object": {
+                    "origin": ["context.start[x,y]"],
+                    "input": ["action[leader_x,leader_y]"],
+                    "output": ["action[follower_x,follower_y]"],
+                }
+            },
+            "model": {"name": "gp_it2pfl", "n_rules": 4},
+        },
+    )
     result = train(config, log=lambda line: None)
     path = out / "model.pt"
     export_model(result.model, path)
@@ -43,13 +54,19 @@ def _episode(model):
     predictor = StreamingPredictor(model)
     calibration = calibrate(predictor, training_inputs(predictor.metadata))
     env = make_env("ball", SEED)
-    assistant = Assistant.build(predictor, env, SafetyConfig(), calibration,
-                                PoseTracker(TRACKING, SEED))
+    assistant = Assistant.build(
+        predictor, env, SafetyConfig(), calibration, PoseTracker(TRACKING, SEED)
+    )
     origins = []
-    episode = run_episode(env, make_operator(env, SEED), assistant, max_steps=STEPS,
-                          on_step=lambda e, t: origins.append(
-                              None if assistant.context is None else
-                              assistant.context["start"].copy()))
+    episode = run_episode(
+        env,
+        make_operator(env, SEED),
+        assistant,
+        max_steps=STEPS,
+        on_step=lambda e, t: origins.append(
+            None if assistant.context is None else assistant.context["start"].copy()
+        ),
+    )
     return episode, assistant, origins, env
 
 
@@ -73,12 +90,14 @@ def test_exported_file_names_the_frame_and_context_and_drives_like_the_eager_mod
 def test_a_live_object_input_holds_through_dropouts_and_the_episode_continues(run):
     eager, _ = run
     predictor = StreamingPredictor(eager)
-    predictor.metadata = {**predictor.metadata,
-                          "input_spec": ["action[leader_x,leader_y]",
-                                         "observation.object_pose[z]"]}
+    predictor.metadata = {
+        **predictor.metadata,
+        "input_spec": ["action[leader_x,leader_y]", "observation.object_pose[z]"],
+    }
     env = make_env("ball", SEED)
-    assistant = Assistant.build(predictor, env, SafetyConfig(), None,
-                                PoseTracker(TrackerConfig(dropout=0.3), SEED))
+    assistant = Assistant.build(
+        predictor, env, SafetyConfig(), None, PoseTracker(TrackerConfig(dropout=0.3), SEED)
+    )
     assert assistant.signals.live_object
     episode = run_episode(env, make_operator(env, SEED), assistant, max_steps=120)
     held = episode.interventions[:, 0]
@@ -90,5 +109,4 @@ def test_the_lerobot_teleoperator_refuses_a_model_with_frames(run):
     from torch_it2pf.assist.bimanual import BimanualAssist
 
     with pytest.raises(ValueError, match="no tracker"):
-        BimanualAssist(StreamingPredictor(run[1]), ["j1"], ["j1"], "left_", "right_", [0.0],
-                       None)
+        BimanualAssist(StreamingPredictor(run[1]), ["j1"], ["j1"], "left_", "right_", [0.0], None)

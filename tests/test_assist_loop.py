@@ -38,9 +38,13 @@ def model(recorded):
     m = make_model("gp_it2pfl", n_rules=3, gp_observations=48, gp_iterations=5)
     m.fit(recorded.leader_target, recorded.follower_target, CONTROL_DT)
     y = recorded.follower_target
-    m.metadata = {"input_features": ["action"], "input_names": LEADER,
-                  "output_features": ["action"], "output_names": FOLLOWER,
-                  "workspace": {"low": y.min(0).tolist(), "high": y.max(0).tolist()}}
+    m.metadata = {
+        "input_features": ["action"],
+        "input_names": LEADER,
+        "output_features": ["action"],
+        "output_names": FOLLOWER,
+        "workspace": {"low": y.min(0).tolist(), "high": y.max(0).tolist()},
+    }
     return m
 
 
@@ -86,8 +90,9 @@ def test_reference_and_assisted_share_the_operator_leader(recorded, assisted):
     assert metrics.position_rmse == 0.0 and metrics.hold_fraction == 0.0
     scored = EpisodeMetrics.of(episode)
     err = episode.follower_command - episode.follower_reference
-    np.testing.assert_allclose([scored.rmse[c] for c in "xyz"], np.sqrt((err**2).mean(0)),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        [scored.rmse[c] for c in "xyz"], np.sqrt((err**2).mean(0)), rtol=1e-12
+    )
     assert scored.duration == pytest.approx(STEPS * CONTROL_DT)
 
 
@@ -113,16 +118,26 @@ def test_summarise_aggregates_episodes():
         n = 4
         ref = np.zeros((n, 3))
         return AssistEpisode(
-            task="ball", assisted=True, leader_target=np.zeros((n, 3)),
-            follower_command=ref + offset, follower_reference=ref,
-            success=np.array(success, bool), distance=np.zeros(n), width=np.zeros(n),
+            task="ball",
+            assisted=True,
+            leader_target=np.zeros((n, 3)),
+            follower_command=ref + offset,
+            follower_reference=ref,
+            success=np.array(success, bool),
+            distance=np.zeros(n),
+            width=np.zeros(n),
             interventions=np.eye(n, len(INTERVENTIONS), dtype=bool),
             contact=np.array([[True, True]] * n),
             object_pos=np.array([[0, 0, 0.0], [0, 0, 0.05], [0, 0, 0.05], [1, 2, 0.0]]),
-            object_z0=0.0, follower_names=("x", "y", "z"), predicted_index=(0, 1, 2))
+            object_z0=0.0,
+            follower_names=("x", "y", "z"),
+            predicted_index=(0, 1, 2),
+        )
 
-    runs = [EpisodeMetrics.of(episode([0, 0, 1, 1], 0.002)),
-            EpisodeMetrics.of(episode([0, 0, 0, 0], 0.004))]
+    runs = [
+        EpisodeMetrics.of(episode([0, 0, 1, 1], 0.002)),
+        EpisodeMetrics.of(episode([0, 0, 0, 0], 0.004)),
+    ]
     s = summarise(runs)
     assert s["successes"] == 1 and s["success_rate"] == 0.5
     assert s["completion_time_mean"] == pytest.approx(0.03) and s["completion_time_std"] == 0
@@ -134,35 +149,50 @@ def test_summarise_aggregates_episodes():
 
 
 def test_signal_map_from_metadata_for_the_tools():
-    names = {"leader": ("x", "y", "z", "roll", "theta"),
-             "follower": ("x", "y", "z", "roll", "theta")}
-    meta = {"input_features": ["action"],
-            "input_names": ["leader_x", "leader_y", "leader_z", "leader_theta"],
-            "output_features": "action",
-            "output_names": ["follower_x", "follower_y", "follower_z", "follower_theta"]}
+    names = {
+        "leader": ("x", "y", "z", "roll", "theta"),
+        "follower": ("x", "y", "z", "roll", "theta"),
+    }
+    meta = {
+        "input_features": ["action"],
+        "input_names": ["leader_x", "leader_y", "leader_z", "leader_theta"],
+        "output_features": "action",
+        "output_names": ["follower_x", "follower_y", "follower_z", "follower_theta"],
+    }
     sig = SignalMap.from_metadata(meta, names, 4, 4)
     assert sig.input_source == "leader_target" and sig.input_index == (0, 1, 2, 4)
     leader = np.array([1.0, 2, 3, 4, 5])
     np.testing.assert_array_equal(sig.model_input(leader, {}), [1, 2, 3, 5])
     target = sig.compose(np.array([7.0, 8, 9, 0.5]), np.array([0.0, 0, 0, 0.25, 0]))
     np.testing.assert_array_equal(target, [7, 8, 9, 0.25, 0.5])  # roll keeps its default
-    pose = {**meta, "input_features": ["observation.leader_ee"],
-            "input_names": ["x", "y", "z", "theta"]}
+    pose = {
+        **meta,
+        "input_features": ["observation.leader_ee"],
+        "input_names": ["x", "y", "z", "theta"],
+    }
     sig = SignalMap.from_metadata(pose, names, 4, 4)
     obs = {"leader_pose": np.array([9.0, 8, 7, 6, 5])}
     np.testing.assert_array_equal(sig.model_input(leader, obs), [9, 8, 7, 5])
 
 
-@pytest.mark.parametrize("change, match", [
-    ({"input_names": None}, "lacks"),
-    ({"input_features": ["action", "observation.leader_ee"]}, "must be one key"),
-    ({"input_names": ["leader_x", "leader_y", "leader_q"]}, "no element named"),
-    ({"output_names": ["follower_x", "follower_y"]}, "2 names"),
-    ({"output_names": ["follower_x", "follower_x", "follower_y"]}, "twice"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"input_names": None}, "lacks"),
+        ({"input_features": ["action", "observation.leader_ee"]}, "must be one key"),
+        ({"input_names": ["leader_x", "leader_y", "leader_q"]}, "no element named"),
+        ({"output_names": ["follower_x", "follower_y"]}, "2 names"),
+        ({"output_names": ["follower_x", "follower_x", "follower_y"]}, "twice"),
+    ],
+)
 def test_signal_map_errors_name_the_problem(change, match):
-    meta = {"input_features": ["action"], "input_names": LEADER, "output_features": ["action"],
-            "output_names": FOLLOWER, **change}
+    meta = {
+        "input_features": ["action"],
+        "input_names": LEADER,
+        "output_features": ["action"],
+        "output_names": FOLLOWER,
+        **change,
+    }
     names = {"leader": ("x", "y", "z"), "follower": ("x", "y", "z")}
     with pytest.raises(ValueError, match=match):
         SignalMap.from_metadata(meta, names, 3, 3)
@@ -173,10 +203,12 @@ def test_build_checks_the_rate_and_the_workspace(model, recorded):
     predictor = StreamingPredictor(model)
     assistant = Assistant.build(predictor, env, SafetyConfig(workspace_margin=0.0))
     y = recorded.follower_target
-    np.testing.assert_allclose(assistant.safety.lower, np.maximum(y.min(0),
-                                                                  env.workspace["follower"][0]))
-    np.testing.assert_allclose(assistant.safety.upper, np.minimum(y.max(0),
-                                                                  env.workspace["follower"][1]))
+    np.testing.assert_allclose(
+        assistant.safety.lower, np.maximum(y.min(0), env.workspace["follower"][0])
+    )
+    np.testing.assert_allclose(
+        assistant.safety.upper, np.minimum(y.max(0), env.workspace["follower"][1])
+    )
     assert math.isinf(assistant.safety.max_distance)  # no calibration: holds off
     predictor.dt = 0.02
     with pytest.raises(ValueError, match="dt = 0.02"):

@@ -32,8 +32,9 @@ def test_grade_weighted_distance_matches_numpy():
         expected = (w * d).sum(-1)
         got = grade_weighted_distance(torch.tensor(z), torch.tensor(c), chi).numpy()
         np.testing.assert_allclose(got, expected, rtol=1e-12)
-    far = grade_weighted_distance(torch.tensor([[100.0, 0, 0]], dtype=torch.float64),
-                                  torch.tensor(c), 2.0)
+    far = grade_weighted_distance(
+        torch.tensor([[100.0, 0, 0]], dtype=torch.float64), torch.tensor(c), 2.0
+    )
     assert 95.0 < float(far) < 105.0  # grows like the distance itself
 
 
@@ -61,8 +62,9 @@ def data():
 def _fit(name, data, **kw):
     xs, ys = data
     index = np.concatenate([np.full(len(a), i) for i, a in enumerate(xs[:2])])
-    model = make_model(name, progress=False, **kw).fit(np.concatenate(xs[:2]),
-                                                       np.concatenate(ys[:2]), DT, index)
+    model = make_model(name, progress=False, **kw).fit(
+        np.concatenate(xs[:2]), np.concatenate(ys[:2]), DT, index
+    )
     return model
 
 
@@ -79,8 +81,11 @@ def network(data):
 def _stream(predictor, x):
     predictor.reset()
     out = [predictor.step(row) for row in x]
-    return (np.stack([o.y for o in out]), np.array([o.distance for o in out]),
-            np.array([o.width for o in out]))
+    return (
+        np.stack([o.y for o in out]),
+        np.array([o.distance for o in out]),
+        np.array([o.width for o in out]),
+    )
 
 
 @pytest.mark.parametrize("which", ["fuzzy", "network"])

@@ -22,8 +22,16 @@ def _layer(dim=3, **kw):
 def test_slow_motion_inside_limits_passes_through_bit_for_bit():
     layer = _layer(dim=5, max_distance=2.0, max_width=1.0)
     t = np.arange(500) * DT
-    path = np.stack([0.2 * np.sin(0.5 * t), 0.1 * np.cos(0.7 * t) - 0.1, 0.05 * t / 5,
-                     0.3 * np.sin(t), 0.5 * np.sin(2 * t)], axis=1)
+    path = np.stack(
+        [
+            0.2 * np.sin(0.5 * t),
+            0.1 * np.cos(0.7 * t) - 0.1,
+            0.05 * t / 5,
+            0.3 * np.sin(t),
+            0.5 * np.sin(2 * t),
+        ],
+        axis=1,
+    )
     for x in path:
         out = layer(x, distance=1.0, width=0.5)
         assert np.array_equal(out, x)
@@ -60,10 +68,13 @@ def test_workspace_clamp_counts_and_keeps_the_bound():
     assert layer.counts["workspace"] == 1
 
 
-@pytest.mark.parametrize("kind, kwargs, call", [
-    ("ood_hold", {"max_distance": 2.0}, {"distance": 3.0}),
-    ("uncertainty_hold", {"max_width": 0.5}, {"width": 0.6}),
-])
+@pytest.mark.parametrize(
+    "kind, kwargs, call",
+    [
+        ("ood_hold", {"max_distance": 2.0}, {"distance": 3.0}),
+        ("uncertainty_hold", {"max_width": 0.5}, {"width": 0.6}),
+    ],
+)
 def test_hold_keeps_the_last_safe_target(kind, kwargs, call):
     layer = _layer(**kwargs)
     start = layer(np.array([0.001, 0.0, 0.0]))
@@ -107,12 +118,18 @@ def test_reset_zeroes_counts():
     assert layer.counts == dict.fromkeys(INTERVENTIONS, 0)
 
 
-@pytest.mark.parametrize("field, value, match", [
-    ("max_speed", 0.0, "max_speed"), ("max_accel", math.inf, "max_accel"),
-    ("max_angular_speed", -1.0, "max_angular_speed"), ("workspace_margin", -0.1, "margin"),
-    ("ood_factor", 0.9, "ood_factor"), ("uncertainty_factor", 0.5, "uncertainty_factor"),
-    ("position_dims", -1, "position_dims"),
-])
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("max_speed", 0.0, "max_speed"),
+        ("max_accel", math.inf, "max_accel"),
+        ("max_angular_speed", -1.0, "max_angular_speed"),
+        ("workspace_margin", -0.1, "margin"),
+        ("ood_factor", 0.9, "ood_factor"),
+        ("uncertainty_factor", 0.5, "uncertainty_factor"),
+        ("position_dims", -1, "position_dims"),
+    ],
+)
 def test_config_rejects_bad_values(field, value, match):
     with pytest.raises(ValueError, match=match):
         SafetyConfig(**{field: value})

@@ -15,17 +15,24 @@ STEPS, SEED = 150, 5000
 
 
 def test_one_iteration_aggregates_expert_labels_and_refits(tmp_path):
-    config = {"dataset": {"root": str(ROOT)}, "split": {"train_episodes": [0],
-                                                        "test_episodes": [4]},
-              "input": ["action[leader_x,leader_y,leader_z]"],
-              "output": ["action[follower_x,follower_y,follower_z]"],
-              "context": {"start": {"source": "observation.object_pose[x,y]"}},
-              "frames": {"o": {"origin": ["context.start[x,y]"],
-                               "input": ["action[leader_x,leader_y]"],
-                               "output": ["action[follower_x,follower_y]"]}},
-              "model": {"name": "gp_it2pfl", "n_rules": 2, "gp_iterations": 10}}
-    record = run_dagger("ball", config, 1, 1, SEED, tmp_path, log=lambda line: None,
-                        max_steps=STEPS)
+    config = {
+        "dataset": {"root": str(ROOT)},
+        "split": {"train_episodes": [0], "test_episodes": [4]},
+        "input": ["action[leader_x,leader_y,leader_z]"],
+        "output": ["action[follower_x,follower_y,follower_z]"],
+        "context": {"start": {"source": "observation.object_pose[x,y]"}},
+        "frames": {
+            "o": {
+                "origin": ["context.start[x,y]"],
+                "input": ["action[leader_x,leader_y]"],
+                "output": ["action[follower_x,follower_y]"],
+            }
+        },
+        "model": {"name": "gp_it2pfl", "n_rules": 2, "gp_iterations": 10},
+    }
+    record = run_dagger(
+        "ball", config, 1, 1, SEED, tmp_path, log=lambda line: None, max_steps=STEPS
+    )
     assert [it["seeds"] for it in record["iterations"]] == [[SEED]]
     assert record["final_train_episodes"] == 2
     final = load_model(tmp_path / "final" / "checkpoint")
@@ -34,8 +41,9 @@ def test_one_iteration_aggregates_expert_labels_and_refits(tmp_path):
     model = load_model(tmp_path / "iter0" / "checkpoint")
     predictor = StreamingPredictor(model)
     env = make_env("ball", SEED)
-    assistant = Assistant.build(predictor, env, SafetyConfig(),
-                                calibrate(predictor, training_inputs(model.metadata)))
+    assistant = Assistant.build(
+        predictor, env, SafetyConfig(), calibrate(predictor, training_inputs(model.metadata))
+    )
     episode = run_episode(env, make_operator(env, SEED), assistant, max_steps=STEPS)
     root = tmp_path / "data_iter1"
     action = load_columns(root, "action", [5])[0]

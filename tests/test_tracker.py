@@ -9,8 +9,11 @@ from torch_it2pf.sim import CONTROL_DT, PoseTracker, TrackerConfig
 
 
 def _obs(t: int) -> dict:
-    return {"object_pose": np.r_[t, 2.0 * t, 0.5, 1.0, 0, 0, 0],
-            "goal_pose": np.r_[9.0, 9, 0, 1, 0, 0, 0], "leader_pose": np.zeros(3)}
+    return {
+        "object_pose": np.r_[t, 2.0 * t, 0.5, 1.0, 0, 0, 0],
+        "goal_pose": np.r_[9.0, 9, 0, 1, 0, 0, 0],
+        "leader_pose": np.zeros(3),
+    }
 
 
 def test_latency_delays_by_whole_steps_and_nothing_before():
@@ -41,8 +44,7 @@ def test_dropout_rate_and_reset_restarts_the_stream():
     assert [tracker(_obs(t)) is None for t in range(3000)] == first
 
 
-@pytest.mark.parametrize("fields", [{"noise": -1.0}, {"latency": float("nan")},
-                                    {"dropout": 1.0}])
+@pytest.mark.parametrize("fields", [{"noise": -1.0}, {"latency": float("nan")}, {"dropout": 1.0}])
 def test_config_errors(fields):
     with pytest.raises(ValueError, match="tracker"):
         TrackerConfig(**fields)
@@ -65,11 +67,13 @@ class _Echo:
 
 def test_a_tracker_dropout_holds_the_follower_and_the_stream_goes_on():
     # the model reads the object's live pose: every lost reading must be held, not raised
-    signals = SignalMap("leader_target", (0, 1, 2), (0, 1, 2), 3,
-                        blocks=(("tracked:object_pose", (0, 1, 2)),))
+    signals = SignalMap(
+        "leader_target", (0, 1, 2), (0, 1, 2), 3, blocks=(("tracked:object_pose", (0, 1, 2)),)
+    )
     assert signals.needs_tracker and signals.live_object
-    layer = SafetyLayer(SafetyConfig(max_speed=1e3, max_accel=1e6), np.full(3, -1e3),
-                        np.full(3, 1e3), CONTROL_DT)
+    layer = SafetyLayer(
+        SafetyConfig(max_speed=1e3, max_accel=1e6), np.full(3, -1e3), np.full(3, 1e3), CONTROL_DT
+    )
     tracker = PoseTracker(TrackerConfig(dropout=0.4), seed=0)
     assistant = Assistant(_Echo(), signals, layer, tracker)
     assistant.reset({"follower_pose": np.zeros(3)})

@@ -25,8 +25,27 @@ from torch_it2pf.assist.runner import AssistEpisode, run_episode
 from torch_it2pf.assist.safety import INTERVENTIONS, SafetyConfig, SafetyLayer
 from torch_it2pf.assist.signals import INPUT_SOURCES, OUTPUT_KEYS, SignalMap
 
-__all__ = ["INPUT_SOURCES", "INTERVENTIONS", "OUTPUT_KEYS", "AssistEpisode", "Assistant",
-           "Calibration", "EpisodeMetrics", "FrameRecorder", "SafetyConfig", "SafetyLayer",
-           "SignalMap", "StepResult", "StreamingPredictor", "calibrate", "completion_time",
-           "grade_weighted_distance", "interval_width", "run_episode", "summarise",
-           "training_workspace", "workspace_bounds", "zscore_distance"]
+__all__ = [
+    "INPUT_SOURCES",
+    "INTERVENTIONS",
+    "OUTPUT_KEYS",
+    "AssistEpisode",
+    "Assistant",
+    "Calibration",
+    "EpisodeMetrics",
+    "FrameRecorder",
+    "SafetyConfig",
+    "SafetyLayer",
+    "SignalMap",
+    "StepResult",
+    "StreamingPredictor",
+    "calibrate",
+    "completion_time",
+    "grade_weighted_distance",
+    "interval_width",
+    "run_episode",
+    "summarise",
+    "training_workspace",
+    "workspace_bounds",
+    "zscore_distance",
+]

@@ -43,15 +43,21 @@ def training_workspace(metadata: dict, n_outputs: int) -> tuple[np.ndarray, np.n
         if isinstance(value, dict) and lo in value and hi in value:
             low, high = (np.asarray(value[k], dtype=np.float64) for k in (lo, hi))
             if low.shape != (n_outputs,) or high.shape != (n_outputs,) or np.any(low > high):
-                raise ValueError(f"metadata[{key!r}] must hold {n_outputs} ordered bounds, got "
-                                 f"{value}")
+                raise ValueError(
+                    f"metadata[{key!r}] must hold {n_outputs} ordered bounds, got {value}"
+                )
             return low, high
     return None
 
 
-def workspace_bounds(env: TeleopEnv, signals: SignalMap, metadata: dict, n_outputs: int,
-                     margin: float,
-                     origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def workspace_bounds(
+    env: TeleopEnv,
+    signals: SignalMap,
+    metadata: dict,
+    n_outputs: int,
+    margin: float,
+    origin: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """The follower's safe box: the environment's workspace, narrowed on the predicted
     components to the training targets' range widened by ``margin`` times that range.
 
@@ -98,9 +104,15 @@ class Assistant:
         context: the episode's latched context values (None until read).
     """
 
-    def __init__(self, predictor: StreamingPredictor, signals: SignalMap,
-                 safety: SafetyLayer | None = None, tracker: PoseTracker | None = None,
-                 frame_bounds: tuple | None = None, context_samples: int = 1) -> None:
+    def __init__(
+        self,
+        predictor: StreamingPredictor,
+        signals: SignalMap,
+        safety: SafetyLayer | None = None,
+        tracker: PoseTracker | None = None,
+        frame_bounds: tuple | None = None,
+        context_samples: int = 1,
+    ) -> None:
         if context_samples < 1:
             raise ValueError(f"context_samples must be >= 1, got {context_samples}")
         self.predictor, self.signals, self.safety = predictor, signals, safety
@@ -114,10 +126,15 @@ class Assistant:
         self._frame_bounds = frame_bounds
 
     @classmethod
-    def build(cls, predictor: StreamingPredictor, env: TeleopEnv,
-              config: SafetyConfig | None = None,
-              calibration: Calibration | None = None,
-              tracker: PoseTracker | None = None, context_samples: int = 1) -> Assistant:
+    def build(
+        cls,
+        predictor: StreamingPredictor,
+        env: TeleopEnv,
+        config: SafetyConfig | None = None,
+        calibration: Calibration | None = None,
+        tracker: PoseTracker | None = None,
+        context_samples: int = 1,
+    ) -> Assistant:
         """Resolve the signals from the model's metadata and set up the safety layer.
 
         Args:
@@ -133,18 +150,31 @@ class Assistant:
                 another rate than the control loop's.
         """
         if not math.isclose(predictor.dt, CONTROL_DT, rel_tol=1e-6):
-            raise ValueError(f"the model was fitted at dt = {predictor.dt} s but the loop runs "
-                             f"at {CONTROL_DT} s; retrain it on {round(1 / CONTROL_DT)} fps data")
-        signals = SignalMap.from_metadata(predictor.metadata, env.target_names,
-                                          predictor.n_inputs, predictor.n_outputs)
+            raise ValueError(
+                f"the model was fitted at dt = {predictor.dt} s but the loop runs "
+                f"at {CONTROL_DT} s; retrain it on {round(1 / CONTROL_DT)} fps data"
+            )
+        signals = SignalMap.from_metadata(
+            predictor.metadata, env.target_names, predictor.n_inputs, predictor.n_outputs
+        )
         if config is None:
             return cls(predictor, signals, tracker=tracker, context_samples=context_samples)
-        low, high = workspace_bounds(env, signals, predictor.metadata, predictor.n_outputs,
-                                     config.workspace_margin)
-        limits = (math.inf, math.inf) if calibration is None else calibration.thresholds(
-            config.ood_factor, config.uncertainty_factor)
-        return cls(predictor, signals, SafetyLayer(config, low, high, CONTROL_DT, *limits),
-                   tracker, (env, predictor.metadata, config.workspace_margin), context_samples)
+        low, high = workspace_bounds(
+            env, signals, predictor.metadata, predictor.n_outputs, config.workspace_margin
+        )
+        limits = (
+            (math.inf, math.inf)
+            if calibration is None
+            else calibration.thresholds(config.ood_factor, config.uncertainty_factor)
+        )
+        return cls(
+            predictor,
+            signals,
+            SafetyLayer(config, low, high, CONTROL_DT, *limits),
+            tracker,
+            (env, predictor.metadata, config.workspace_margin),
+            context_samples,
+        )
 
     def reset(self, obs: dict[str, np.ndarray]) -> None:
         """Start an episode from its first observation."""
@@ -163,13 +193,17 @@ class Assistant:
         if len(self._readings) < self.context_samples:
             return
         self.context = {k: np.mean([r[k] for r in self._readings], axis=0) for k in value}
-        if self.safety is None or self._frame_bounds is None \
-                or not any(self.signals.constant_origin):
+        if (
+            self.safety is None
+            or self._frame_bounds is None
+            or not any(self.signals.constant_origin)
+        ):
             return
         origin = self.signals.origin_value(leader_target, obs, readings, self.context)
         env, metadata, margin = self._frame_bounds
         self.safety.lower, self.safety.upper = workspace_bounds(
-            env, self.signals, metadata, self.predictor.n_outputs, margin, origin)
+            env, self.signals, metadata, self.predictor.n_outputs, margin, origin
+        )
 
     def __call__(self, leader_target: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
         """The follower's target ``(d,)`` for this step, from the leader's ``(d_l,)``.

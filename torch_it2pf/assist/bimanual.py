@@ -58,13 +58,22 @@ class BimanualAssist:
         ValueError: naming the input, output or derived feature that the robot cannot give.
     """
 
-    def __init__(self, predictor: StreamingPredictor, leader_keys: Sequence[str],
-                 assisted_keys: Sequence[str], leader_prefix: str, assisted_prefix: str,
-                 start_joints: Sequence[float], safety: SafetyConfig | None,
-                 dt: float | None = None) -> None:
+    def __init__(
+        self,
+        predictor: StreamingPredictor,
+        leader_keys: Sequence[str],
+        assisted_keys: Sequence[str],
+        leader_prefix: str,
+        assisted_prefix: str,
+        start_joints: Sequence[float],
+        safety: SafetyConfig | None,
+        dt: float | None = None,
+    ) -> None:
         if dt is not None and not math.isclose(dt, predictor.dt, rel_tol=1e-6):
-            raise ValueError(f"the model was fitted at dt = {predictor.dt} s but the loop runs "
-                             f"at {dt} s; record at {round(1 / predictor.dt)} fps")
+            raise ValueError(
+                f"the model was fitted at dt = {predictor.dt} s but the loop runs "
+                f"at {dt} s; record at {round(1 / predictor.dt)} fps"
+            )
         self.predictor, self.dt = predictor, predictor.dt
         self._leader_read = list(leader_keys)
         self.leader_keys = [leader_prefix + k for k in leader_keys]
@@ -74,25 +83,35 @@ class BimanualAssist:
             raise ValueError(f"the leader and assisted keys overlap: {self.action_keys}")
         self.start = np.asarray(start_joints, dtype=np.float64)
         if self.start.shape != (len(self.assisted_keys),) or not np.isfinite(self.start).all():
-            raise ValueError(f"start_joints must be {len(self.assisted_keys)} finite values "
-                             f"({', '.join(self.assisted_keys)}), got {list(start_joints)}")
+            raise ValueError(
+                f"start_joints must be {len(self.assisted_keys)} finite values "
+                f"({', '.join(self.assisted_keys)}), got {list(start_joints)}"
+            )
         meta = predictor.metadata
         if meta.get("frames") or meta.get("context"):
-            raise ValueError(f"the model uses task frames {sorted(meta.get('frames') or {})} / "
-                             f"context {sorted(meta.get('context') or {})}; the assisted "
-                             "teleoperator has no tracker and does not apply them (use "
-                             "it2pf-assist, or train without frames and context)")
-        table = {k: {"shape": (len(self.action_keys),), "names": self.action_keys}
-                 for k in _JOINT_FEATURES}
-        self.derived = {name: self._derived(name, fk, table)
-                        for name, fk in (meta.get("derived") or {}).items()}
+            raise ValueError(
+                f"the model uses task frames {sorted(meta.get('frames') or {})} / "
+                f"context {sorted(meta.get('context') or {})}; the assisted "
+                "teleoperator has no tracker and does not apply them (use "
+                "it2pf-assist, or train without frames and context)"
+            )
+        table = {
+            k: {"shape": (len(self.action_keys),), "names": self.action_keys}
+            for k in _JOINT_FEATURES
+        }
+        self.derived = {
+            name: self._derived(name, fk, table) for name, fk in (meta.get("derived") or {}).items()
+        }
         features = {**table, **{n: d.spec() for n, d in self.derived.items()}}
         self.inputs = self._resolve(meta, "input", features, predictor.n_inputs)
         self.outputs = self._resolve(meta, "output", features, predictor.n_outputs)
         self.ik, self._ik_index, self._out_index = self._output_map()
         bounds = training_workspace(meta, predictor.n_outputs)
-        low, high = bounds if bounds is not None else (np.full(predictor.n_outputs, -np.inf),
-                                                       np.full(predictor.n_outputs, np.inf))
+        low, high = (
+            bounds
+            if bounds is not None
+            else (np.full(predictor.n_outputs, -np.inf), np.full(predictor.n_outputs, np.inf))
+        )
         if safety is not None:
             pad = safety.workspace_margin * (high - low)
             dims = 3 if self.ik is not None else 0
@@ -107,27 +126,33 @@ class BimanualAssist:
     @staticmethod
     def _derived(name: str, fk: dict, table: dict) -> ForwardKinematicsFeature:
         try:
-            return ForwardKinematicsFeature(name, fk["model"], fk["joints"], fk["end_link"],
-                                            table)
+            return ForwardKinematicsFeature(name, fk["model"], fk["joints"], fk["end_link"], table)
         except ValueError as err:
-            raise ValueError(f"the model's derived feature {name!r} ({fk}) cannot be computed "
-                             f"from the robot's joints {table['action']['names']}: {err}") from err
+            raise ValueError(
+                f"the model's derived feature {name!r} ({fk}) cannot be computed "
+                f"from the robot's joints {table['action']['names']}: {err}"
+            ) from err
 
     def _resolve(self, meta: dict, role: str, features: dict, width: int) -> list:
         spec = meta.get(f"{role}_spec")
         if not spec:
-            raise ValueError(f"model metadata lacks {role}_spec: train it with it2pf-train on a "
-                             "dataset recorded from this robot")
+            raise ValueError(
+                f"model metadata lacks {role}_spec: train it with it2pf-train on a "
+                "dataset recorded from this robot"
+            )
         try:
             selections = resolve_selection(spec, features)
         except ValueError as err:
-            raise ValueError(f"the model's {role} {spec} is not available from the robot: {err}. "
-                             "The assisted teleoperator gives elements of action / "
-                             "observation.state named by the robot's action keys and "
-                             "forward-kinematics features derived from them") from err
+            raise ValueError(
+                f"the model's {role} {spec} is not available from the robot: {err}. "
+                "The assisted teleoperator gives elements of action / "
+                "observation.state named by the robot's action keys and "
+                "forward-kinematics features derived from them"
+            ) from err
         if sum(len(s.indices) for s in selections) != width:
-            raise ValueError(f"{role}_spec {spec} selects a different number of columns than "
-                             f"the model's {width}")
+            raise ValueError(
+                f"{role}_spec {spec} selects a different number of columns than the model's {width}"
+            )
         return selections
 
     def _output_map(self) -> tuple[PositionIK | None, list[int], list[int]]:
@@ -137,17 +162,23 @@ class BimanualAssist:
         if keys <= set(_JOINT_FEATURES):
             wrong = [n for n in names if n not in self.assisted_keys]
             if wrong:
-                raise ValueError(f"the model predicts {wrong}, which are not assisted-arm joints "
-                                 f"{self.assisted_keys}")
+                raise ValueError(
+                    f"the model predicts {wrong}, which are not assisted-arm joints "
+                    f"{self.assisted_keys}"
+                )
             return None, [], [self.assisted_keys.index(n) for n in names]
         fk = self.derived.get(next(iter(keys))) if len(keys) == 1 else None
         if fk is None or names != list(fk.names):
-            raise ValueError(f"the model's outputs {[s.spec for s in self.outputs]} must be "
-                             "assisted-arm joints or one derived end-effector position x, y, z")
+            raise ValueError(
+                f"the model's outputs {[s.spec for s in self.outputs]} must be "
+                "assisted-arm joints or one derived end-effector position x, y, z"
+            )
         joints = [n for s in fk.joints for n in s.names]
         if any(j not in self.assisted_keys for j in joints):
-            raise ValueError(f"derived output {fk.name!r} is computed from {joints}, not from "
-                             f"the assisted arm's joints {self.assisted_keys}")
+            raise ValueError(
+                f"derived output {fk.name!r} is computed from {joints}, not from "
+                f"the assisted arm's joints {self.assisted_keys}"
+            )
         index = [self.assisted_keys.index(j) for j in joints]
         return PositionIK(fk.chain, self.start[index]), index, []
 
@@ -173,8 +204,11 @@ class BimanualAssist:
         self._command = self.start.copy()
         self._leader = np.full(len(self.leader_keys), np.nan)
         if self.safety is not None:
-            rest = (self.ik.forward(self.start[self._ik_index]) if self.ik is not None
-                    else self.start[self._out_index])
+            rest = (
+                self.ik.forward(self.start[self._ik_index])
+                if self.ik is not None
+                else self.start[self._out_index]
+            )
             self.safety.reset(np.clip(rest, self.safety.lower, self.safety.upper))
 
     def _model_input(self, joints: np.ndarray) -> np.ndarray | None:
@@ -190,8 +224,7 @@ class BimanualAssist:
         (unprefixed keys; a missing or NaN joint holds the assisted arm and repeats the
         leader's last reading)."""
         read = np.array([float(leader.get(k, np.nan)) for k in self._leader_read])
-        self.last = self.predictor.step(self._model_input(np.concatenate([read,
-                                                                          self._command])))
+        self.last = self.predictor.step(self._model_input(np.concatenate([read, self._command])))
         y = self.last.y
         if self.safety is not None:
             y = self.safety(y, self.last.distance, self.last.width)
@@ -202,5 +235,6 @@ class BimanualAssist:
         elif y is not None:
             self._command[self._out_index] = y
         self._leader = np.where(np.isfinite(read), read, self._leader)
-        return dict(zip(self.action_keys, [*self._leader.tolist(), *self._command.tolist()],
-                        strict=True))
+        return dict(
+            zip(self.action_keys, [*self._leader.tolist(), *self._command.tolist()], strict=True)
+        )

@@ -64,26 +64,45 @@ def labelled_frames(episode: AssistEpisode, task: str):
     if len(episode.observations) != len(episode):
         raise ValueError("run the episode with keep_observations=True")
     for t, obs in enumerate(episode.observations):
-        yield make_frame(obs, episode.leader_target[t], episode.follower_reference[t],
-                         bool(episode.success[t]), TASK_TEXT[task])
+        yield make_frame(
+            obs,
+            episode.leader_target[t],
+            episode.follower_reference[t],
+            bool(episode.success[t]),
+            TASK_TEXT[task],
+        )
 
 
-def _train(config_data: dict, root: Path, train_eps: list[int], test_eps: list[int],
-           out: Path):
+def _train(config_data: dict, root: Path, train_eps: list[int], test_eps: list[int], out: Path):
     from torch_it2pf.training.config import TrainConfig
     from torch_it2pf.training.overrides import build_config, merge_configs
     from torch_it2pf.training.trainer import train
 
-    data = merge_configs(config_data, {
-        "dataset": {"root": str(root)}, "output_dir": str(out), "overwrite": True,
-        "plots": False, "progress": False,
-        "split": {"train_episodes": train_eps, "test_episodes": test_eps, "val_episodes": None}})
+    data = merge_configs(
+        config_data,
+        {
+            "dataset": {"root": str(root)},
+            "output_dir": str(out),
+            "overwrite": True,
+            "plots": False,
+            "progress": False,
+            "split": {"train_episodes": train_eps, "test_episodes": test_eps, "val_episodes": None},
+        },
+    )
     return train(build_config(TrainConfig, data), log=lambda line: None)
 
 
-def run_dagger(task: str, config_data: dict, iterations: int, episodes: int, seed: int,
-               output_dir: Path, safety: SafetyConfig | None = None, log=print,
-               max_steps: int | None = None) -> dict:
+def run_dagger(
+    task: str,
+    config_data: dict,
+    iterations: int,
+    episodes: int,
+    seed: int,
+    output_dir: Path,
+    safety: SafetyConfig | None = None,
+    log=print,
+    max_steps: int | None = None,
+) -> dict:
     """DAgger as in the module docstring; returns the per-iteration record (also written to
     ``output_dir/dagger.json``). The last checkpoint is ``output_dir/final/checkpoint``;
     ``max_steps`` caps the assisted episodes (quick checks).
@@ -92,25 +111,33 @@ def run_dagger(task: str, config_data: dict, iterations: int, episodes: int, see
         ValueError: on a bad task, count, or a dataset without the recording's features.
     """
     if task not in TASKS or iterations < 1 or episodes < 1:
-        raise ValueError(f"need a task of {list(TASKS)}, iterations >= 1 and episodes >= 1; got "
-                         f"{task!r}, {iterations}, {episodes}")
+        raise ValueError(
+            f"need a task of {list(TASKS)}, iterations >= 1 and episodes >= 1; got "
+            f"{task!r}, {iterations}, {episodes}"
+        )
     safety = SafetyConfig() if safety is None else safety
-    original = LeRobotSource(config_data["dataset"]["root"],
-                             config_data["dataset"].get("repo_id"))
+    original = LeRobotSource(config_data["dataset"]["root"], config_data["dataset"].get("repo_id"))
     env = make_env(task, seed)
     missing = sorted(set(dataset_features(env)) - set(original.features))
     if missing:
-        raise ValueError(f"{original.root} lacks {missing}; re-record it with it2pf-record "
-                         "(its card gives the command)")
+        raise ValueError(
+            f"{original.root} lacks {missing}; re-record it with it2pf-record "
+            "(its card gives the command)"
+        )
     split = config_data.get("split", {})
     recorded = [s.episode for s in original.episodes]
     test_eps = list(split.get("test_episodes") or recorded[-1:])
     train_eps = list(split.get("train_episodes") or [e for e in recorded if e not in test_eps])
     if output_dir.exists():
         shutil.rmtree(output_dir)
-    record = {"task": task, "seed_first": seed, "episodes_per_iteration": episodes,
-              "recorded_train_episodes": list(train_eps), "test_episodes": test_eps,
-              "iterations": []}
+    record = {
+        "task": task,
+        "seed_first": seed,
+        "episodes_per_iteration": episodes,
+        "recorded_train_episodes": list(train_eps),
+        "test_episodes": test_eps,
+        "iterations": [],
+    }
     aggregated: list[list[dict]] = []
     for it in range(iterations + 1):
         root = output_dir / f"data_iter{it}"
@@ -132,19 +159,27 @@ def run_dagger(task: str, config_data: dict, iterations: int, episodes: int, see
         for s in seeds:
             env = make_env(task, s)
             assistant = Assistant.build(predictor, env, safety, calibration)
-            episode = run_episode(env, make_operator(env, s), assistant, max_steps=max_steps,
-                                  keep_observations=True)
+            episode = run_episode(
+                env, make_operator(env, s), assistant, max_steps=max_steps, keep_observations=True
+            )
             env.close()
             metrics.append(EpisodeMetrics.of(episode))
             aggregated.append(list(labelled_frames(episode, task)))
         summary = summarise(metrics)
-        record["iterations"].append({"iteration": it, "seeds": seeds,
-                                     "train_episodes": len(eps),
-                                     "successes": summary["successes"],
-                                     "episodes": summary["episodes"],
-                                     "test_rmse": run.metrics.get("test", {})})
-        log(f"iteration {it}: model on {len(eps)} episodes, success "
-            f"{summary['successes']}/{summary['episodes']} on seeds {seeds[0]}..{seeds[-1]}")
+        record["iterations"].append(
+            {
+                "iteration": it,
+                "seeds": seeds,
+                "train_episodes": len(eps),
+                "successes": summary["successes"],
+                "episodes": summary["episodes"],
+                "test_rmse": run.metrics.get("test", {}),
+            }
+        )
+        log(
+            f"iteration {it}: model on {len(eps)} episodes, success "
+            f"{summary['successes']}/{summary['episodes']} on seeds {seeds[0]}..{seeds[-1]}"
+        )
     final = output_dir / "final"
     if final.exists():
         shutil.rmtree(final)
@@ -170,15 +205,25 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         config_data = load_config_file(args.config)
-        safety = SafetyConfig(**(json.loads(args.safety_config.read_text())
-                                 if args.safety_config else {}))
-        record = run_dagger(args.task, config_data, args.iterations, args.episodes, args.seed,
-                            args.output_dir, safety, max_steps=args.max_steps)
+        safety = SafetyConfig(
+            **(json.loads(args.safety_config.read_text()) if args.safety_config else {})
+        )
+        record = run_dagger(
+            args.task,
+            config_data,
+            args.iterations,
+            args.episodes,
+            args.seed,
+            args.output_dir,
+            safety,
+            max_steps=args.max_steps,
+        )
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     record["command"] = "python -m torch_it2pf.assist.dagger " + " ".join(
-        sys.argv[1:] if argv is None else argv)
+        sys.argv[1:] if argv is None else argv
+    )
     (args.output_dir / "dagger.json").write_text(json.dumps(record, indent=1, default=float))
     print(f"wrote {args.output_dir / 'final' / 'checkpoint'} and {args.output_dir / 'dagger.json'}")
     return 0

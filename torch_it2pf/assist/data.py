@@ -19,9 +19,12 @@ from torch_it2pf.data.source import LeRobotSource
 __all__ = ["input_spec", "load_columns", "training_inputs"]
 
 
-def load_columns(root: str | Path, spec: str | Sequence[str],
-                 episodes: Sequence[int] | None = None,
-                 repo_id: str | None = None) -> list[np.ndarray]:
+def load_columns(
+    root: str | Path,
+    spec: str | Sequence[str],
+    episodes: Sequence[int] | None = None,
+    repo_id: str | None = None,
+) -> list[np.ndarray]:
     """The selected columns, one ``(T_i, k)`` float64 array per episode.
 
     Args:
@@ -41,7 +44,7 @@ def load_columns(root: str | Path, spec: str | Sequence[str],
     missing = [e for e in wanted if e not in segments]
     if missing:
         raise ValueError(f"{root} has episodes {sorted(segments)}; asked for {missing}")
-    return [values[segments[e].start:segments[e].stop] for e in wanted]
+    return [values[segments[e].start : segments[e].stop] for e in wanted]
 
 
 def input_spec(metadata: dict) -> list[str]:
@@ -53,8 +56,10 @@ def input_spec(metadata: dict) -> list[str]:
     keys, names = metadata.get("input_features"), metadata.get("input_names")
     keys = [keys] if isinstance(keys, str) else list(keys or [])
     if len(keys) != 1 or not names:
-        raise ValueError(f"model metadata gives no input selection (input_spec, or one of "
-                         f"input_features with input_names); got features {keys}")
+        raise ValueError(
+            f"model metadata gives no input selection (input_spec, or one of "
+            f"input_features with input_names); got features {keys}"
+        )
     return [f"{keys[0]}[{','.join(str(n).removeprefix(keys[0] + '.') for n in names)}]"]
 
 
@@ -70,18 +75,26 @@ def training_inputs(metadata: dict) -> list[np.ndarray]:
     """
     dataset = metadata.get("dataset") or {}
     if not dataset.get("root") or not metadata.get("train_episodes"):
-        raise ValueError("model metadata lacks dataset.root or train_episodes: cannot find the "
-                         "training inputs to calibrate the safety layer (train with "
-                         "it2pf-train, or run without safety)")
+        raise ValueError(
+            "model metadata lacks dataset.root or train_episodes: cannot find the "
+            "training inputs to calibrate the safety layer (train with "
+            "it2pf-train, or run without safety)"
+        )
     if metadata.get("context") or metadata.get("frames"):
         from torch_it2pf.training.config import DataConfig, SplitConfig
         from torch_it2pf.training.prepared import config_from_metadata, prepare_data
 
         episodes = [int(e) for e in metadata["train_episodes"]]
-        config, _ = config_from_metadata(metadata, DataConfig(split=SplitConfig(
-            test=0.0, train_episodes=episodes, test_episodes=[])))
+        config, _ = config_from_metadata(
+            metadata,
+            DataConfig(split=SplitConfig(test=0.0, train_episodes=episodes, test_episodes=[])),
+        )
         data = prepare_data(config)
         part = data.part("train")
         return [part.x[p] for p in part.pieces()]
-    return load_columns(dataset["root"], input_spec(metadata),
-                        [int(e) for e in metadata["train_episodes"]], dataset.get("repo_id"))
+    return load_columns(
+        dataset["root"],
+        input_spec(metadata),
+        [int(e) for e in metadata["train_episodes"]],
+        dataset.get("repo_id"),
+    )

@@ -67,8 +67,13 @@ def _train(cfg: ExperimentConfig, task: str, name: str, episodes: dict, reuse: b
             start = time.perf_counter()
             model = fit_task_model(name, overrides, data, cols, episodes)
             rmse = held_out_rmse(model, episodes["x_test"], episodes["y_test"])
-            record["selection"].append({"overrides": overrides, "held_out_rmse": rmse,
-                                        "fit_s": time.perf_counter() - start})
+            record["selection"].append(
+                {
+                    "overrides": overrides,
+                    "held_out_rmse": rmse,
+                    "fit_s": time.perf_counter() - start,
+                }
+            )
             score = float(np.mean(np.asarray(rmse) / spread))
             record["selection"][-1]["score"] = score
             if best is None or score < best[1]:
@@ -77,8 +82,13 @@ def _train(cfg: ExperimentConfig, task: str, name: str, episodes: dict, reuse: b
         model.save(path)
         record["selected"] = overrides
         (path.parent / f"{name}.selected.json").write_text(json.dumps(overrides))
-    record["held_out_rmse"] = dict(zip(cols["output"][1], held_out_rmse(
-        model, episodes["x_test"], episodes["y_test"]), strict=True))
+    record["held_out_rmse"] = dict(
+        zip(
+            cols["output"][1],
+            held_out_rmse(model, episodes["x_test"], episodes["y_test"]),
+            strict=True,
+        )
+    )
     record["model"] = model
     return record
 
@@ -87,16 +97,25 @@ def _seed_episode(job: tuple) -> tuple[EpisodeMetrics, FrameRecorder | None]:
     """One closed-loop episode on ``seed``: ``(metrics, frames)`` (frames only if asked)."""
     task, seed, model, safety, calibration, record = job
     env = make_env(task, seed)
-    assistant = None if model is None else Assistant.build(
-        StreamingPredictor(model), env, safety, calibration)
+    assistant = (
+        None
+        if model is None
+        else Assistant.build(StreamingPredictor(model), env, safety, calibration)
+    )
     recorder = FrameRecorder() if record else None
     episode = run_episode(env, make_operator(env, seed), assistant, on_step=recorder)
     env.close()
     return EpisodeMetrics.of(episode), recorder
 
 
-def closed_loop(cfg: ExperimentConfig, task: str, model, safety: bool,
-                frames: Path | None = None, ray: RayConfig | None = None) -> dict:
+def closed_loop(
+    cfg: ExperimentConfig,
+    task: str,
+    model,
+    safety: bool,
+    frames: Path | None = None,
+    ray: RayConfig | None = None,
+) -> dict:
     """Run ``model`` (None: the reference) on every seed; summary and per-episode metrics.
 
     Each seed is one task of :func:`~torch_it2pf.parallel.parallel_map` (``ray``; default
@@ -107,48 +126,70 @@ def closed_loop(cfg: ExperimentConfig, task: str, model, safety: bool,
     if model is not None and safety:
         data = cfg.tasks[task]
         cols = task_columns(cfg, task)["input"]
-        inputs = load_columns(data.dataset, selection_spec(*cols), data.train_episodes,
-                              data.repo_id)
+        inputs = load_columns(
+            data.dataset, selection_spec(*cols), data.train_episodes, data.repo_id
+        )
         calibration = calibrate(StreamingPredictor(model), inputs)
-    jobs = [(task, seed, model, cfg.safety if safety and model is not None else None,
-             calibration, frames is not None and i == 0) for i, seed in enumerate(cfg.seeds)]
+    jobs = [
+        (
+            task,
+            seed,
+            model,
+            cfg.safety if safety and model is not None else None,
+            calibration,
+            frames is not None and i == 0,
+        )
+        for i, seed in enumerate(cfg.seeds)
+    ]
     runs = parallel_map(_seed_episode, jobs, ray or RayConfig(off=True))
     per_episode = [metrics for metrics, _ in runs]
     recorder = runs[0][1]
     if recorder is not None:
         outcome = "success" if per_episode[0].success else "failure"
-        recorder.save_strip(frames, title=f"{task}: GP-IT2PFL drives the follower (seed "
-                                          f"{cfg.seeds[0]}, {outcome})")
-    out = {"summary": summarise(per_episode),
-           "episodes": [dataclasses.asdict(m) for m in per_episode]}
+        recorder.save_strip(
+            frames, title=f"{task}: GP-IT2PFL drives the follower (seed {cfg.seeds[0]}, {outcome})"
+        )
+    out = {
+        "summary": summarise(per_episode),
+        "episodes": [dataclasses.asdict(m) for m in per_episode],
+    }
     if calibration is not None:
         out["calibration"] = dataclasses.asdict(calibration)
     return out
 
 
-def run_task(cfg: ExperimentConfig, task: str, reuse: bool = False,
-             ray: RayConfig | None = None) -> dict:
+def run_task(
+    cfg: ExperimentConfig, task: str, reuse: bool = False, ray: RayConfig | None = None
+) -> dict:
     """Train (or reuse) every model of ``task``, run the closed loop (seeds as ``ray`` tasks,
     default serial), write its JSON."""
     data, cols = cfg.tasks[task], task_columns(cfg, task)
     load = load_task_episodes(cfg, task)
-    result = {"task": task, "dataset": data.dataset, "recording_seed": data.recording_seed,
-              "train_episodes": list(data.train_episodes),
-              "test_episodes": list(data.test_episodes), "seeds": list(cfg.seeds),
-              "train_frames": int(sum(len(x) for x in load["x_train"])),
-              "input": {"feature": cols["input"][0], "names": cols["input"][1]},
-              "output": {"feature": cols["output"][0], "names": cols["output"][1]},
-              "safety": dataclasses.asdict(cfg.safety), "runs": {}}
+    result = {
+        "task": task,
+        "dataset": data.dataset,
+        "recording_seed": data.recording_seed,
+        "train_episodes": list(data.train_episodes),
+        "test_episodes": list(data.test_episodes),
+        "seeds": list(cfg.seeds),
+        "train_frames": int(sum(len(x) for x in load["x_train"])),
+        "input": {"feature": cols["input"][0], "names": cols["input"][1]},
+        "output": {"feature": cols["output"][0], "names": cols["output"][1]},
+        "safety": dataclasses.asdict(cfg.safety),
+        "runs": {},
+    }
     result["runs"]["reference"] = closed_loop(cfg, task, None, safety=False, ray=ray)
     for name in cfg.models:
         trained = _train(cfg, task, name, load, reuse)
         model = trained.pop("model")
-        frames = (Path(cfg.frames_dir) / f"assist_{task}.png"
-                  if cfg.frames_dir and name == "gp_it2pfl" else None)
+        frames = (
+            Path(cfg.frames_dir) / f"assist_{task}.png"
+            if cfg.frames_dir and name == "gp_it2pfl"
+            else None
+        )
         result["runs"][name] = {**trained, **closed_loop(cfg, task, model, True, frames, ray)}
         if name in cfg.without_safety:
-            result["runs"][f"{name} (no safety)"] = closed_loop(cfg, task, model, False,
-                                                                ray=ray)
+            result["runs"][f"{name} (no safety)"] = closed_loop(cfg, task, model, False, ray=ray)
     path = Path(cfg.work_dir) / f"{task}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=1))
@@ -161,8 +202,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", type=Path, required=True)
     parser.add_argument("--tasks", nargs="*", default=None, help="subset of the config's tasks")
     parser.add_argument("--reuse", action="store_true", help="reuse saved checkpoints")
-    parser.add_argument("--report-only", action="store_true",
-                        help="only rebuild the tables from the task JSONs present")
+    parser.add_argument(
+        "--report-only",
+        action="store_true",
+        help="only rebuild the tables from the task JSONs present",
+    )
     add_ray_arguments(parser)
     args = parser.parse_args(argv)
     try:

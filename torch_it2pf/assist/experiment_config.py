@@ -93,28 +93,34 @@ class ExperimentConfig:
     def __post_init__(self) -> None:
         unknown = sorted(set(self.tasks) - set(TASKS))
         if unknown or not self.tasks:
-            raise ValueError(f"tasks must be a non-empty subset of {list(TASKS)}, got "
-                             f"{sorted(self.tasks)}")
+            raise ValueError(
+                f"tasks must be a non-empty subset of {list(TASKS)}, got {sorted(self.tasks)}"
+            )
         if not self.seeds:
             raise ValueError("seeds must not be empty")
         for name, data in self.tasks.items():
             if data.recording_seed in self.seeds:
-                raise ValueError(f"seed {data.recording_seed} recorded the {name} dataset; "
-                                 "closed-loop seeds must differ from recording seeds")
+                raise ValueError(
+                    f"seed {data.recording_seed} recorded the {name} dataset; "
+                    "closed-loop seeds must differ from recording seeds"
+                )
         if self.input_feature not in INPUT_SOURCES:
-            raise ValueError(f"input_feature must be one of {list(INPUT_SOURCES)}, got "
-                             f"{self.input_feature!r}")
+            raise ValueError(
+                f"input_feature must be one of {list(INPUT_SOURCES)}, got {self.input_feature!r}"
+            )
         if self.output_feature not in OUTPUT_KEYS:
-            raise ValueError(f"output_feature must be one of {list(OUTPUT_KEYS)}, got "
-                             f"{self.output_feature!r}")
+            raise ValueError(
+                f"output_feature must be one of {list(OUTPUT_KEYS)}, got {self.output_feature!r}"
+            )
         for group in (self.models, self.select, dict.fromkeys(self.without_safety)):
             bad = sorted(set(group) - set(MODEL_NAMES))
             if bad:
                 raise ValueError(f"unknown models {bad}; valid: {list(MODEL_NAMES)}")
         missing = sorted((set(self.select) | set(self.without_safety)) - set(self.models))
         if missing:
-            raise ValueError(f"models {missing} are selected or run without safety but not "
-                             "listed in models")
+            raise ValueError(
+                f"models {missing} are selected or run without safety but not listed in models"
+            )
 
     @classmethod
     def from_json(cls, path: str | Path) -> ExperimentConfig:
@@ -128,10 +134,14 @@ class ExperimentConfig:
             seeds = range(int(seeds["first"]), int(seeds["first"]) + int(seeds["count"]))
         try:
             tasks = {k: TaskData(**v) for k, v in raw.pop("tasks", {}).items()}
-            return cls(tasks=tasks, seeds=tuple(int(s) for s in seeds or ()),
-                       safety=SafetyConfig(**raw.pop("safety", {})),
-                       without_safety=tuple(raw.pop("without_safety", ())),
-                       skip_components=tuple(raw.pop("skip_components", ("roll",))), **raw)
+            return cls(
+                tasks=tasks,
+                seeds=tuple(int(s) for s in seeds or ()),
+                safety=SafetyConfig(**raw.pop("safety", {})),
+                without_safety=tuple(raw.pop("without_safety", ())),
+                skip_components=tuple(raw.pop("skip_components", ("roll",))),
+                **raw,
+            )
         except TypeError as err:
             raise ValueError(f"config {path}: {err}") from err
 

@@ -20,8 +20,13 @@ from torch_it2pf.metrics import rmse_per_axis
 from torch_it2pf.registry import make_model
 from torch_it2pf.sim import CONTROL_DT, make_env
 
-__all__ = ["fit_task_model", "held_out_rmse", "load_task_episodes", "selection_spec",
-           "task_columns"]
+__all__ = [
+    "fit_task_model",
+    "held_out_rmse",
+    "load_task_episodes",
+    "selection_spec",
+    "task_columns",
+]
 
 
 def selection_spec(key: str, names: list[str]) -> str:
@@ -37,9 +42,11 @@ def task_columns(cfg: ExperimentConfig, task: str) -> dict:
     def signal(key: str, role: str) -> tuple[str, list[str]]:
         return (key, [f"{role}_{c}" for c in keep[role]] if key == "action" else keep[role])
 
-    return {"input": signal(cfg.input_feature, "leader"),
-            "output": signal(cfg.output_feature, "follower"),
-            "command": signal("action", "follower")}
+    return {
+        "input": signal(cfg.input_feature, "leader"),
+        "output": signal(cfg.output_feature, "follower"),
+        "command": signal("action", "follower"),
+    }
 
 
 def held_out_rmse(model, xs: list[np.ndarray], ys: list[np.ndarray]) -> list[float]:
@@ -50,23 +57,28 @@ def held_out_rmse(model, xs: list[np.ndarray], ys: list[np.ndarray]) -> list[flo
     return rmse_per_axis(np.concatenate(ys), np.concatenate(preds)).tolist()
 
 
-def fit_task_model(name: str, overrides: dict, data: TaskData, cols: dict,
-                   episodes: dict[str, list[np.ndarray]]) -> object:
+def fit_task_model(
+    name: str, overrides: dict, data: TaskData, cols: dict, episodes: dict[str, list[np.ndarray]]
+) -> object:
     """Fit registry model ``name`` on the training episodes; its metadata says what it reads."""
     x, y = episodes["x_train"], episodes["y_train"]
     index = np.concatenate([np.full(len(a), i) for i, a in enumerate(x)])
     params = {"progress": False, **overrides}
-    model = make_model(name, **params).fit(np.concatenate(x), np.concatenate(y), CONTROL_DT,
-                                           index)
+    model = make_model(name, **params).fit(np.concatenate(x), np.concatenate(y), CONTROL_DT, index)
     x_all, y_all = np.concatenate(x), np.concatenate(y)
     model.metadata = {
-        "model_name": name, "fps": round(1 / CONTROL_DT), "dt": CONTROL_DT,
-        "input_features": [cols["input"][0]], "input_names": cols["input"][1],
+        "model_name": name,
+        "fps": round(1 / CONTROL_DT),
+        "dt": CONTROL_DT,
+        "input_features": [cols["input"][0]],
+        "input_names": cols["input"][1],
         "input_spec": [selection_spec(*cols["input"])],
         "output_spec": [selection_spec(*cols["output"])],
-        "output_features": [cols["output"][0]], "output_names": cols["output"][1],
+        "output_features": [cols["output"][0]],
+        "output_names": cols["output"][1],
         "dataset": {"root": str(Path(data.dataset).resolve()), "repo_id": data.repo_id},
-        "train_episodes": list(data.train_episodes), "test_episodes": list(data.test_episodes),
+        "train_episodes": list(data.train_episodes),
+        "test_episodes": list(data.test_episodes),
         "workspace_bounds": {"lower": y_all.min(0).tolist(), "upper": y_all.max(0).tolist()},
         "input_bounds": {"lower": x_all.min(0).tolist(), "upper": x_all.max(0).tolist()},
     }
@@ -78,8 +90,12 @@ def load_task_episodes(cfg: ExperimentConfig, task: str) -> dict[str, list[np.nd
     ``c_test`` (the follower's commanded target) of ``task``, one array per episode."""
     data, cols = cfg.tasks[task], task_columns(cfg, task)
     parts = (("train", data.train_episodes), ("test", data.test_episodes))
-    out = {f"{v}_{part}": load_columns(data.dataset, selection_spec(*cols[k]), eps, data.repo_id)
-           for v, k in (("x", "input"), ("y", "output")) for part, eps in parts}
-    out["c_test"] = load_columns(data.dataset, selection_spec(*cols["command"]),
-                                 data.test_episodes, data.repo_id)
+    out = {
+        f"{v}_{part}": load_columns(data.dataset, selection_spec(*cols[k]), eps, data.repo_id)
+        for v, k in (("x", "input"), ("y", "output"))
+        for part, eps in parts
+    }
+    out["c_test"] = load_columns(
+        data.dataset, selection_spec(*cols["command"]), data.test_episodes, data.repo_id
+    )
     return out

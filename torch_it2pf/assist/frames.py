@@ -28,11 +28,13 @@ class FrameRecorder:
         frames: ``(step, image (height, width, 3) uint8)`` pairs in order.
     """
 
-    def __init__(self, every: int = 50, camera: str = "overview", width: int = 320,
-                 height: int = 240) -> None:
+    def __init__(
+        self, every: int = 50, camera: str = "overview", width: int = 320, height: int = 240
+    ) -> None:
         if every < 1 or width < 1 or height < 1:
-            raise ValueError(f"every, width and height must be >= 1, got {every}, {width}, "
-                             f"{height}")
+            raise ValueError(
+                f"every, width and height must be >= 1, got {every}, {width}, {height}"
+            )
         self.every, self.camera, self.width, self.height = every, camera, width, height
         self.frames: list[tuple[int, np.ndarray]] = []
 
@@ -55,8 +57,10 @@ class FrameRecorder:
         from torch_it2pf.training.plots import save_figure
 
         if not self.frames or panels < 1:
-            raise ValueError(f"need recorded frames and panels >= 1 (have {len(self.frames)} "
-                             f"frames, panels = {panels})")
+            raise ValueError(
+                f"need recorded frames and panels >= 1 (have {len(self.frames)} "
+                f"frames, panels = {panels})"
+            )
         picks = np.unique(np.linspace(0, len(self.frames) - 1, panels).round().astype(int))
         fig, axes = plt.subplots(1, len(picks), figsize=(2.6 * len(picks), 2.3), squeeze=False)
         for ax, i in zip(axes[0], picks, strict=True):

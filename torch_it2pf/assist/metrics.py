@@ -77,21 +77,28 @@ class EpisodeMetrics:
         if len(episode) == 0:
             raise ValueError("cannot score an empty episode")
         idx = list(episode.predicted_index)
-        per_axis = rmse_per_axis(episode.follower_reference[:, idx],
-                                 episode.follower_command[:, idx]).tolist()
+        per_axis = rmse_per_axis(
+            episode.follower_reference[:, idx], episode.follower_command[:, idx]
+        ).tolist()
         rmse = {episode.follower_names[i]: float(v) for i, v in zip(idx, per_axis, strict=True)}
         counts = episode.interventions.sum(axis=0)
         holds = episode.interventions[:, [INTERVENTIONS.index(k) for k in _HOLDS]].any(axis=1)
         position = [rmse[c] for c in ("x", "y", "z") if c in rmse]
-        return cls(success=bool(episode.success[-1]),
-                   completion_time=completion_time(episode.success, episode.dt),
-                   duration=len(episode) * episode.dt, rmse=rmse,
-                   position_rmse=float(np.mean(position)) if position else math.nan,
-                   interventions={k: int(c) for k, c in zip(INTERVENTIONS, counts, strict=True)},
-                   hold_fraction=float(holds.mean()),
-                   follower_lift=bool(np.any(episode.contact[:, 1] & (
-                       episode.object_pos[:, 2] > episode.object_z0 + LIFT))),
-                   object_end=episode.object_pos[-1].tolist())
+        return cls(
+            success=bool(episode.success[-1]),
+            completion_time=completion_time(episode.success, episode.dt),
+            duration=len(episode) * episode.dt,
+            rmse=rmse,
+            position_rmse=float(np.mean(position)) if position else math.nan,
+            interventions={k: int(c) for k, c in zip(INTERVENTIONS, counts, strict=True)},
+            hold_fraction=float(holds.mean()),
+            follower_lift=bool(
+                np.any(
+                    episode.contact[:, 1] & (episode.object_pos[:, 2] > episode.object_z0 + LIFT)
+                )
+            ),
+            object_end=episode.object_pos[-1].tolist(),
+        )
 
 
 def _mean_std(values: Sequence[float]) -> tuple[float, float]:
@@ -118,8 +125,9 @@ def summarise(metrics: Sequence[EpisodeMetrics]) -> dict:
         "duration_mean": float(np.mean([m.duration for m in metrics])),
         "rmse": {c: float(np.mean([m.rmse[c] for m in metrics])) for c in names},
         "position_rmse": float(np.mean([m.position_rmse for m in metrics])),
-        "interventions": {k: float(np.mean([m.interventions[k] for m in metrics]))
-                          for k in INTERVENTIONS},
+        "interventions": {
+            k: float(np.mean([m.interventions[k] for m in metrics])) for k in INTERVENTIONS
+        },
         "hold_fraction": float(np.mean([m.hold_fraction for m in metrics])),
         "follower_lift_rate": float(np.mean([m.follower_lift for m in metrics])),
     }

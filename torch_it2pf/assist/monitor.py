@@ -28,8 +28,13 @@ from torch import Tensor
 
 from torch_it2pf.clustering import fcm_membership
 
-__all__ = ["Calibration", "calibrate", "grade_weighted_distance", "interval_width",
-           "zscore_distance"]
+__all__ = [
+    "Calibration",
+    "calibrate",
+    "grade_weighted_distance",
+    "interval_width",
+    "zscore_distance",
+]
 
 
 def grade_weighted_distance(z: Tensor, centers: Tensor, chi: float) -> Tensor:

@@ -67,15 +67,19 @@ class StreamingPredictor:
                 n = self.n_inputs
                 self._mean, self._std = model.feature_mean[:n], model.feature_std[:n]
         else:
-            raise ValueError(f"model must be a fitted GPIT2PFL, a baseline regressor or an "
-                             f"exported TorchScript module, got {type(model).__name__}")
+            raise ValueError(
+                f"model must be a fitted GPIT2PFL, a baseline regressor or an "
+                f"exported TorchScript module, got {type(model).__name__}"
+            )
         self._state = None
 
     def _init_exported(self, module: torch.jit.ScriptModule) -> None:
         for name in ("init_state", "step", "input_mean", "input_std", "dt", "metadata_json"):
             if not hasattr(module, name):
-                raise ValueError(f"the TorchScript module has no {name!r}; export it with "
-                                 "torch_it2pf.export.export_model")
+                raise ValueError(
+                    f"the TorchScript module has no {name!r}; export it with "
+                    "torch_it2pf.export.export_model"
+                )
         self.n_inputs, self.n_outputs = int(module.n_inputs), int(module.n_outputs)
         self.dt = float(module.dt)
         self.metadata = dict(json.loads(module.metadata_json).get("metadata", {}))

@@ -64,10 +64,16 @@ class AssistEpisode:
         return int(self.success.shape[0])
 
 
-def run_episode(env: TeleopEnv, operator: ScriptedOperator, assistant: Assistant | None = None,
-                *, seed: int | None = None, max_steps: int | None = None,
-                on_step: Callable[[TeleopEnv, int], None] | None = None,
-                keep_observations: bool = False) -> AssistEpisode:
+def run_episode(
+    env: TeleopEnv,
+    operator: ScriptedOperator,
+    assistant: Assistant | None = None,
+    *,
+    seed: int | None = None,
+    max_steps: int | None = None,
+    on_step: Callable[[TeleopEnv, int], None] | None = None,
+    keep_observations: bool = False,
+) -> AssistEpisode:
     """Run one episode until the operator's script ends (or ``max_steps``).
 
     Args:
@@ -87,9 +93,20 @@ def run_episode(env: TeleopEnv, operator: ScriptedOperator, assistant: Assistant
     if assistant is not None:
         assistant.reset(obs)
     low, high = env.workspace["follower"]
-    rows: dict[str, list] = {k: [] for k in ("leader", "command", "reference", "success",
-                                             "distance", "width", "interventions", "contact",
-                                             "object_pos")}
+    rows: dict[str, list] = {
+        k: []
+        for k in (
+            "leader",
+            "command",
+            "reference",
+            "success",
+            "distance",
+            "width",
+            "interventions",
+            "contact",
+            "object_pos",
+        )
+    }
     object_z0 = float(obs["object_pose"][2])
     observations = []
     while not operator.done and (max_steps is None or len(rows["success"]) < max_steps):
@@ -116,7 +133,8 @@ def run_episode(env: TeleopEnv, operator: ScriptedOperator, assistant: Assistant
     index = tuple(range(len(names))) if assistant is None else assistant.signals.output_index
     d, k = len(names), len(INTERVENTIONS)
     return AssistEpisode(
-        task=env.task_name, assisted=assistant is not None,
+        task=env.task_name,
+        assisted=assistant is not None,
         leader_target=np.asarray(rows["leader"]).reshape(-1, len(env.target_names["leader"])),
         follower_command=np.asarray(rows["command"]).reshape(-1, d),
         follower_reference=np.asarray(rows["reference"]).reshape(-1, d),
@@ -126,5 +144,8 @@ def run_episode(env: TeleopEnv, operator: ScriptedOperator, assistant: Assistant
         interventions=np.asarray(rows["interventions"], dtype=bool).reshape(-1, k),
         contact=np.asarray(rows["contact"], dtype=bool).reshape(-1, 2),
         object_pos=np.asarray(rows["object_pos"], dtype=np.float64).reshape(-1, 3),
-        object_z0=object_z0, observations=observations,
-        follower_names=tuple(names), predicted_index=tuple(index))
+        object_z0=object_z0,
+        observations=observations,
+        follower_names=tuple(names),
+        predicted_index=tuple(index),
+    )

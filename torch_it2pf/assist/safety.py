@@ -29,8 +29,14 @@ import numpy as np
 
 __all__ = ["INTERVENTIONS", "SafetyConfig", "SafetyLayer"]
 
-INTERVENTIONS = ("nonfinite_hold", "ood_hold", "uncertainty_hold", "workspace", "velocity",
-                 "acceleration")
+INTERVENTIONS = (
+    "nonfinite_hold",
+    "ood_hold",
+    "uncertainty_hold",
+    "workspace",
+    "velocity",
+    "acceleration",
+)
 
 
 @dataclass(frozen=True)
@@ -72,12 +78,15 @@ class SafetyConfig:
             raise ValueError(f"workspace_margin must be >= 0, got {self.workspace_margin!r}")
         for name in ("ood_factor", "uncertainty_factor"):
             if not getattr(self, name) >= 1.0:
-                raise ValueError(f"{name} must be >= 1 (a threshold below the training "
-                                 f"maximum would hold on training data), got "
-                                 f"{getattr(self, name)!r}")
+                raise ValueError(
+                    f"{name} must be >= 1 (a threshold below the training "
+                    f"maximum would hold on training data), got "
+                    f"{getattr(self, name)!r}"
+                )
         if not (isinstance(self.position_dims, int) and self.position_dims >= 0):
-            raise ValueError(f"position_dims must be a non-negative int, got "
-                             f"{self.position_dims!r}")
+            raise ValueError(
+                f"position_dims must be a non-negative int, got {self.position_dims!r}"
+            )
 
 
 def _limit(vec: np.ndarray, split: int, norm_limit: float, each_limit: float) -> np.ndarray:
@@ -105,22 +114,35 @@ class SafetyLayer:
         active: the kinds that acted on the last step.
     """
 
-    def __init__(self, config: SafetyConfig, lower: np.ndarray, upper: np.ndarray, dt: float,
-                 max_distance: float = math.inf, max_width: float = math.inf) -> None:
+    def __init__(
+        self,
+        config: SafetyConfig,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        dt: float,
+        max_distance: float = math.inf,
+        max_width: float = math.inf,
+    ) -> None:
         self.config = config
         self.lower = np.asarray(lower, dtype=np.float64).copy()
         self.upper = np.asarray(upper, dtype=np.float64).copy()
         if self.lower.ndim != 1 or self.lower.shape != self.upper.shape:
-            raise ValueError(f"lower and upper must be 1-D of one shape, got {self.lower.shape} "
-                             f"and {self.upper.shape}")
+            raise ValueError(
+                f"lower and upper must be 1-D of one shape, got {self.lower.shape} "
+                f"and {self.upper.shape}"
+            )
         if np.isnan(self.lower).any() or np.isnan(self.upper).any():
             raise ValueError("workspace bounds contain NaN")
         if np.any(self.lower > self.upper):
-            raise ValueError(f"workspace lower bound exceeds upper bound at components "
-                             f"{np.flatnonzero(self.lower > self.upper).tolist()}")
+            raise ValueError(
+                f"workspace lower bound exceeds upper bound at components "
+                f"{np.flatnonzero(self.lower > self.upper).tolist()}"
+            )
         if config.position_dims > self.lower.shape[0]:
-            raise ValueError(f"position_dims = {config.position_dims} exceeds the target size "
-                             f"{self.lower.shape[0]}")
+            raise ValueError(
+                f"position_dims = {config.position_dims} exceeds the target size "
+                f"{self.lower.shape[0]}"
+            )
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be positive and finite, got {dt}")
         for name, value in (("max_distance", max_distance), ("max_width", max_width)):
@@ -137,15 +159,17 @@ class SafetyLayer:
         """Start an episode at rest at ``target`` ``(d,)`` (the limb's pose); zero the counts."""
         target = np.asarray(target, dtype=np.float64)
         if target.shape != self.lower.shape or not np.all(np.isfinite(target)):
-            raise ValueError(f"reset target must be finite with shape {self.lower.shape}, got "
-                             f"{target.shape}")
+            raise ValueError(
+                f"reset target must be finite with shape {self.lower.shape}, got {target.shape}"
+            )
         self._last = np.clip(target, self.lower, self.upper)
         self._velocity = np.zeros_like(self.lower)
         self.counts = dict.fromkeys(INTERVENTIONS, 0)
         self.active = ()
 
-    def __call__(self, target: np.ndarray, distance: float = math.nan,
-                 width: float = math.nan) -> np.ndarray:
+    def __call__(
+        self, target: np.ndarray, distance: float = math.nan, width: float = math.nan
+    ) -> np.ndarray:
         """The safe command for candidate ``target`` ``(d,)``.
 
         Args:
@@ -178,8 +202,9 @@ class SafetyLayer:
         capped = _limit(wanted, split, cfg.max_speed, cfg.max_angular_speed)
         if not np.array_equal(capped, wanted):
             active.append("velocity")
-        change = _limit(capped - self._velocity, split, cfg.max_accel * self.dt,
-                        cfg.max_angular_accel * self.dt)
+        change = _limit(
+            capped - self._velocity, split, cfg.max_accel * self.dt, cfg.max_angular_accel * self.dt
+        )
         if not np.array_equal(change, capped - self._velocity):
             active.append("acceleration")
         limited = self._velocity + change

@@ -41,9 +41,12 @@ def loop_features(target_names: dict[str, tuple[str, ...]], context: dict | None
     """The feature table the loop can serve: recorded features by their element names, plus the
     checkpoint's ``context`` records as ``context.NAME``."""
     lead, follow = list(target_names["leader"]), list(target_names["follower"])
-    table = {"action": [f"leader_{n}" for n in lead] + [f"follower_{n}" for n in follow],
-             "observation.leader_ee": lead, "observation.follower_ee": follow,
-             **{key: _POSE_NAMES for key in LIVE_TRACKED}}
+    table = {
+        "action": [f"leader_{n}" for n in lead] + [f"follower_{n}" for n in follow],
+        "observation.leader_ee": lead,
+        "observation.follower_ee": follow,
+        **{key: _POSE_NAMES for key in LIVE_TRACKED},
+    }
     for name, record in (context or {}).items():
         table[CONTEXT_PREFIX + name] = list(record["names"])
     return {k: {"dtype": "float64", "shape": (len(v),), "names": v} for k, v in table.items()}
@@ -55,44 +58,54 @@ def _specs(metadata: dict, role: str) -> list[str]:
         return [spec] if isinstance(spec, str) else list(spec)
     keys, names = metadata.get(f"{role}_features"), metadata.get(f"{role}_names")
     if not keys or not names:
-        raise ValueError(f"model metadata lacks {role}_spec or {role}_features / {role}_names: "
-                         "train it with it2pf-train, or set model.metadata to the LeRobot "
-                         "feature keys and element names it was fitted on")
+        raise ValueError(
+            f"model metadata lacks {role}_spec or {role}_features / {role}_names: "
+            "train it with it2pf-train, or set model.metadata to the LeRobot "
+            "feature keys and element names it was fitted on"
+        )
     keys = [keys] if isinstance(keys, str) else list(keys)
     if len(keys) != 1:
-        raise ValueError(f"{role}_features {keys} must be one key when no {role}_spec is "
-                         "recorded")
+        raise ValueError(f"{role}_features {keys} must be one key when no {role}_spec is recorded")
     return [f"{keys[0]}[{','.join(str(n).removeprefix(keys[0] + '.') for n in names)}]"]
 
 
-def _block(key: str, names: tuple[str, ...], target_names: dict, context: dict,
-           role: str) -> Block:
+def _block(key: str, names: tuple[str, ...], target_names: dict, context: dict, role: str) -> Block:
     """Where the elements ``names`` of feature ``key`` come from in the loop."""
     if key in ("action", "observation.leader_ee", "observation.follower_ee"):
         limb = "leader" if role == "input" else "follower"
         prefix = f"{limb}_" if key == "action" else ""
-        if (role, key) in (("input", "observation.follower_ee"),
-                           ("output", "observation.leader_ee")):
+        if (role, key) in (
+            ("input", "observation.follower_ee"),
+            ("output", "observation.leader_ee"),
+        ):
             raise ValueError(f"{key} cannot be a model {role} in the closed loop")
         index = []
         for name in names:
             if not name.startswith(prefix) or name.removeprefix(prefix) not in target_names[limb]:
-                raise ValueError(f"{role} element {name!r} of {key} is not a component of the "
-                                 f"{limb} target {list(target_names[limb])}")
+                raise ValueError(
+                    f"{role} element {name!r} of {key} is not a component of the "
+                    f"{limb} target {list(target_names[limb])}"
+                )
             index.append(target_names[limb].index(name.removeprefix(prefix)))
-        source = {"action": "leader_target", "observation.leader_ee": "leader_pose",
-                  "observation.follower_ee": "follower"}[key]
+        source = {
+            "action": "leader_target",
+            "observation.leader_ee": "leader_pose",
+            "observation.follower_ee": "follower",
+        }[key]
         return (source if role == "input" else "follower"), tuple(index)
     if role == "output":
-        raise ValueError(f"output feature {key!r} cannot drive the follower; valid: "
-                         f"{list(OUTPUT_KEYS)}")
+        raise ValueError(
+            f"output feature {key!r} cannot drive the follower; valid: {list(OUTPUT_KEYS)}"
+        )
     if key in LIVE_TRACKED:
         return f"tracked:{LIVE_TRACKED[key]}", tuple(_POSE_NAMES.index(n) for n in names)
     if key.startswith(CONTEXT_PREFIX) and key.removeprefix(CONTEXT_PREFIX) in context:
         name = key.removeprefix(CONTEXT_PREFIX)
         return f"context:{name}", tuple(list(context[name]["names"]).index(n) for n in names)
-    raise ValueError(f"input feature {key!r} is not available in the closed loop; valid: "
-                     f"{[*INPUT_SOURCES, *LIVE_TRACKED]} and the checkpoint's context.NAME")
+    raise ValueError(
+        f"input feature {key!r} is not available in the closed loop; valid: "
+        f"{[*INPUT_SOURCES, *LIVE_TRACKED]} and the checkpoint's context.NAME"
+    )
 
 
 @dataclass(frozen=True)
@@ -128,8 +141,9 @@ class SignalMap:
             object.__setattr__(self, "blocks", ((self.input_source, tuple(self.input_index)),))
 
     @classmethod
-    def from_metadata(cls, metadata: dict, target_names: dict[str, tuple[str, ...]],
-                      n_inputs: int, n_outputs: int) -> SignalMap:
+    def from_metadata(
+        cls, metadata: dict, target_names: dict[str, tuple[str, ...]], n_inputs: int, n_outputs: int
+    ) -> SignalMap:
         """Resolve a model's metadata against an environment's ``target_names``.
 
         Raises:
@@ -144,8 +158,9 @@ class SignalMap:
                 into.append(_block(s.key, s.names, target_names, context, role))
             got = sum(len(i) for _, i in into)
             if got != width:
-                raise ValueError(f"the {role} selection has {got} names but the model has "
-                                 f"{width} {role}s")
+                raise ValueError(
+                    f"the {role} selection has {got} names but the model has {width} {role}s"
+                )
         out_keys = {s.key for s in resolve_selection(_specs(metadata, "output"), table)}
         if len(out_keys) != 1:
             raise ValueError(f"outputs must come from one feature, got {sorted(out_keys)}")
@@ -159,16 +174,28 @@ class SignalMap:
             ctx.append((name, source, index))
         origin, shifted, offset = [], {"input": [], "output": []}, 0
         for frame in (metadata.get("frames") or {}).values():
-            origin += [_block(o["feature"], tuple(o["names"]), target_names, context, "input")
-                       for o in frame["origin"]]
+            origin += [
+                _block(o["feature"], tuple(o["names"]), target_names, context, "input")
+                for o in frame["origin"]
+            ]
             for role in shifted:
-                shifted[role] += [(int(c), offset + k)
-                                  for k, c in enumerate(frame.get(f"{role}_columns", ()))]
+                shifted[role] += [
+                    (int(c), offset + k) for k, c in enumerate(frame.get(f"{role}_columns", ()))
+                ]
             offset = sum(len(i) for _, i in origin)
         first = next((b for b in blocks if b[0] in INPUT_SOURCES.values()), blocks[0])
-        return cls(first[0], first[1], out_index, len(target_names["follower"]), out_keys.pop(),
-                   tuple(blocks), tuple(ctx), tuple(origin), tuple(shifted["input"]),
-                   tuple(shifted["output"]))
+        return cls(
+            first[0],
+            first[1],
+            out_index,
+            len(target_names["follower"]),
+            out_keys.pop(),
+            tuple(blocks),
+            tuple(ctx),
+            tuple(origin),
+            tuple(shifted["input"]),
+            tuple(shifted["output"]),
+        )
 
     @property
     def needs_tracker(self) -> bool:
@@ -186,8 +213,12 @@ class SignalMap:
         """Whether the model reads the object's live pose (the causal-confusion trap)."""
         return any(s == "tracked:object_pose" for s, _ in self.blocks + self.origin)
 
-    def read_context(self, obs: dict[str, np.ndarray], readings: dict | None,
-                     leader_target: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
+    def read_context(
+        self,
+        obs: dict[str, np.ndarray],
+        readings: dict | None,
+        leader_target: np.ndarray | None = None,
+    ) -> dict[str, np.ndarray] | None:
         """Every context feature's value now, or None if one is not readable this step."""
         out = {}
         for name, source, index in self.context:
@@ -198,8 +229,9 @@ class SignalMap:
         return out
 
     @staticmethod
-    def _read(source: str, index: tuple[int, ...], leader_target, obs, readings,
-              context) -> np.ndarray | None:
+    def _read(
+        source: str, index: tuple[int, ...], leader_target, obs, readings, context
+    ) -> np.ndarray | None:
         if source == "leader_target":
             vec = leader_target
         elif source == "leader_pose":
@@ -214,17 +246,26 @@ class SignalMap:
         parts = [self._read(s, i, leader_target, obs, readings, context) for s, i in blocks]
         return None if any(p is None for p in parts) else np.concatenate(parts)
 
-    def origin_value(self, leader_target: np.ndarray | None, obs: dict[str, np.ndarray],
-                     readings: dict | None = None,
-                     context: dict | None = None) -> np.ndarray | None:
+    def origin_value(
+        self,
+        leader_target: np.ndarray | None,
+        obs: dict[str, np.ndarray],
+        readings: dict | None = None,
+        context: dict | None = None,
+    ) -> np.ndarray | None:
         """The frames' origin ``(k,)`` now (``(0,)`` without frames); None when unreadable."""
         if not self.origin:
             return np.zeros(0)
         return self._gather(self.origin, leader_target, obs, readings, context)
 
-    def model_input(self, leader_target: np.ndarray | None, obs: dict[str, np.ndarray],
-                    readings: dict | None = None, context: dict | None = None,
-                    origin: np.ndarray | None = None) -> np.ndarray | None:
+    def model_input(
+        self,
+        leader_target: np.ndarray | None,
+        obs: dict[str, np.ndarray],
+        readings: dict | None = None,
+        context: dict | None = None,
+        origin: np.ndarray | None = None,
+    ) -> np.ndarray | None:
         """The model's input ``(n,)`` at this step (in the frame); None when a sample is
         missing (the leader's, a tracker reading, the context or the origin)."""
         x = self._gather(self.blocks, leader_target, obs, readings, context)
@@ -236,8 +277,9 @@ class SignalMap:
             x[col] -= origin[pos]
         return x
 
-    def compose(self, y: np.ndarray, default: np.ndarray,
-                origin: np.ndarray | None = None) -> np.ndarray:
+    def compose(
+        self, y: np.ndarray, default: np.ndarray, origin: np.ndarray | None = None
+    ) -> np.ndarray:
         """The follower's full target: ``default (d,)`` with the predicted ``y (p,)`` written in,
         the frames' ``origin (k,)`` added back to the framed outputs (NaN when it is None)."""
         target = np.array(default, dtype=np.float64)

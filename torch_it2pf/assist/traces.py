@@ -27,8 +27,9 @@ from torch_it2pf.sim import TASKS, make_env, make_operator
 __all__ = ["main", "plot_traces"]
 
 
-def plot_traces(episodes: dict[str, AssistEpisode], components: list[str], path: str | Path,
-                title: str = "") -> Path:
+def plot_traces(
+    episodes: dict[str, AssistEpisode], components: list[str], path: str | Path, title: str = ""
+) -> Path:
     """One panel per follower component: every driver's command and the reference (black).
 
     Args:
@@ -44,8 +45,9 @@ def plot_traces(episodes: dict[str, AssistEpisode], components: list[str], path:
 
     from torch_it2pf.training.plots import save_figure
 
-    fig, axes = plt.subplots(len(components), 1, figsize=(9, 2.4 * len(components)),
-                             sharex=True, squeeze=False)
+    fig, axes = plt.subplots(
+        len(components), 1, figsize=(9, 2.4 * len(components)), sharex=True, squeeze=False
+    )
     for ax, comp in zip(axes[:, 0], components, strict=True):
         for k, (name, ep) in enumerate(episodes.items()):
             i = ep.follower_names.index(comp)
@@ -53,10 +55,18 @@ def plot_traces(episodes: dict[str, AssistEpisode], components: list[str], path:
             if k == 0:
                 ax.plot(t, ep.follower_reference[:, i], "k", lw=2, label="operator's 2nd limb")
             outcome = "success" if ep.success[-1] else "failure"
-            line, = ax.plot(t, ep.follower_command[:, i], lw=1, label=f"{name} ({outcome})")
+            (line,) = ax.plot(t, ep.follower_command[:, i], lw=1, label=f"{name} ({outcome})")
             held = ep.contact[:, 1] & (ep.object_pos[:, 2] > ep.object_z0 + 0.02)
-            ax.fill_between(t, 0, 1, where=held, color=line.get_color(), alpha=0.12,
-                            transform=ax.get_xaxis_transform(), lw=0)
+            ax.fill_between(
+                t,
+                0,
+                1,
+                where=held,
+                color=line.get_color(),
+                alpha=0.12,
+                transform=ax.get_xaxis_transform(),
+                lw=0,
+            )
         ax.set_ylabel(f"follower {comp} (m)")
     axes[-1, 0].set_xlabel("time (s); shaded: the follower touches the lifted object")
     axes[0, 0].legend(fontsize=8, loc="best")
@@ -83,8 +93,12 @@ def main(argv: list[str] | None = None) -> int:
         env = make_env(args.task, args.seed)
         assistant = Assistant.build(predictor, env, SafetyConfig(), calibration)
         episodes[ckpt.name] = run_episode(env, make_operator(env, args.seed), assistant)
-    plot_traces(episodes, args.components, args.out,
-                title=f"{args.task}, seed {args.seed}: follower command by driver")
+    plot_traces(
+        episodes,
+        args.components,
+        args.out,
+        title=f"{args.task}, seed {args.seed}: follower command by driver",
+    )
     print(f"wrote {args.out}")
     return 0
 

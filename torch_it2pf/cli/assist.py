@@ -37,10 +37,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="it2pf-assist", description=__doc__.split("\n")[0])
     p.add_argument("--task", required=True, choices=TASKS)
     p.add_argument("--checkpoint", type=Path, help="model directory written by a model's save")
-    p.add_argument("--exported", type=Path, help="TorchScript file from it2pf-export (used "
-                   "instead of the eager checkpoint)")
-    p.add_argument("--reference", action="store_true",
-                   help="drive the follower by the operator's own second limb (no model)")
+    p.add_argument(
+        "--exported",
+        type=Path,
+        help="TorchScript file from it2pf-export (used instead of the eager checkpoint)",
+    )
+    p.add_argument(
+        "--reference",
+        action="store_true",
+        help="drive the follower by the operator's own second limb (no model)",
+    )
     p.add_argument("--episodes", type=int, default=5)
     p.add_argument("--seed", type=int, default=1000, help="seed of episode 0 (default 1000)")
     p.add_argument("--no-safety", action="store_true", help="command the raw prediction")
@@ -48,19 +54,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None, help="cap on steps per episode")
     p.add_argument("--frames", type=Path, help="write a frame strip PNG per episode here")
     p.add_argument("--json", type=Path, help="write the summary and per-episode metrics here")
-    p.add_argument("--tracker-noise", type=float, default=0.0,
-                   help="tracker position noise std per axis (mm, default 0)")
-    p.add_argument("--tracker-latency", type=float, default=0.0,
-                   help="tracker latency (ms, default 0)")
-    p.add_argument("--tracker-dropout", type=float, default=0.0,
-                   help="probability that a tracker reading is missing (default 0)")
-    p.add_argument("--context-samples", type=int, default=1,
-                   help="tracker readings averaged into each context value (default 1)")
-    p.add_argument("--threads", type=int, default=1,
-                   help="torch CPU threads (default 1: fastest for a batch-1 stream)")
+    p.add_argument(
+        "--tracker-noise",
+        type=float,
+        default=0.0,
+        help="tracker position noise std per axis (mm, default 0)",
+    )
+    p.add_argument(
+        "--tracker-latency", type=float, default=0.0, help="tracker latency (ms, default 0)"
+    )
+    p.add_argument(
+        "--tracker-dropout",
+        type=float,
+        default=0.0,
+        help="probability that a tracker reading is missing (default 0)",
+    )
+    p.add_argument(
+        "--context-samples",
+        type=int,
+        default=1,
+        help="tracker readings averaged into each context value (default 1)",
+    )
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch CPU threads (default 1: fastest for a batch-1 stream)",
+    )
     return p
-
-
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -89,8 +110,11 @@ def _assistant_factory(args: argparse.Namespace):
     from torch_it2pf.assist.data import training_inputs
     from torch_it2pf.registry import load_model
 
-    model = (torch.jit.load(str(args.exported)) if args.exported is not None
-             else load_model(args.checkpoint))
+    model = (
+        torch.jit.load(str(args.exported))
+        if args.exported is not None
+        else load_model(args.checkpoint)
+    )
     predictor = StreamingPredictor(model)
     config = None
     calibration = None
@@ -98,39 +122,52 @@ def _assistant_factory(args: argparse.Namespace):
         fields = json.loads(args.safety_config.read_text()) if args.safety_config else {}
         valid = [f.name for f in dataclasses.fields(SafetyConfig)]
         if not isinstance(fields, dict) or set(fields) - set(valid):
-            raise ValueError(f"--safety-config {args.safety_config} must be a JSON object of "
-                             f"SafetyConfig fields ({', '.join(valid)}), got {fields!r}")
+            raise ValueError(
+                f"--safety-config {args.safety_config} must be a JSON object of "
+                f"SafetyConfig fields ({', '.join(valid)}), got {fields!r}"
+            )
         config = SafetyConfig(**fields)
         calibration = calibrate(predictor, training_inputs(predictor.metadata))
     name = predictor.metadata.get("model_name", type(model).__name__)
     from torch_it2pf.sim import PoseTracker, TrackerConfig
 
-    tracking = TrackerConfig(args.tracker_noise * 1e-3, args.tracker_latency * 1e-3,
-                             args.tracker_dropout)
-    describe = (f"{name}, {'TorchScript' if predictor.exported else 'eager'}, safety "
-                f"{'off' if config is None else 'on'}")
+    tracking = TrackerConfig(
+        args.tracker_noise * 1e-3, args.tracker_latency * 1e-3, args.tracker_dropout
+    )
+    describe = (
+        f"{name}, {'TorchScript' if predictor.exported else 'eager'}, safety "
+        f"{'off' if config is None else 'on'}"
+    )
     metadata = predictor.metadata
     if metadata.get("frames") or metadata.get("context"):
-        describe += (f", context {sorted(metadata.get('context', {}))}, frames "
-                     f"{sorted(metadata.get('frames', {}))}")
+        describe += (
+            f", context {sorted(metadata.get('context', {}))}, frames "
+            f"{sorted(metadata.get('frames', {}))}"
+        )
     if any(str(s).startswith("observation.object_pose") for s in metadata.get("input_spec", [])):
-        print("warning: the model reads the object's live pose; in the loop the leader moves the "
-              "object before the follower arrives, and a model that follows it may never grasp "
-              "(README: causal confusion). Prefer a context feature or a task frame.",
-              file=sys.stderr)
+        print(
+            "warning: the model reads the object's live pose; in the loop the leader moves the "
+            "object before the follower arrives, and a model that follows it may never grasp "
+            "(README: causal confusion). Prefer a context feature or a task frame.",
+            file=sys.stderr,
+        )
     return describe, lambda env, seed: Assistant.build(
-        predictor, env, config, calibration, PoseTracker(tracking, seed), args.context_samples)
+        predictor, env, config, calibration, PoseTracker(tracking, seed), args.context_samples
+    )
 
 
 def _summary_line(summary: dict) -> str:
     rmse = summary["rmse"]
     parts = [f"success {summary['successes']}/{summary['episodes']}"]
     if summary["successes"]:
-        parts.append(f"completion {summary['completion_time_mean']:.2f} +- "
-                     f"{summary['completion_time_std']:.2f} s")
+        parts.append(
+            f"completion {summary['completion_time_mean']:.2f} +- "
+            f"{summary['completion_time_std']:.2f} s"
+        )
     pos = [c for c in ("x", "y", "z") if c in rmse]
-    parts.append("RMSE " + "/".join(pos) + " " + "/".join(f"{1e3 * rmse[c]:.1f}" for c in pos)
-                 + " mm")
+    parts.append(
+        "RMSE " + "/".join(pos) + " " + "/".join(f"{1e3 * rmse[c]:.1f}" for c in pos) + " mm"
+    )
     if "theta" in rmse:
         parts.append(f"theta {np.degrees(rmse['theta']):.2f} deg")
     per_ep = ", ".join(f"{k} {v:.1f}" for k, v in summary["interventions"].items() if v)
@@ -160,29 +197,45 @@ def main(argv: list[str] | None = None) -> int:
         env = make_env(args.task, seed)
         recorder = FrameRecorder() if args.frames is not None else None
         try:
-            episode = run_episode(env, make_operator(env, seed), build(env, seed),
-                                  max_steps=args.max_steps, on_step=recorder)
+            episode = run_episode(
+                env,
+                make_operator(env, seed),
+                build(env, seed),
+                max_steps=args.max_steps,
+                on_step=recorder,
+            )
         except ValueError as err:
             fail(err)
         m = EpisodeMetrics.of(episode)
         metrics.append(m)
-        print(f"seed {seed}: {'success' if m.success else 'failure'} after "
-              f"{m.duration:.2f} s, position RMSE {1e3 * m.position_rmse:.1f} mm, "
-              f"interventions {sum(m.interventions.values())}", flush=True)
+        print(
+            f"seed {seed}: {'success' if m.success else 'failure'} after "
+            f"{m.duration:.2f} s, position RMSE {1e3 * m.position_rmse:.1f} mm, "
+            f"interventions {sum(m.interventions.values())}",
+            flush=True,
+        )
         if recorder is not None:
-            recorder.save_strip(args.frames / f"assist_{args.task}_seed{seed}.png",
-                                title=f"{args.task} seed {seed}: {describe}")
+            recorder.save_strip(
+                args.frames / f"assist_{args.task}_seed{seed}.png",
+                title=f"{args.task} seed {seed}: {describe}",
+            )
         env.close()
     summary = summarise(metrics)
     print(f"it2pf-assist {args.task} ({describe}): {_summary_line(summary)}")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"task": args.task, "driver": describe,
-                                         "command": "it2pf-assist " + " ".join(
-                                             sys.argv[1:] if argv is None else argv),
-                                         "summary": summary,
-                                         "episodes": [dataclasses.asdict(m) for m in metrics]},
-                                        indent=1))
+        args.json.write_text(
+            json.dumps(
+                {
+                    "task": args.task,
+                    "driver": describe,
+                    "command": "it2pf-assist " + " ".join(sys.argv[1:] if argv is None else argv),
+                    "summary": summary,
+                    "episodes": [dataclasses.asdict(m) for m in metrics],
+                },
+                indent=1,
+            )
+        )
     return 0
 
 

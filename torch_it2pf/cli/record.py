@@ -43,18 +43,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--root", type=Path, help="dataset directory (must not exist)")
     p.add_argument("--repo-id", help="LeRobot repo id (default torch-it2pf/<task>)")
     p.add_argument("--max-frames", type=int, default=None, help="cap on frames per episode")
-    p.add_argument("--evaluate", type=int, default=0, metavar="N",
-                   help="report the operator's statistics over N episodes (N >= --episodes)")
-    p.add_argument("--interactive", action="store_true",
-                   help="drive the targets with the mouse in the MuJoCo viewer")
-    p.add_argument("--render-image", type=Path, default=None,
-                   help="write a PNG of the scene (start, grasp, end) here")
+    p.add_argument(
+        "--evaluate",
+        type=int,
+        default=0,
+        metavar="N",
+        help="report the operator's statistics over N episodes (N >= --episodes)",
+    )
+    p.add_argument(
+        "--interactive",
+        action="store_true",
+        help="drive the targets with the mouse in the MuJoCo viewer",
+    )
+    p.add_argument(
+        "--render-image",
+        type=Path,
+        default=None,
+        help="write a PNG of the scene (start, grasp, end) here",
+    )
     p.add_argument("--no-save", action="store_true", help="run without writing a dataset")
-    p.add_argument("--threads", type=int, default=1,
-                   help="torch CPU threads (default 1: fastest for this small-matrix work)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch CPU threads (default 1: fastest for this small-matrix work)",
+    )
     return p
-
-
 
 
 class _DropTorchcodecNotice(logging.Filter):
@@ -99,8 +113,9 @@ def _scripted(args: argparse.Namespace, env: TeleopEnv, dataset) -> list[Episode
 
     operator = make_operator(env, args.seed)
     stats = []
-    for i in tqdm(range(max(args.episodes, args.evaluate)), desc=f"it2pf-record {args.task}",
-                  unit="episode"):
+    for i in tqdm(
+        range(max(args.episodes, args.evaluate)), desc=f"it2pf-record {args.task}", unit="episode"
+    ):
         episode = record_episode(env, operator, max_frames=args.max_frames)
         stats.append(EpisodeStats.of(episode, recorded=i < args.episodes))
         if dataset is not None and i < args.episodes:
@@ -121,20 +136,29 @@ def _interactive(args: argparse.Namespace, env: TeleopEnv, dataset) -> list[Epis
     with mujoco.viewer.launch_passive(env.model, env.data, key_callback=keys.on_key) as viewer:
         for _ in range(args.episodes):
             obs, keys.finished, errors, success = env.reset(), False, [], False
-            while viewer.is_running() and not keys.finished and (
-                    args.max_frames is None or len(errors) < args.max_frames):
+            while (
+                viewer.is_running()
+                and not keys.finished
+                and (args.max_frames is None or len(errors) < args.max_frames)
+            ):
                 start = time.perf_counter()
                 with viewer.lock():
                     # move a dragged handle (mocap body) to the mouse pose, then follow it
                     mujoco.mjv_applyPerturbPose(env.model, env.data, viewer.perturb, 0)
-                    nxt = env.step(handle_target(env, "leader", keys),
-                                   handle_target(env, "follower", keys))
+                    nxt = env.step(
+                        handle_target(env, "leader", keys), handle_target(env, "follower", keys)
+                    )
                     success = env.success()
                 lt, ft = env.last_targets
                 if dataset is not None:
                     dataset.add_frame(make_frame(obs, lt, ft, success, TASK_TEXT[args.task]))
-                errors.append(0.5 * (np.linalg.norm(lt[:3] - nxt["leader_pose"][:3])
-                                     + np.linalg.norm(ft[:3] - nxt["follower_pose"][:3])))
+                errors.append(
+                    0.5
+                    * (
+                        np.linalg.norm(lt[:3] - nxt["leader_pose"][:3])
+                        + np.linalg.norm(ft[:3] - nxt["follower_pose"][:3])
+                    )
+                )
                 obs = nxt
                 viewer.sync()
                 time.sleep(max(0.0, CONTROL_DT - (time.perf_counter() - start)))
@@ -171,19 +195,31 @@ def main(argv: list[str] | None = None) -> int:
         save_png(episode_snapshots(shots, make_operator(shots, args.seed)), args.render_image)
     rec = [s for s in stats if s.recorded]
     wins = sum(s.success for s in rec)
-    print(f"it2pf-record {args.task}: {len(rec)} episodes, {sum(s.frames for s in rec)} frames, "
-          f"success {wins}/{len(rec)} ({100.0 * wins / max(len(rec), 1):.0f}%), mean tracking "
-          f"error {1e3 * np.mean([s.tracking_error for s in rec] or [np.nan]):.2f} mm"
-          + ("" if dataset is None else f" -> {args.root}"))
+    print(
+        f"it2pf-record {args.task}: {len(rec)} episodes, {sum(s.frames for s in rec)} frames, "
+        f"success {wins}/{len(rec)} ({100.0 * wins / max(len(rec), 1):.0f}%), mean tracking "
+        f"error {1e3 * np.mean([s.tracking_error for s in rec] or [np.nan]):.2f} mm"
+        + ("" if dataset is None else f" -> {args.root}")
+    )
     if len(stats) > len(rec):
-        print(f"evaluation over {len(stats)} episodes: success "
-              f"{sum(s.success for s in stats)}/{len(stats)}, mean length "
-              f"{np.mean([s.frames for s in stats]):.0f} frames, mean tracking error "
-              f"{1e3 * np.mean([s.tracking_error for s in stats]):.2f} mm")
+        print(
+            f"evaluation over {len(stats)} episodes: success "
+            f"{sum(s.success for s in stats)}/{len(stats)}, mean length "
+            f"{np.mean([s.frames for s in stats]):.0f} frames, mean tracking error "
+            f"{1e3 * np.mean([s.tracking_error for s in stats]):.2f} mm"
+        )
     if dataset is not None:
         command = "it2pf-record " + shlex.join(sys.argv[1:] if argv is None else argv)
-        write_card(args.root, env, repo_id, args.seed, stats, command, args.render_image,
-                   how="interactive operator" if args.interactive else "scripted operator")
+        write_card(
+            args.root,
+            env,
+            repo_id,
+            args.seed,
+            stats,
+            command,
+            args.render_image,
+            how="interactive operator" if args.interactive else "scripted operator",
+        )
     return 0
 
 

@@ -43,14 +43,16 @@ class ContextFeature:
 
     def __init__(self, name: str, source: str, at: str, features: dict[str, dict]) -> None:
         if not name or any(c in name for c in ".[],"):
-            raise ValueError(f"context name {name!r} must be non-empty, without '.', '[', ']' "
-                             "or ','")
+            raise ValueError(
+                f"context name {name!r} must be non-empty, without '.', '[', ']' or ','"
+            )
         if at not in MOMENTS:
             raise ValueError(f"context {name!r}: at must be one of {list(MOMENTS)}, got {at!r}")
         selections = resolve_selection(source, features)
         if len(selections) != 1 or selections[0].key.startswith(CONTEXT_PREFIX):
-            raise ValueError(f"context {name!r}: source must select one recorded feature, got "
-                             f"{source!r}")
+            raise ValueError(
+                f"context {name!r}: source must select one recorded feature, got {source!r}"
+            )
         self.name, self.at, self.selection = name, at, selections[0]
 
     @property
@@ -60,8 +62,11 @@ class ContextFeature:
 
     def spec(self) -> dict:
         """Feature-table entry of ``context.NAME`` (the source's element names)."""
-        return {"dtype": "float64", "shape": (len(self.selection.names),),
-                "names": list(self.selection.names)}
+        return {
+            "dtype": "float64",
+            "shape": (len(self.selection.names),),
+            "names": list(self.selection.names),
+        }
 
     def compute(self, columns: dict[str, np.ndarray], episodes: Sequence) -> np.ndarray:
         """``(N, k)``: every row holds its episode's value at ``at``.
@@ -73,26 +78,31 @@ class ContextFeature:
         values = select_columns(columns, [self.selection])
         out = np.full_like(values, np.nan)
         for seg in episodes:
-            out[seg.start:seg.stop] = values[seg.start]
+            out[seg.start : seg.stop] = values[seg.start]
         return out
 
     def to_dict(self) -> dict:
         """JSON record for the checkpoint metadata."""
-        return {"source": f"{self.selection.key}[{','.join(self.selection.names)}]",
-                "feature": self.selection.key, "names": list(self.selection.names),
-                "at": self.at}
+        return {
+            "source": f"{self.selection.key}[{','.join(self.selection.names)}]",
+            "feature": self.selection.key,
+            "names": list(self.selection.names),
+            "at": self.at,
+        }
 
 
-def _columns_of(spec: Sequence[str], features: dict[str, dict], chosen: list[ColumnSelection],
-                role: str) -> tuple[int, ...]:
+def _columns_of(
+    spec: Sequence[str], features: dict[str, dict], chosen: list[ColumnSelection], role: str
+) -> tuple[int, ...]:
     """Positions of the elements of ``spec`` among the ``chosen`` selections' columns."""
     flat = [(s.key, i) for s in chosen for i in s.indices]
     out = []
     for sel in resolve_selection(list(spec), features):
         for i, name in zip(sel.indices, sel.names, strict=True):
             if (sel.key, i) not in flat:
-                raise ValueError(f"frame.{role}: {sel.key}[{name}] is not one of the model's "
-                                 f"{role}s")
+                raise ValueError(
+                    f"frame.{role}: {sel.key}[{name}] is not one of the model's {role}s"
+                )
             out.append(flat.index((sel.key, i)))
     return tuple(out)
 
@@ -112,13 +122,21 @@ class TaskFrame:
             model, or an input shifted by itself.
     """
 
-    def __init__(self, origin: Sequence[str], input: Sequence[str], output: Sequence[str],
-                 features: dict[str, dict], inputs: list[ColumnSelection],
-                 outputs: list[ColumnSelection]) -> None:
+    def __init__(
+        self,
+        origin: Sequence[str],
+        input: Sequence[str],
+        output: Sequence[str],
+        features: dict[str, dict],
+        inputs: list[ColumnSelection],
+        outputs: list[ColumnSelection],
+    ) -> None:
         if not origin or not (input or output):
-            raise ValueError("a frame needs an origin and input and/or output elements to shift,"
-                             " e.g. origin 'context.object_start[x,y]', output "
-                             "'action[follower_x,follower_y]'")
+            raise ValueError(
+                "a frame needs an origin and input and/or output elements to shift,"
+                " e.g. origin 'context.object_start[x,y]', output "
+                "'action[follower_x,follower_y]'"
+            )
         self.origin = resolve_selection(list(origin), features)
         self.input_spec, self.output_spec = list(input), list(output)
         width = sum(len(s.indices) for s in self.origin)
@@ -126,8 +144,9 @@ class TaskFrame:
         self.output_columns = _columns_of(output, features, outputs, "output") if output else ()
         for role, cols in (("input", self.input_columns), ("output", self.output_columns)):
             if cols and len(cols) != width:
-                raise ValueError(f"frame.{role} shifts {len(cols)} elements but the origin has "
-                                 f"{width}")
+                raise ValueError(
+                    f"frame.{role} shifts {len(cols)} elements but the origin has {width}"
+                )
         own = {(s.key, i) for s in self.origin for i in s.indices}
         flat = [(s.key, i) for s in inputs for i in s.indices]
         if any(flat[c] in own for c in self.input_columns):
@@ -141,8 +160,9 @@ class TaskFrame:
         """``(N, k)`` origin of every row from ``{key: (N, size)}`` columns."""
         return select_columns(columns, self.origin)
 
-    def apply(self, x: np.ndarray, y: np.ndarray, origin: np.ndarray) -> tuple[np.ndarray,
-                                                                               np.ndarray]:
+    def apply(
+        self, x: np.ndarray, y: np.ndarray, origin: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``(x, y)`` ``(N, n)``, ``(N, p)`` with the framed columns minus ``origin (N, k)``."""
         x, y = np.array(x, dtype=np.float64), np.array(y, dtype=np.float64)
         if self.input_columns:
@@ -153,8 +173,11 @@ class TaskFrame:
 
     def to_dict(self) -> dict:
         """JSON record for the checkpoint metadata: origin by feature and element names."""
-        return {"origin": [{"feature": s.key, "names": list(s.names)} for s in self.origin],
-                "origin_spec": [f"{s.key}[{','.join(s.names)}]" for s in self.origin],
-                "input": self.input_spec, "output": self.output_spec,
-                "input_columns": list(self.input_columns),
-                "output_columns": list(self.output_columns)}
+        return {
+            "origin": [{"feature": s.key, "names": list(s.names)} for s in self.origin],
+            "origin_spec": [f"{s.key}[{','.join(s.names)}]" for s in self.origin],
+            "input": self.input_spec,
+            "output": self.output_spec,
+            "input_columns": list(self.input_columns),
+            "output_columns": list(self.output_columns),
+        }

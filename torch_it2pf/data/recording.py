@@ -31,19 +31,28 @@ from torch_it2pf.sim.env import CONTROL_DT, TeleopEnv
 from torch_it2pf.sim.episode import Episode
 from torch_it2pf.sim.operators import PLANNERS
 
-__all__ = ["FPS", "ROBOT_TYPES", "TASK_TEXT", "EpisodeStats", "create_dataset",
-           "dataset_features", "episode_frames", "make_frame", "write_card"]
+__all__ = [
+    "FPS",
+    "ROBOT_TYPES",
+    "TASK_TEXT",
+    "EpisodeStats",
+    "create_dataset",
+    "dataset_features",
+    "episode_frames",
+    "make_frame",
+    "write_card",
+]
 
 FPS = round(1.0 / CONTROL_DT)
 TASK_TEXT = {
     "ball": "Squeeze the soft ball between the two plates, lift it off its pedestal and drop it "
-            "into the basin.",
+    "into the basin.",
     "block": "Squeeze the block between the two plates, move it from the right red area to the "
-             "left one and back.",
+    "left one and back.",
     "conveyor": "Catch the block riding the conveyor between the two plates and place it in the "
-                "red target area.",
+    "red target area.",
     "peg_transfer": "Main tool: lift the ring off its peg and hand it over; assistant tool: take "
-                    "it and put it on the red target peg.",
+    "it and put it on the red target peg.",
 }
 ROBOT_TYPES = {"arm": "dual_panda_plate", "tool": "dual_rcm_laparoscopic_tool"}
 _OBJECT_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
@@ -67,8 +76,13 @@ def dataset_features(env: TeleopEnv) -> dict[str, dict]:
     }
 
 
-def make_frame(obs: dict[str, np.ndarray], leader_target: np.ndarray,
-               follower_target: np.ndarray, success: bool, task: str) -> dict:
+def make_frame(
+    obs: dict[str, np.ndarray],
+    leader_target: np.ndarray,
+    follower_target: np.ndarray,
+    success: bool,
+    task: str,
+) -> dict:
     """One ``add_frame`` dict from an observation, the action taken after it and the outcome.
 
     Args:
@@ -101,11 +115,20 @@ def episode_frames(episode: Episode) -> Iterator[dict]:
     """The ``add_frame`` dicts of a recorded episode, in order."""
     text = TASK_TEXT[episode.task]
     for t in range(len(episode)):
-        obs = {"joint_pos": episode.joint_pos[t], "leader_pose": episode.leader_pose[t],
-               "follower_pose": episode.follower_pose[t], "object_pose": episode.object_pose[t],
-               "goal_pose": episode.goal_pose[t]}
-        yield make_frame(obs, episode.leader_target[t], episode.follower_target[t],
-                         bool(episode.success[t]), text)
+        obs = {
+            "joint_pos": episode.joint_pos[t],
+            "leader_pose": episode.leader_pose[t],
+            "follower_pose": episode.follower_pose[t],
+            "object_pose": episode.object_pose[t],
+            "goal_pose": episode.goal_pose[t],
+        }
+        yield make_frame(
+            obs,
+            episode.leader_target[t],
+            episode.follower_target[t],
+            bool(episode.success[t]),
+            text,
+        )
 
 
 def create_dataset(env: TeleopEnv, repo_id: str, root: str | Path):
@@ -115,9 +138,14 @@ def create_dataset(env: TeleopEnv, repo_id: str, root: str | Path):
     root = Path(root)
     if root.exists():
         raise ValueError(f"dataset root {root} already exists; choose a new directory")
-    return LeRobotDataset.create(repo_id=repo_id, fps=FPS, features=dataset_features(env),
-                                 root=root, robot_type=ROBOT_TYPES[env.leader.spec.kind],
-                                 use_videos=False)
+    return LeRobotDataset.create(
+        repo_id=repo_id,
+        fps=FPS,
+        features=dataset_features(env),
+        root=root,
+        robot_type=ROBOT_TYPES[env.leader.spec.kind],
+        use_videos=False,
+    )
 
 
 @dataclass(frozen=True)
@@ -133,8 +161,13 @@ class EpisodeStats:
     @classmethod
     def of(cls, episode: Episode, recorded: bool = True) -> EpisodeStats:
         """Summary of a recorded :class:`~torch_it2pf.sim.episode.Episode`."""
-        return cls(len(episode), episode.succeeded, episode.tracking_error(),
-                   episode.tracking_error(free_only=True), recorded)
+        return cls(
+            len(episode),
+            episode.succeeded,
+            episode.tracking_error(),
+            episode.tracking_error(free_only=True),
+            recorded,
+        )
 
 
 def _units(key: str, names: list[str]) -> str:
@@ -151,9 +184,16 @@ def _doc(obj) -> str:
     return " ".join(inspect.cleandoc(inspect.getdoc(obj) or "").split())
 
 
-def write_card(root: str | Path, env: TeleopEnv, repo_id: str, seed: int,
-               stats: list[EpisodeStats], command: str, image: str | Path | None = None,
-               how: str = "scripted operator") -> Path:
+def write_card(
+    root: str | Path,
+    env: TeleopEnv,
+    repo_id: str,
+    seed: int,
+    stats: list[EpisodeStats],
+    command: str,
+    image: str | Path | None = None,
+    how: str = "scripted operator",
+) -> Path:
     """Write the dataset card ``root/README.md``: provenance, features, statistics, command.
 
     Args:
@@ -169,51 +209,91 @@ def write_card(root: str | Path, env: TeleopEnv, repo_id: str, seed: int,
     """
     root = Path(root)
     rec = [s for s in stats if s.recorded]
-    lines = [f"# {root.name}: {env.task_name} ({repo_id})", "",
-             f"{TASK_TEXT[env.task_name]}", "",
-             f"LeRobot dataset v3.0, {FPS} fps, {len(rec)} episodes, {sum(s.frames for s in rec)} "
-             f"frames, recorded in MuJoCo by the torch-it2pf {how} (seed {seed}); leader = "
-             f"{env.leader.spec.prefix.rstrip('_')} {env.leader.spec.kind}, follower = "
-             f"{env.follower.spec.prefix.rstrip('_')} {env.follower.spec.kind}. Targets become "
-             "joint commands by one damped-least-squares IK step per frame on the "
-             "pytorch-kinematics chain; objects are held by contact (squeeze / jaws) only.", ""]
+    lines = [
+        f"# {root.name}: {env.task_name} ({repo_id})",
+        "",
+        f"{TASK_TEXT[env.task_name]}",
+        "",
+        f"LeRobot dataset v3.0, {FPS} fps, {len(rec)} episodes, {sum(s.frames for s in rec)} "
+        f"frames, recorded in MuJoCo by the torch-it2pf {how} (seed {seed}); leader = "
+        f"{env.leader.spec.prefix.rstrip('_')} {env.leader.spec.kind}, follower = "
+        f"{env.follower.spec.prefix.rstrip('_')} {env.follower.spec.kind}. Targets become "
+        "joint commands by one damped-least-squares IK step per frame on the "
+        "pytorch-kinematics chain; objects are held by contact (squeeze / jaws) only.",
+        "",
+    ]
     if image is not None:
         lines += [f"![scene: start, grasp, end]({os.path.relpath(image, root)})", ""]
     planner = PLANNERS[env.task_name]
-    lines += ["## How it was recorded", "",
-              f"- Scene and success: {_doc(inspect.getmodule(type(env.task)))}",
-              f"- Task: {_doc(type(env.task))}",
-              f"- Operator: {_doc(planner)} {_doc(inspect.getmodule(planner))}",
-              f"- Control: {FPS} Hz, {env.n_substeps} physics steps of "
-              f"{1e3 * env.model.opt.timestep:.0f} ms per frame; position actuators with "
-              "gravity compensation.", "",
-              "Re-create it (deterministic):", "", "```", command, "```", "",
-              "## Features", "", "| key | shape | names | units |", "|---|---|---|---|"]
+    lines += [
+        "## How it was recorded",
+        "",
+        f"- Scene and success: {_doc(inspect.getmodule(type(env.task)))}",
+        f"- Task: {_doc(type(env.task))}",
+        f"- Operator: {_doc(planner)} {_doc(inspect.getmodule(planner))}",
+        f"- Control: {FPS} Hz, {env.n_substeps} physics steps of "
+        f"{1e3 * env.model.opt.timestep:.0f} ms per frame; position actuators with "
+        "gravity compensation.",
+        "",
+        "Re-create it (deterministic):",
+        "",
+        "```",
+        command,
+        "```",
+        "",
+        "## Features",
+        "",
+        "| key | shape | names | units |",
+        "|---|---|---|---|",
+    ]
     for key, ft in dataset_features(env).items():
-        lines.append(f"| `{key}` | {list(ft['shape'])} | {', '.join(ft['names'])} | "
-                     f"{_units(key, ft['names'])} |")
-    lines += ["", "Frame t holds the observation before action t; `next.success` is the task "
-              "state after it (the episode succeeded iff its last frame says so).", "",
-              "## Episodes", "", "| episode | frames | success | tracking error (mm) | "
-              "free-space tracking error (mm) |", "|---|---|---|---|---|"]
+        lines.append(
+            f"| `{key}` | {list(ft['shape'])} | {', '.join(ft['names'])} | "
+            f"{_units(key, ft['names'])} |"
+        )
+    lines += [
+        "",
+        "Frame t holds the observation before action t; `next.success` is the task "
+        "state after it (the episode succeeded iff its last frame says so).",
+        "",
+        "## Episodes",
+        "",
+        "| episode | frames | success | tracking error (mm) | free-space tracking error (mm) |",
+        "|---|---|---|---|---|",
+    ]
     for i, s in enumerate(rec):
-        lines.append(f"| {i} | {s.frames} | {s.success} | {1e3 * s.tracking_error:.2f} | "
-                     f"{1e3 * s.free_tracking_error:.2f} |")
+        lines.append(
+            f"| {i} | {s.frames} | {s.success} | {1e3 * s.tracking_error:.2f} | "
+            f"{1e3 * s.free_tracking_error:.2f} |"
+        )
     if len(stats) > len(rec):
         ok = sum(s.success for s in stats)
-        lines += ["", f"## Operator evaluation ({len(stats)} episodes of the same seed stream)",
-                  "", "| task | successes | mean length (frames) | mean tracking error (mm) | "
-                  "free-space (mm) |", "|---|---|---|---|---|",
-                  f"| {env.task_name} | {ok}/{len(stats)} | "
-                  f"{np.mean([s.frames for s in stats]):.0f} | "
-                  f"{1e3 * np.mean([s.tracking_error for s in stats]):.2f} | "
-                  f"{1e3 * np.mean([s.free_tracking_error for s in stats]):.2f} |"]
-    lines += ["", "Tracking error: distance between the commanded position and the position "
-              "reached at the end of its control period; squeezing commands the plates or jaws "
-              "inside the object on purpose, the free-space column leaves out contact frames.",
-              "", "## Load", "", "```python",
-              "from lerobot.datasets.lerobot_dataset import LeRobotDataset",
-              f"ds = LeRobotDataset({repo_id!r}, root={str(root)!r})", "```", ""]
+        lines += [
+            "",
+            f"## Operator evaluation ({len(stats)} episodes of the same seed stream)",
+            "",
+            "| task | successes | mean length (frames) | mean tracking error (mm) | "
+            "free-space (mm) |",
+            "|---|---|---|---|---|",
+            f"| {env.task_name} | {ok}/{len(stats)} | "
+            f"{np.mean([s.frames for s in stats]):.0f} | "
+            f"{1e3 * np.mean([s.tracking_error for s in stats]):.2f} | "
+            f"{1e3 * np.mean([s.free_tracking_error for s in stats]):.2f} |",
+        ]
+    lines += [
+        "",
+        "Tracking error: distance between the commanded position and the position "
+        "reached at the end of its control period; squeezing commands the plates or jaws "
+        "inside the object on purpose, the free-space column leaves out contact frames.",
+        "",
+        "## Load",
+        "",
+        "```python",
+        "from lerobot.datasets.lerobot_dataset import LeRobotDataset",
+        f"ds = LeRobotDataset({repo_id!r}, root={str(root)!r})",
+        "```",
+        "",
+    ]
     path = root / "README.md"
     path.write_text("\n".join(lines))
     return path

@@ -22,8 +22,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ColumnSelection", "column_labels", "describe_features", "element_names",
-           "resolve_selection", "select_columns", "split_specs", "split_top_level"]
+__all__ = [
+    "ColumnSelection",
+    "column_labels",
+    "describe_features",
+    "element_names",
+    "resolve_selection",
+    "select_columns",
+    "split_specs",
+    "split_top_level",
+]
 
 _SPEC = re.compile(r"^([^\[\]]+?)(?:\[([^\[\]]*)\])?$")
 _BODY = re.compile(r"^\[([^\[\]]*)\]$")
@@ -85,8 +93,10 @@ def split_specs(specs: str | Sequence[str]) -> list[str]:
             raise ValueError(f"a feature selection must be a string, got {item!r}")
         out.extend(split_top_level(item))
     if not out:
-        raise ValueError("the feature selection is empty; give a feature key such as "
-                         "'observation.state' or 'observation.state[0:7]'")
+        raise ValueError(
+            "the feature selection is empty; give a feature key such as "
+            "'observation.state' or 'observation.state[0:7]'"
+        )
     return out
 
 
@@ -118,27 +128,35 @@ def _items(key: str, body: str, names: list[str]) -> list[int]:
         if _INDEX.match(item):
             index = int(item)
             if not -size <= index < size:
-                raise ValueError(f"{key}[{item}]: index {index} is out of range for {size} "
-                                 f"elements (valid {-size}..{size - 1})")
+                raise ValueError(
+                    f"{key}[{item}]: index {index} is out of range for {size} "
+                    f"elements (valid {-size}..{size - 1})"
+                )
             chosen.append(index % size)
         elif match := _SLICE.match(item):
             bounds = [int(g) if g not in (None, "") else None for g in match.groups()]
             for bound in bounds[:2]:
                 if bound is not None and not -size <= bound <= size:
-                    raise ValueError(f"{key}[{item}]: slice bound {bound} is out of range for "
-                                     f"{size} elements (valid {-size}..{size})")
+                    raise ValueError(
+                        f"{key}[{item}]: slice bound {bound} is out of range for "
+                        f"{size} elements (valid {-size}..{size})"
+                    )
             if bounds[2] == 0:
                 raise ValueError(f"{key}[{item}]: the slice step must not be 0")
             picked = list(range(size))[slice(*bounds)]
             if not picked:
-                raise ValueError(f"{key}[{item}] selects no elements; the feature has {size} "
-                                 f"(indices 0..{size - 1})")
+                raise ValueError(
+                    f"{key}[{item}] selects no elements; the feature has {size} "
+                    f"(indices 0..{size - 1})"
+                )
             chosen.extend(picked)
         elif item in names:
             chosen.append(names.index(item))
         else:
-            raise ValueError(f"{key}[{item}]: no element named {item!r}; its elements are "
-                             f"{', '.join(names)} (or use indices 0..{size - 1})")
+            raise ValueError(
+                f"{key}[{item}]: no element named {item!r}; its elements are "
+                f"{', '.join(names)} (or use indices 0..{size - 1})"
+            )
     return chosen
 
 
@@ -146,7 +164,7 @@ def _parse_spec(spec: str) -> tuple[str, str | None]:
     """``(key, bracket body or None)`` of one spec, the key quoted or not."""
     if spec[0] in "\"'":
         close = spec.find(spec[0], 1)
-        rest = spec[close + 1:].strip() if close > 0 else None
+        rest = spec[close + 1 :].strip() if close > 0 else None
         body = _BODY.match(rest) if rest else None
         if close > 1 and (rest == "" or body is not None):
             return spec[1:close], body.group(1) if body else None
@@ -154,13 +172,16 @@ def _parse_spec(spec: str) -> tuple[str, str | None]:
         match = _SPEC.match(spec)
         if match is not None:
             return match.group(1).strip(), match.group(2)
-    raise ValueError(f"cannot parse feature selection {spec!r}: expected 'key' or 'key[items]', "
-                     "e.g. 'observation.state[7:14]' or 'observation.leader_ee[x,y,z]' (quote a "
-                     "key holding , [ or ]: '\"my,key\"[0:3]')")
+    raise ValueError(
+        f"cannot parse feature selection {spec!r}: expected 'key' or 'key[items]', "
+        "e.g. 'observation.state[7:14]' or 'observation.leader_ee[x,y,z]' (quote a "
+        "key holding , [ or ]: '\"my,key\"[0:3]')"
+    )
 
 
-def resolve_selection(specs: str | Sequence[str],
-                      features: dict[str, dict]) -> list[ColumnSelection]:
+def resolve_selection(
+    specs: str | Sequence[str], features: dict[str, dict]
+) -> list[ColumnSelection]:
     """Resolves specs against a feature table ``{key: {"dtype", "shape", "names"}}``.
 
     Args:
@@ -190,11 +211,16 @@ def resolve_selection(specs: str | Sequence[str],
     return out
 
 
-def select_columns(columns: dict[str, np.ndarray],
-                   selections: Sequence[ColumnSelection]) -> np.ndarray:
+def select_columns(
+    columns: dict[str, np.ndarray], selections: Sequence[ColumnSelection]
+) -> np.ndarray:
     """The selected columns side by side, ``(N, k)`` float64, from ``{key: (N, size)}`` arrays."""
-    blocks = [np.asarray(columns[s.key], dtype=np.float64).reshape(len(columns[s.key]), -1)
-              [:, list(s.indices)] for s in selections]
+    blocks = [
+        np.asarray(columns[s.key], dtype=np.float64).reshape(len(columns[s.key]), -1)[
+            :, list(s.indices)
+        ]
+        for s in selections
+    ]
     return np.concatenate(blocks, axis=1)
 
 

@@ -16,5 +16,16 @@ from torch_it2pf.sim.kinematics import LimbKinematics
 from torch_it2pf.sim.operators import ScriptedOperator, make_operator
 from torch_it2pf.sim.tracker import PoseTracker, TrackerConfig
 
-__all__ = ["CONTROL_DT", "TASKS", "Episode", "LimbKinematics", "PoseTracker", "ScriptedOperator",
-           "TeleopEnv", "TrackerConfig", "make_env", "make_operator", "record_episode"]
+__all__ = [
+    "CONTROL_DT",
+    "TASKS",
+    "Episode",
+    "LimbKinematics",
+    "PoseTracker",
+    "ScriptedOperator",
+    "TeleopEnv",
+    "TrackerConfig",
+    "make_env",
+    "make_operator",
+    "record_episode",
+]

@@ -56,8 +56,10 @@ def mjcf_for_chain(path: str | Path, end_frame: str) -> str:
     if body is None and site is None:
         bodies = [b.name for b in spec.bodies if b.name and b.name != "world"]
         sites = [s.name for s in spec.sites if s.name]
-        raise ValueError(f"{path} has no link, body or site {end_frame!r}; set end_link to one "
-                         f"of its bodies and sites: {_candidates(bodies + sites)}")
+        raise ValueError(
+            f"{path} has no link, body or site {end_frame!r}; set end_link to one "
+            f"of its bodies and sites: {_candidates(bodies + sites)}"
+        )
     node = body if body is not None else site.parent
     on_path = set()
     while node is not None and node.name != "world":
@@ -67,13 +69,17 @@ def mjcf_for_chain(path: str | Path, end_frame: str) -> str:
         if joint.parent.name not in on_path:
             spec.delete(joint)
         elif joint.type not in _CHAIN_JOINTS:
-            raise ValueError(f"{path}: joint {joint.name!r} of body {joint.parent.name!r} on the "
-                             f"chain to {end_frame!r} is {joint.type.name}; only hinge and slide "
-                             "joints have a forward kinematics from joint positions")
+            raise ValueError(
+                f"{path}: joint {joint.name!r} of body {joint.parent.name!r} on the "
+                f"chain to {end_frame!r} is {joint.type.name}; only hinge and slide "
+                "joints have a forward kinematics from joint positions"
+            )
     for name in on_path:
         if len(spec.body(name).joints) > 1:
-            raise ValueError(f"{path}: body {name!r} on the chain to {end_frame!r} has several "
-                             "joints, which pytorch-kinematics cannot represent")
+            raise ValueError(
+                f"{path}: body {name!r} on the chain to {end_frame!r} has several "
+                "joints, which pytorch-kinematics cannot represent"
+            )
     # Keyframes no longer match the reduced qpos; actuators, tendons, equalities and sensors may
     # name removed joints, and kinematics needs none of them.
     for element in (*spec.keys, *spec.actuators, *spec.tendons, *spec.equalities, *spec.sensors):
@@ -102,8 +108,10 @@ def load_serial_chain(path: str | Path, end_frame: str) -> pk.SerialChain:
     path = Path(path)
     if not path.is_file():
         where = "" if path.is_absolute() else f" (relative to the working directory {Path.cwd()})"
-        raise ValueError(f"robot description {path} does not exist{where}; give the path of an "
-                         "MJCF (.xml) or URDF (.urdf) file")
+        raise ValueError(
+            f"robot description {path} does not exist{where}; give the path of an "
+            "MJCF (.xml) or URDF (.urdf) file"
+        )
     suffix = path.suffix.lower()
     if suffix in MJCF_SUFFIXES:
         xml = mjcf_for_chain(path, end_frame)
@@ -115,9 +123,13 @@ def load_serial_chain(path: str | Path, end_frame: str) -> pk.SerialChain:
             raise ValueError(f"cannot parse URDF {path}: {err}") from err
         links = chain.get_link_names()
         if end_frame not in links:
-            raise ValueError(f"{path} has no link, body or site {end_frame!r}; set end_link to "
-                             f"one of its links: {_candidates(links)}")
+            raise ValueError(
+                f"{path} has no link, body or site {end_frame!r}; set end_link to "
+                f"one of its links: {_candidates(links)}"
+            )
     else:
-        raise ValueError(f"robot description {path} must be MJCF ({', '.join(MJCF_SUFFIXES)}) "
-                         f"or URDF ({', '.join(URDF_SUFFIXES)}), got suffix {suffix!r}")
+        raise ValueError(
+            f"robot description {path} must be MJCF ({', '.join(MJCF_SUFFIXES)}) "
+            f"or URDF ({', '.join(URDF_SUFFIXES)}), got suffix {suffix!r}"
+        )
     return pk.SerialChain(chain, end_frame).to(dtype=torch.float64)

@@ -77,19 +77,24 @@ class TeleopEnv:
         self.workspace = self.task.workspace
         self.settle_time = settle_time
         self._rng = np.random.default_rng(seed)
-        self._handles = [int(self.model.body(f"{r}_handle").mocapid[0])
-                         for r in ("leader", "follower")]
+        self._handles = [
+            int(self.model.body(f"{r}_handle").mocapid[0]) for r in ("leader", "follower")
+        ]
         self._renderer: mujoco.Renderer | None = None
         self.last_targets: tuple[np.ndarray, np.ndarray] | None = None
         obj = self.model.body("object").id
         self._object_geoms = frozenset(np.flatnonzero(self.model.geom_bodyid == obj).tolist())
-        self._limb_geoms = [self._collision_geoms(limb.spec.prefix)
-                            for limb in (self.leader, self.follower)]
+        self._limb_geoms = [
+            self._collision_geoms(limb.spec.prefix) for limb in (self.leader, self.follower)
+        ]
 
     def _collision_geoms(self, prefix: str) -> frozenset[int]:
         m = self.model
-        return frozenset(g for g in range(m.ngeom) if m.geom_contype[g] and
-                         m.body(int(m.geom_bodyid[g])).name.startswith(prefix))
+        return frozenset(
+            g
+            for g in range(m.ngeom)
+            if m.geom_contype[g] and m.body(int(m.geom_bodyid[g])).name.startswith(prefix)
+        )
 
     @property
     def target_names(self) -> dict[str, tuple[str, ...]]:
@@ -129,8 +134,10 @@ class TeleopEnv:
         limb = self.leader if role == "leader" else self.follower
         target = np.asarray(target, dtype=np.float64)
         if target.shape != (limb.target_dim,):
-            raise ValueError(f"{role}_target must have shape ({limb.target_dim},) "
-                             f"{limb.target_names}, got {target.shape}")
+            raise ValueError(
+                f"{role}_target must have shape ({limb.target_dim},) "
+                f"{limb.target_names}, got {target.shape}"
+            )
         if not np.all(np.isfinite(target)):
             raise ValueError(f"{role}_target contains NaN or inf: {target}")
         low, high = self.workspace[role]
@@ -180,8 +187,10 @@ class TeleopEnv:
         q = np.asarray(joint_command, dtype=np.float64)
         ids = np.concatenate([self.leader.act_ids, self.follower.act_ids])
         if q.shape != ids.shape or not np.all(np.isfinite(q)):
-            raise ValueError(f"joint_command must be finite with shape {ids.shape} "
-                             f"{self.state_names}, got {q.shape}")
+            raise ValueError(
+                f"joint_command must be finite with shape {ids.shape} "
+                f"{self.state_names}, got {q.shape}"
+            )
         self.task.control(self.data)
         low, high = self.model.actuator_ctrlrange[ids].T
         limited = self.model.actuator_ctrllimited[ids].astype(bool)
@@ -196,8 +205,9 @@ class TeleopEnv:
         """The current observation (see the module docstring)."""
         return {
             "time": np.array(self.data.time),
-            "joint_pos": np.concatenate([self.leader.joint_pos(self.data),
-                                         self.follower.joint_pos(self.data)]),
+            "joint_pos": np.concatenate(
+                [self.leader.joint_pos(self.data), self.follower.joint_pos(self.data)]
+            ),
             "leader_pose": self.leader.pose(self.data),
             "follower_pose": self.follower.pose(self.data),
             "object_pose": self.task.object_pose(self.data),
@@ -216,8 +226,10 @@ class TeleopEnv:
     def render(self, camera: str = "overview", width: int = 640, height: int = 480) -> np.ndarray:
         """Offscreen RGB image of shape ``(height, width, 3)``, uint8; works without a display
         (:mod:`torch_it2pf.sim.headless` picks EGL there)."""
-        if self._renderer is None or (self._renderer.height, self._renderer.width) != (height,
-                                                                                         width):
+        if self._renderer is None or (self._renderer.height, self._renderer.width) != (
+            height,
+            width,
+        ):
             self.close()
             require_renderer_backend()
             self._renderer = mujoco.Renderer(self.model, height, width)

@@ -63,14 +63,20 @@ class Episode:
                 the plates or jaws inside it on purpose).
         """
         errs = []
-        for err, contact in ((self.leader_error, self.leader_contact),
-                             (self.follower_error, self.follower_contact)):
+        for err, contact in (
+            (self.leader_error, self.leader_contact),
+            (self.follower_error, self.follower_contact),
+        ):
             errs.append(err[~contact] if free_only else err)
         return float(np.concatenate(errs).mean())
 
 
-def record_episode(env: TeleopEnv, operator: ScriptedOperator, max_frames: int | None = None,
-                   seed: int | None = None) -> Episode:
+def record_episode(
+    env: TeleopEnv,
+    operator: ScriptedOperator,
+    max_frames: int | None = None,
+    seed: int | None = None,
+) -> Episode:
     """Reset ``env`` (re-seeded by ``seed`` if given) and ``operator``, run until the script ends.
 
     Args:
@@ -84,9 +90,19 @@ def record_episode(env: TeleopEnv, operator: ScriptedOperator, max_frames: int |
     obs = env.reset(seed)
     operator.reset(obs, env.layout())
     keys = ("joint_pos", "leader_pose", "follower_pose", "object_pose", "goal_pose")
-    rows: dict[str, list] = {k: [] for k in keys + ("leader_target", "follower_target", "success",
-                                                    "leader_error", "follower_error",
-                                                    "leader_contact", "follower_contact")}
+    rows: dict[str, list] = {
+        k: []
+        for k in keys
+        + (
+            "leader_target",
+            "follower_target",
+            "success",
+            "leader_error",
+            "follower_error",
+            "leader_contact",
+            "follower_contact",
+        )
+    }
     while not operator.done and (max_frames is None or len(rows["success"]) < max_frames):
         leader, follower = operator(obs)
         nxt = env.step(leader, follower)
@@ -104,5 +120,6 @@ def record_episode(env: TeleopEnv, operator: ScriptedOperator, max_frames: int |
         obs = nxt
     arrays = {k: np.asarray(v) for k, v in rows.items()}
     arrays["success"] = arrays["success"].astype(bool)
-    return Episode(task=env.task_name, state_names=env.state_names,
-                   target_names=env.target_names, **arrays)
+    return Episode(
+        task=env.task_name, state_names=env.state_names, target_names=env.target_names, **arrays
+    )

@@ -52,8 +52,9 @@ class JawKeys:
             self.finished = True
         elif keycode in KEYMAP:
             role, sign = KEYMAP[keycode]
-            self.theta[role] = float(np.clip(self.theta[role] + sign * self.step, self.low,
-                                             self.high))
+            self.theta[role] = float(
+                np.clip(self.theta[role] + sign * self.step, self.low, self.high)
+            )
 
 
 def handle_target(env: TeleopEnv, role: str, keys: JawKeys) -> np.ndarray:

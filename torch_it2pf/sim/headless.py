@@ -23,8 +23,12 @@ def choose_gl_backend() -> str | None:
     Returns the backend in force (None: MuJoCo's default)."""
     chosen = os.environ.get("MUJOCO_GL") or None
     headless = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    if chosen is None and headless and sys.platform.startswith("linux") \
-            and "mujoco" not in sys.modules:
+    if (
+        chosen is None
+        and headless
+        and sys.platform.startswith("linux")
+        and "mujoco" not in sys.modules
+    ):
         for backend, library in (("egl", "EGL"), ("osmesa", "OSMesa")):
             if ctypes.util.find_library(library):
                 os.environ["MUJOCO_GL"] = chosen = backend
@@ -38,9 +42,11 @@ def require_renderer_backend() -> None:
     neither libEGL nor libOSMesa is installed)."""
     headless = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     if headless and sys.platform.startswith("linux") and not os.environ.get("MUJOCO_GL"):
-        raise RuntimeError("no display and no headless MuJoCo backend: install libEGL (e.g. "
-                           "Debian's libegl1) or libOSMesa, and set MUJOCO_GL=egl (or osmesa) "
-                           "if mujoco is imported before torch_it2pf.sim")
+        raise RuntimeError(
+            "no display and no headless MuJoCo backend: install libEGL (e.g. "
+            "Debian's libegl1) or libOSMesa, and set MUJOCO_GL=egl (or osmesa) "
+            "if mujoco is imported before torch_it2pf.sim"
+        )
 
 
 choose_gl_backend()

@@ -72,9 +72,17 @@ class PoseIK:
         margin: distance kept from the joint limits (rad).
     """
 
-    def __init__(self, kin: LimbKinematics, rot_target: np.ndarray, q_rest: np.ndarray,
-                 damping: float = 0.03, posture_gain: float = 0.05, max_pos_err: float = 0.05,
-                 max_rot_err: float = 0.2, margin: float = 0.02) -> None:
+    def __init__(
+        self,
+        kin: LimbKinematics,
+        rot_target: np.ndarray,
+        q_rest: np.ndarray,
+        damping: float = 0.03,
+        posture_gain: float = 0.05,
+        max_pos_err: float = 0.05,
+        max_rot_err: float = 0.2,
+        margin: float = 0.02,
+    ) -> None:
         self.kin = kin
         self.rot_target = np.asarray(rot_target, dtype=np.float64)
         self.q_rest = np.asarray(q_rest, dtype=np.float64)
@@ -82,8 +90,9 @@ class PoseIK:
         self.max_pos_err, self.max_rot_err = max_pos_err, max_rot_err
         self.low, self.high = kin.lower + margin, kin.upper - margin
 
-    def step(self, q: np.ndarray, pos_target: np.ndarray,
-             rot_target: np.ndarray | None = None) -> np.ndarray:
+    def step(
+        self, q: np.ndarray, pos_target: np.ndarray, rot_target: np.ndarray | None = None
+    ) -> np.ndarray:
         """One DLS iteration from ``q`` towards the target pose.
 
         Args:
@@ -96,17 +105,25 @@ class PoseIK:
         """
         jac, pos, rot = self.kin.jacobian(q)
         rot_target = self.rot_target if rot_target is None else rot_target
-        err = np.concatenate([
-            _clip_norm(pos_target - pos, self.max_pos_err),
-            _clip_norm(orientation_error(rot, rot_target), self.max_rot_err),
-        ])
+        err = np.concatenate(
+            [
+                _clip_norm(pos_target - pos, self.max_pos_err),
+                _clip_norm(orientation_error(rot, rot_target), self.max_rot_err),
+            ]
+        )
         pinv = damped_pinv(jac, self.damping)
         null = np.eye(q.shape[0]) - pinv @ jac
         dq = pinv @ err + null @ (self.posture_gain * (self.q_rest - q))
         return np.clip(q + dq, self.low, self.high)
 
-    def solve(self, q: np.ndarray, pos_target: np.ndarray, rot_target: np.ndarray | None = None,
-              iters: int = 300, tol: float = 1e-9) -> np.ndarray:
+    def solve(
+        self,
+        q: np.ndarray,
+        pos_target: np.ndarray,
+        rot_target: np.ndarray | None = None,
+        iters: int = 300,
+        tol: float = 1e-9,
+    ) -> np.ndarray:
         """Iterate :meth:`step` to convergence (used for initial postures, not in the loop)."""
         for _ in range(iters):
             q_new = self.step(q, pos_target, rot_target)
@@ -126,9 +143,15 @@ class PositionIK:
         damping, posture_gain, max_pos_err, margin: as :class:`PoseIK`.
     """
 
-    def __init__(self, chain, q_rest: np.ndarray, damping: float = 0.03,
-                 posture_gain: float = 0.05, max_pos_err: float = 0.05,
-                 margin: float = 0.0) -> None:
+    def __init__(
+        self,
+        chain,
+        q_rest: np.ndarray,
+        damping: float = 0.03,
+        posture_gain: float = 0.05,
+        max_pos_err: float = 0.05,
+        margin: float = 0.0,
+    ) -> None:
         self.chain = chain
         self.q_rest = np.asarray(q_rest, dtype=np.float64)
         self.dof = len(chain.get_joint_parameter_names())
@@ -154,5 +177,6 @@ class PositionIK:
         pinv = damped_pinv(jac, self.damping)
         null = np.eye(self.dof) - pinv @ jac
         dq = pinv @ _clip_norm(np.asarray(pos_target) - pos, self.max_pos_err) + null @ (
-            self.posture_gain * (self.q_rest - q))
+            self.posture_gain * (self.q_rest - q)
+        )
         return np.clip(q + dq, self.low, self.high)

@@ -18,7 +18,7 @@ __all__ = ["LimbKinematics"]
 # pytorch-kinematics 0.10 keys its joint-type map by ``mujoco.mjtJoint`` members but looks it up
 # with the NumPy integer that recent mujoco releases return for ``joint.type[0]``, which no longer
 # compares equal to the enum member (KeyError: np.int32(3)). Re-keying the map by plain ints fixes
-# the lookup (DESIGN.md section 4); it is idempotent.
+# the lookup (docs/design.md, section 4); it is idempotent.
 _JOINT_TYPES = {int(k): v for k, v in pk.mjcf.JOINT_TYPE_MAP.items()}
 pk.mjcf.JOINT_TYPE_MAP.clear()
 pk.mjcf.JOINT_TYPE_MAP.update(_JOINT_TYPES)

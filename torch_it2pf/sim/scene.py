@@ -57,10 +57,14 @@ class LimbSpec:
         return (f"{self.prefix}jaw_a", f"{self.prefix}jaw_b") if self.kind == "tool" else ()
 
 
-_ARMS = (LimbSpec("leader", "right_", "arm", "panda.xml", "link0"),
-         LimbSpec("follower", "left_", "arm", "panda.xml", "link0"))
-_TOOLS = (LimbSpec("leader", "left_", "tool", "rcm_tool.xml", "rcm"),
-          LimbSpec("follower", "right_", "tool", "rcm_tool.xml", "rcm"))
+_ARMS = (
+    LimbSpec("leader", "right_", "arm", "panda.xml", "link0"),
+    LimbSpec("follower", "left_", "arm", "panda.xml", "link0"),
+)
+_TOOLS = (
+    LimbSpec("leader", "left_", "tool", "rcm_tool.xml", "rcm"),
+    LimbSpec("follower", "right_", "tool", "rcm_tool.xml", "rcm"),
+)
 
 
 def limbs_for(task: str) -> tuple[LimbSpec, LimbSpec]:
@@ -99,6 +103,6 @@ def limb_mjcf(model: mujoco.MjModel, limb: LimbSpec) -> str:
         f'  <asset><model name="limb" file="{path}"/></asset>\n'
         f'  <worldbody><frame pos="{pos}" quat="{quat}">\n'
         f'    <attach model="limb" body="{limb.root_body}" prefix="{limb.prefix}"/>\n'
-        f'  </frame></worldbody>\n'
-        f'</mujoco>\n'
+        f"  </frame></worldbody>\n"
+        f"</mujoco>\n"
     )

@@ -12,8 +12,14 @@ from torch_it2pf.sim.operators.scripted import ScriptedOperator
 __all__ = ["episode_snapshots", "save_png"]
 
 
-def episode_snapshots(env: TeleopEnv, operator: ScriptedOperator, camera: str = "overview",
-                      width: int = 480, height: int = 360, seed: int | None = None) -> np.ndarray:
+def episode_snapshots(
+    env: TeleopEnv,
+    operator: ScriptedOperator,
+    camera: str = "overview",
+    width: int = 480,
+    height: int = 360,
+    seed: int | None = None,
+) -> np.ndarray:
     """Side-by-side renders of one episode: start, both limbs holding the lifted object, end.
 
     Args:

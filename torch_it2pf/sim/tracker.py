@@ -61,8 +61,9 @@ class PoseTracker:
         dt: control period (s).
     """
 
-    def __init__(self, config: TrackerConfig | None = None, seed: int = 0,
-                 dt: float = CONTROL_DT) -> None:
+    def __init__(
+        self, config: TrackerConfig | None = None, seed: int = 0, dt: float = CONTROL_DT
+    ) -> None:
         self.config = TrackerConfig() if config is None else config
         self.seed, self.dt = int(seed), float(dt)
         self.lag = round(self.config.latency / self.dt)
@@ -76,8 +77,9 @@ class PoseTracker:
     def __call__(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
         """This step's readings ``{name: (7,)}`` of :data:`TRACKED` poses in ``obs``, or None
         when the reading is missing (dropout, or nothing has arrived yet)."""
-        self._seen.append({k: np.asarray(obs[k], dtype=np.float64).copy() for k in TRACKED
-                           if k in obs})
+        self._seen.append(
+            {k: np.asarray(obs[k], dtype=np.float64).copy() for k in TRACKED if k in obs}
+        )
         lost = self.config.dropout > 0 and self._rng.random() < self.config.dropout
         if lost or len(self._seen) <= self.lag:
             return None

@@ -18,9 +18,20 @@ import yaml
 
 from torch_it2pf.data.selection import split_specs
 
-__all__ = ["ContextConfig", "DataConfig", "DatasetConfig", "EvalConfig", "ForwardKinematicsConfig",
-           "FrameConfig", "ModelConfig", "SelectConfig", "SplitConfig", "TrainConfig",
-           "TuneConfig", "config_to_dict"]
+__all__ = [
+    "ContextConfig",
+    "DataConfig",
+    "DatasetConfig",
+    "EvalConfig",
+    "ForwardKinematicsConfig",
+    "FrameConfig",
+    "ModelConfig",
+    "SelectConfig",
+    "SplitConfig",
+    "TrainConfig",
+    "TuneConfig",
+    "config_to_dict",
+]
 
 
 @dataclass
@@ -47,9 +58,11 @@ class ForwardKinematicsConfig:
 
     def __post_init__(self) -> None:
         if not self.model or not self.joints:
-            raise ValueError("a derived feature needs model (an MJCF/URDF path) and joints (e.g. "
-                             f"'observation.state[0:7]'), got model={self.model!r}, "
-                             f"joints={self.joints!r}")
+            raise ValueError(
+                "a derived feature needs model (an MJCF/URDF path) and joints (e.g. "
+                f"'observation.state[0:7]'), got model={self.model!r}, "
+                f"joints={self.joints!r}"
+            )
 
 
 @dataclass
@@ -66,8 +79,10 @@ class ContextConfig:
 
     def __post_init__(self) -> None:
         if not self.source:
-            raise ValueError("a context feature needs source, e.g. --context.object_start.source"
-                             " 'observation.object_pose[x,y]'")
+            raise ValueError(
+                "a context feature needs source, e.g. --context.object_start.source"
+                " 'observation.object_pose[x,y]'"
+            )
 
 
 @dataclass
@@ -90,9 +105,11 @@ class FrameConfig:
         self.input = split_specs(self.input) if self.input else []
         self.output = split_specs(self.output) if self.output else []
         if not self.origin or not (self.input or self.output):
-            raise ValueError("a frame needs origin and input and/or output, e.g. "
-                             "--frames.object.origin 'context.object_start[x,y]' "
-                             "--frames.object.output 'action[follower_x,follower_y]'")
+            raise ValueError(
+                "a frame needs origin and input and/or output, e.g. "
+                "--frames.object.origin 'context.object_start[x,y]' "
+                "--frames.object.output 'action[follower_x,follower_y]'"
+            )
 
 
 @dataclass
@@ -110,11 +127,14 @@ class SplitConfig:
     def __post_init__(self) -> None:
         for name in ("test", "val"):
             if not 0.0 <= getattr(self, name) < 1.0:
-                raise ValueError(f"split.{name} must be a fraction in [0, 1), got "
-                                 f"{getattr(self, name)}")
+                raise ValueError(
+                    f"split.{name} must be a fraction in [0, 1), got {getattr(self, name)}"
+                )
         if self.test + self.val >= 1.0:
-            raise ValueError(f"empty split: split.test + split.val = {self.test + self.val} "
-                             "leaves nothing to train on; make their sum < 1")
+            raise ValueError(
+                f"empty split: split.test + split.val = {self.test + self.val} "
+                "leaves nothing to train on; make their sum < 1"
+            )
         if self.gap_s < 0:
             raise ValueError(f"split.gap_s must be >= 0, got {self.gap_s}")
 
@@ -162,9 +182,10 @@ class SelectConfig:
         if bad:
             raise ValueError(f"select.candidates {bad} must map to dicts of model fields")
         # dotted command-line values arrive as text: "4" -> 4, "null" -> None, "linear" stays
-        self.candidates = {label: {k: yaml.safe_load(v) if isinstance(v, str) else v
-                                   for k, v in fields.items()}
-                           for label, fields in self.candidates.items()}
+        self.candidates = {
+            label: {k: yaml.safe_load(v) if isinstance(v, str) else v for k, v in fields.items()}
+            for label, fields in self.candidates.items()
+        }
 
 
 @dataclass
@@ -207,8 +228,10 @@ class TrainConfig(DataConfig):
         if not self.dataset.root:
             raise ValueError("dataset.root is required: --dataset.root DIR (a LeRobot dataset)")
         if not self.input or not self.output:
-            raise ValueError("input and output are required, e.g. --input "
-                             "observation.leader_ee --output observation.follower_ee")
+            raise ValueError(
+                "input and output are required, e.g. --input "
+                "observation.leader_ee --output observation.follower_ee"
+            )
 
 
 @dataclass
@@ -230,8 +253,9 @@ class EvalConfig(DataConfig):
         if not self.checkpoints:
             raise ValueError("give at least one checkpoint: --checkpoints DIR[,DIR...]")
         if self.labels is not None and len(self.labels) != len(self.checkpoints):
-            raise ValueError(f"labels has {len(self.labels)} entries for "
-                             f"{len(self.checkpoints)} checkpoints")
+            raise ValueError(
+                f"labels has {len(self.labels)} entries for {len(self.checkpoints)} checkpoints"
+            )
         if self.part not in ("train", "val", "test"):
             raise ValueError(f"part must be train, val or test, got {self.part!r}")
 

@@ -99,10 +99,16 @@ class PreparedData:
     def part(self, name: str) -> Part:
         """The arrays of part ``name`` (``train``, ``val`` or ``test``); may be empty."""
         segments = self.split.part(name)
-        rows = np.concatenate([np.arange(s.start, s.stop) for s in segments]) if segments else \
-            np.zeros(0, dtype=np.int64)
-        ids = np.concatenate([np.full(len(s), s.episode) for s in segments]) if segments else \
-            np.zeros(0, dtype=np.int64)
+        rows = (
+            np.concatenate([np.arange(s.start, s.stop) for s in segments])
+            if segments
+            else np.zeros(0, dtype=np.int64)
+        )
+        ids = (
+            np.concatenate([np.full(len(s), s.episode) for s in segments])
+            if segments
+            else np.zeros(0, dtype=np.int64)
+        )
         return Part(self.x_all[rows], self.y_all[rows], ids.astype(np.int64), segments)
 
     def with_split(self, split: DatasetSplit) -> PreparedData:
@@ -127,13 +133,17 @@ class PreparedData:
             "derived": {k: v.to_dict() for k, v in self.derived.items()},
             "split": self.split.to_dict(),
             **{f"{n}_episodes": self.split.episodes(n) for n in ("train", "val", "test")},
-            "workspace_bounds": {"lower": y_train.min(0).tolist(),
-                                 "upper": y_train.max(0).tolist()},
+            "workspace_bounds": {
+                "lower": y_train.min(0).tolist(),
+                "upper": y_train.max(0).tolist(),
+            },
             "input_bounds": {"lower": x_train.min(0).tolist(), "upper": x_train.max(0).tolist()},
-            **({"context": {k: v.to_dict() for k, v in self.context.items()}}
-               if self.context else {}),
-            **({"frames": {k: v.to_dict() for k, v in self.frames.items()}}
-               if self.frames else {}),
+            **(
+                {"context": {k: v.to_dict() for k, v in self.context.items()}}
+                if self.context
+                else {}
+            ),
+            **({"frames": {k: v.to_dict() for k, v in self.frames.items()}} if self.frames else {}),
         }
 
 
@@ -147,32 +157,43 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
     if not config.dataset.root:
         raise ValueError("dataset.root is required: --dataset.root DIR (a LeRobot dataset)")
     if not config.input or not config.output:
-        raise ValueError("input and output selections are required, e.g. --input "
-                         "observation.leader_ee --output observation.follower_ee")
+        raise ValueError(
+            "input and output selections are required, e.g. --input "
+            "observation.leader_ee --output observation.follower_ee"
+        )
     source = LeRobotSource(config.dataset.root, config.dataset.repo_id)
     features = dict(source.features)
     derived = {}
     for name, fk in config.derived.items():
-        derived[name] = ForwardKinematicsFeature(name, fk.model, fk.joints, fk.end_link,
-                                                 source.features)
+        derived[name] = ForwardKinematicsFeature(
+            name, fk.model, fk.joints, fk.end_link, source.features
+        )
         features[name] = derived[name].spec()
-    context = {name: ContextFeature(name, c.source, c.at, source.features)
-               for name, c in config.context.items()}
+    context = {
+        name: ContextFeature(name, c.source, c.at, source.features)
+        for name, c in config.context.items()
+    }
     features.update({c.key: c.spec() for c in context.values()})
     inputs = resolve_selection(config.input, features)
     outputs = resolve_selection(config.output, features)
-    shared = {(s.key, i) for s in inputs for i in s.indices} & \
-        {(s.key, i) for s in outputs for i in s.indices}
+    shared = {(s.key, i) for s in inputs for i in s.indices} & {
+        (s.key, i) for s in outputs for i in s.indices
+    }
     if shared:
-        raise ValueError(f"input and output share element(s) {sorted(shared)}: the model would "
-                         "learn the identity; select disjoint columns")
-    frames = {name: TaskFrame(f.origin, f.input, f.output, features, inputs, outputs)
-              for name, f in config.frames.items()}
+        raise ValueError(
+            f"input and output share element(s) {sorted(shared)}: the model would "
+            "learn the identity; select disjoint columns"
+        )
+    frames = {
+        name: TaskFrame(f.origin, f.input, f.output, features, inputs, outputs)
+        for name, f in config.frames.items()
+    }
     for role in ("input", "output"):
         shifted = [c for f in frames.values() for c in getattr(f, f"{role}_columns")]
         if len(shifted) != len(set(shifted)):
-            raise ValueError(f"two frames shift the same {role} column; each column may be in "
-                             "one frame only")
+            raise ValueError(
+                f"two frames shift the same {role} column; each column may be in one frame only"
+            )
     origins = [s for f in frames.values() for s in f.origin]
     computed = set(derived) | {c.key for c in context.values()}
     keys = {s.key for s in inputs + outputs + origins if s.key not in computed}
@@ -185,9 +206,17 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
         columns[feature.key] = feature.compute(columns, source.episodes)
     if split is None:
         s = config.split or SplitConfig()
-        split = split_dataset(source.episodes, source.fps, test=s.test, val=s.val, seed=s.seed,
-                              train_episodes=s.train_episodes, val_episodes=s.val_episodes,
-                              test_episodes=s.test_episodes, gap_s=s.gap_s)
+        split = split_dataset(
+            source.episodes,
+            source.fps,
+            test=s.test,
+            val=s.val,
+            seed=s.seed,
+            train_episodes=s.train_episodes,
+            val_episodes=s.val_episodes,
+            test_episodes=s.test_episodes,
+            gap_s=s.gap_s,
+        )
     x_all, y_all = select_columns(columns, inputs), select_columns(columns, outputs)
     for frame in frames.values():  # origins are read from the unshifted columns
         x_all, y_all = frame.apply(x_all, y_all, frame.origin_values(columns))
@@ -196,25 +225,29 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
     return PreparedData(source, inputs, outputs, derived, split, x_all, y_all, context, frames)
 
 
-def _check_finite(values: np.ndarray, what: str, labels: list[str], split: DatasetSplit,
-                  source: LeRobotSource) -> None:
+def _check_finite(
+    values: np.ndarray, what: str, labels: list[str], split: DatasetSplit, source: LeRobotSource
+) -> None:
     """Requires the rows of every split part to be finite; names the first bad frame if not."""
     for part in ("train", "val", "test"):
         for segment in split.part(part):
-            bad = ~np.isfinite(values[segment.start:segment.stop])
+            bad = ~np.isfinite(values[segment.start : segment.stop])
             if bad.any():
                 row, column = np.argwhere(bad)[0]
                 start = next(e.start for e in source.episodes if e.episode == segment.episode)
                 frame = segment.start + int(row) - start
-                raise ValueError(f"{what} column {labels[column]} is "
-                                 f"{values[segment.start + row, column]} at frame {frame} of "
-                                 f"episode {segment.episode} (the {part} part) in "
-                                 f"{source.root}; drop that episode from the split or repair "
-                                 f"the data")
+                raise ValueError(
+                    f"{what} column {labels[column]} is "
+                    f"{values[segment.start + row, column]} at frame {frame} of "
+                    f"episode {segment.episode} (the {part} part) in "
+                    f"{source.root}; drop that episode from the split or repair "
+                    f"the data"
+                )
 
 
-def config_from_metadata(metadata: dict, config: DataConfig) -> tuple[DataConfig,
-                                                                      DatasetSplit | None]:
+def config_from_metadata(
+    metadata: dict, config: DataConfig
+) -> tuple[DataConfig, DatasetSplit | None]:
     """The data config of a checkpoint: fields left empty in ``config`` come from the
     checkpoint's recorded ``metadata``; so does the split, unless ``config.split`` is set or the
     dataset differs from the recorded one.
@@ -224,25 +257,40 @@ def config_from_metadata(metadata: dict, config: DataConfig) -> tuple[DataConfig
     """
     recorded = metadata.get("dataset", {})
     if not recorded and not config.dataset.root:
-        raise ValueError("the checkpoint records no dataset (it was not written by it2pf-train);"
-                         " pass --dataset.root, --input and --output")
-    dataset = config.dataset if config.dataset.root else DatasetConfig(
-        recorded.get("root", ""), recorded.get("repo_id"))
-    derived = config.derived or {k: ForwardKinematicsConfig(**v)
-                                 for k, v in metadata.get("derived", {}).items()}
-    context = config.context or {k: ContextConfig(v["source"], v.get("at", "start"))
-                                 for k, v in metadata.get("context", {}).items()}
-    frames = config.frames or {k: FrameConfig(v["origin_spec"], v["input"], v["output"])
-                               for k, v in metadata.get("frames", {}).items()}
-    merged = DataConfig(dataset=dataset, input=config.input or metadata.get("input_spec", []),
-                        output=config.output or metadata.get("output_spec", []),
-                        derived=derived, split=config.split or SplitConfig(), context=context,
-                        frames=frames)
-    same = bool(recorded) and str(Path(dataset.root).expanduser().resolve()) == \
-        recorded.get("root")
+        raise ValueError(
+            "the checkpoint records no dataset (it was not written by it2pf-train);"
+            " pass --dataset.root, --input and --output"
+        )
+    dataset = (
+        config.dataset
+        if config.dataset.root
+        else DatasetConfig(recorded.get("root", ""), recorded.get("repo_id"))
+    )
+    derived = config.derived or {
+        k: ForwardKinematicsConfig(**v) for k, v in metadata.get("derived", {}).items()
+    }
+    context = config.context or {
+        k: ContextConfig(v["source"], v.get("at", "start"))
+        for k, v in metadata.get("context", {}).items()
+    }
+    frames = config.frames or {
+        k: FrameConfig(v["origin_spec"], v["input"], v["output"])
+        for k, v in metadata.get("frames", {}).items()
+    }
+    merged = DataConfig(
+        dataset=dataset,
+        input=config.input or metadata.get("input_spec", []),
+        output=config.output or metadata.get("output_spec", []),
+        derived=derived,
+        split=config.split or SplitConfig(),
+        context=context,
+        frames=frames,
+    )
+    same = bool(recorded) and str(Path(dataset.root).expanduser().resolve()) == recorded.get("root")
     if config.split is None and not same:
-        raise ValueError(f"the checkpoint's recorded split belongs to {recorded.get('root')}; "
-                         f"for {dataset.root} give a split, e.g. --split.test 0.2")
+        raise ValueError(
+            f"the checkpoint's recorded split belongs to {recorded.get('root')}; "
+            f"for {dataset.root} give a split, e.g. --split.test 0.2"
+        )
     split = DatasetSplit.from_dict(metadata["split"]) if config.split is None else None
     return merged, split
-

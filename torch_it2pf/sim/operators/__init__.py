@@ -4,5 +4,15 @@ from torch_it2pf.sim.operators.base import Phase, Plan, PlanOperator
 from torch_it2pf.sim.operators.motion import LimbNoise, Tremor, min_jerk, phase_timer
 from torch_it2pf.sim.operators.scripted import PLANNERS, ScriptedOperator, make_operator
 
-__all__ = ["PLANNERS", "LimbNoise", "Phase", "Plan", "PlanOperator", "ScriptedOperator", "Tremor",
-           "make_operator", "min_jerk", "phase_timer"]
+__all__ = [
+    "PLANNERS",
+    "LimbNoise",
+    "Phase",
+    "Plan",
+    "PlanOperator",
+    "ScriptedOperator",
+    "Tremor",
+    "make_operator",
+    "min_jerk",
+    "phase_timer",
+]

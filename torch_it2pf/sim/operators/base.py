@@ -85,10 +85,12 @@ class _LimbTrack:
         s = min_jerk((t - self.t0) / phases[self.k].duration)
         return self.start + s * (self.end - self.start)
 
-    def __call__(self, t: float, phases: tuple[Phase, ...], bounds: list[float],
-                 obs: Obs) -> np.ndarray:
+    def __call__(
+        self, t: float, phases: tuple[Phase, ...], bounds: list[float], obs: Obs
+    ) -> np.ndarray:
         while self.k + 1 < min(len(bounds), len(phases)) and (
-                t >= bounds[self.k + 1] + self.delays[self.k + 1] - 1e-9):
+            t >= bounds[self.k + 1] + self.delays[self.k + 1] - 1e-9
+        ):
             self.start = self._blend(t, phases)
             self.k += 1
             self.t0 = bounds[self.k] + self.delays[self.k]
@@ -108,15 +110,17 @@ class PlanOperator:
         dt: control period (s); the k-th call is at time ``k * dt``.
     """
 
-    def __init__(self, plan: Plan, start: tuple[np.ndarray, np.ndarray],
-                 rng: np.random.Generator, dt: float) -> None:
+    def __init__(
+        self, plan: Plan, start: tuple[np.ndarray, np.ndarray], rng: np.random.Generator, dt: float
+    ) -> None:
         self.plan, self.rng, self.dt = plan, rng, dt
         n = len(plan.phases)
         free = np.array([not p.sync for p in plan.phases], dtype=np.float64)
         self._delays = [rng.uniform(0.0, lag, size=n) * free for lag in plan.lags]
-        self._tracks = [_LimbTrack(r, np.asarray(s, dtype=np.float64), d)
-                        for r, s, d in zip(("leader", "follower"), start, self._delays,
-                                           strict=True)]
+        self._tracks = [
+            _LimbTrack(r, np.asarray(s, dtype=np.float64), d)
+            for r, s, d in zip(("leader", "follower"), start, self._delays, strict=True)
+        ]
         self._tremor = [Tremor(rng, n.tremor) for n in plan.noise]
         self._bounds = [0.0]
         self._step = 0

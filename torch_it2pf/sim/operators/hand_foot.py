@@ -36,8 +36,12 @@ def _shift(c: Centre, d) -> Centre:
 def _plates(centre: Centre, half: float, track: bool = False, sync: bool = False) -> dict:
     """Phase fields for the grasp centre ``centre`` and half-separation ``half``."""
     off = np.array([0.0, half, 0.0])
-    return {"leader": _shift(centre, -off), "follower": _shift(centre, off), "track": track,
-            "sync": sync}
+    return {
+        "leader": _shift(centre, -off),
+        "follower": _shift(centre, off),
+        "track": track,
+        "sync": sync,
+    }
 
 
 def _object(obs: Obs, start: np.ndarray | None = None) -> np.ndarray:
@@ -52,20 +56,27 @@ def _pick(c: Centre, rng, dur, depth) -> tuple[list[Phase], float, float]:
         The phases, the open and the squeezing half-separations.
     """
     h_open, squeeze = _HALF_WIDTH + rng.uniform(0.05, 0.07), _HALF_WIDTH - rng.uniform(*depth)
-    return [
-        Phase(dur(1.4), **_plates(_shift(c, [0, 0, rng.uniform(0.1, 0.14)]), h_open)),
-        Phase(dur(1.1), **_plates(_shift(c, [0, 0, rng.uniform(-0.005, 0.005)]), h_open)),
-        Phase(dur(0.7), **_plates(c, squeeze)),
-        Phase(dur(0.3), sync=True),
-    ], h_open, squeeze
+    return (
+        [
+            Phase(dur(1.4), **_plates(_shift(c, [0, 0, rng.uniform(0.1, 0.14)]), h_open)),
+            Phase(dur(1.1), **_plates(_shift(c, [0, 0, rng.uniform(-0.005, 0.005)]), h_open)),
+            Phase(dur(0.7), **_plates(c, squeeze)),
+            Phase(dur(0.3), sync=True),
+        ],
+        h_open,
+        squeeze,
+    )
 
 
-def _place(dest: np.ndarray, carry_z: float, h_open: float, squeeze: float, rng,
-           dur) -> list[Phase]:
+def _place(
+    dest: np.ndarray, carry_z: float, h_open: float, squeeze: float, rng, dur
+) -> list[Phase]:
     """Lift the held object to ``carry_z``, carry it above ``dest``, lower, release, retreat."""
     return [
-        Phase(dur(1.0), **_plates(lambda o, s: _object(o) * [1, 1, 0] + [0, 0, carry_z], squeeze,
-                                  sync=True)),
+        Phase(
+            dur(1.0),
+            **_plates(lambda o, s: _object(o) * [1, 1, 0] + [0, 0, carry_z], squeeze, sync=True),
+        ),
         Phase(dur(1.8), **_plates(np.array([dest[0], dest[1], carry_z]), squeeze, sync=True)),
         Phase(dur(1.1), **_plates(dest, squeeze, sync=True)),
         Phase(dur(0.6), **_plates(dest, h_open)),
@@ -89,8 +100,11 @@ def ball_plan(obs: Obs, layout: dict[str, np.ndarray], rng: np.random.Generator)
     """Squeeze the ball off its pedestal, carry it over the basin and drop it in."""
     dur = phase_timer(rng)
     ball = _object(obs)
-    drop = layout["basin"] + [rng.uniform(-0.02, 0.02), rng.uniform(-0.02, 0.02),
-                              rng.uniform(0.13, 0.15)]
+    drop = layout["basin"] + [
+        rng.uniform(-0.02, 0.02),
+        rng.uniform(-0.02, 0.02),
+        rng.uniform(0.13, 0.15),
+    ]
     carry_z = ball[2] + rng.uniform(0.05, 0.08)
     phases = [Phase(dur(0.5))] + _transfer(ball, drop, carry_z, rng, dur, (0.012, 0.018))
     return _finish(phases, rng)
@@ -100,13 +114,20 @@ def block_plan(obs: Obs, layout: dict[str, np.ndarray], rng: np.random.Generator
     """Block from the right area to the left one, put down, picked again and brought back."""
     dur = phase_timer(rng)
     rest_z = layout["start"][2]
-    left = layout["area_left"] + [rng.uniform(-0.01, 0.01), rng.uniform(-0.01, 0.01),
-                                  rest_z + rng.uniform(0.0, 0.004)]
-    right = layout["area_right"] + [rng.uniform(-0.01, 0.01), rng.uniform(-0.01, 0.01),
-                                    rest_z + rng.uniform(0.0, 0.004)]
+    left = layout["area_left"] + [
+        rng.uniform(-0.01, 0.01),
+        rng.uniform(-0.01, 0.01),
+        rest_z + rng.uniform(0.0, 0.004),
+    ]
+    right = layout["area_right"] + [
+        rng.uniform(-0.01, 0.01),
+        rng.uniform(-0.01, 0.01),
+        rest_z + rng.uniform(0.0, 0.004),
+    ]
     phases = [Phase(dur(0.5))]
-    phases += _transfer(_object(obs), left, rest_z + rng.uniform(0.1, 0.15), rng, dur,
-                        (0.008, 0.014))
+    phases += _transfer(
+        _object(obs), left, rest_z + rng.uniform(0.1, 0.15), rng, dur, (0.008, 0.014)
+    )
     phases.append(Phase(dur(0.4)))
     phases += _transfer(_object, right, rest_z + rng.uniform(0.1, 0.15), rng, dur, (0.008, 0.014))
     return _finish(phases, rng)
@@ -128,8 +149,11 @@ def conveyor_plan(obs: Obs, layout: dict[str, np.ndarray], rng: np.random.Genera
         return lambda o, s: _object(o) + o["object_velocity"][:3] * v * seconds + [0, 0, dz]
 
     hover = np.array([rng.uniform(0.6, 0.66), start[1], start[2] + rng.uniform(0.13, 0.17)])
-    dest = layout["target_area"] + [rng.uniform(-0.01, 0.01), rng.uniform(-0.01, 0.01),
-                                    layout["rest_height"][0] + rng.uniform(0.0, 0.004)]
+    dest = layout["target_area"] + [
+        rng.uniform(-0.01, 0.01),
+        rng.uniform(-0.01, 0.01),
+        layout["rest_height"][0] + rng.uniform(0.0, 0.004),
+    ]
     phases = [
         Phase(dur(1.0), **_plates(hover, h_open)),
         Phase(0.2, until=lambda o: o["object_pose"][0] < trigger),

@@ -20,8 +20,11 @@ def min_jerk(s: np.ndarray | float) -> np.ndarray | float:
     return s**3 * (10.0 + s * (-15.0 + 6.0 * s))
 
 
-def phase_timer(rng: np.random.Generator, tempo: tuple[float, float] = (0.9, 1.1),
-                spread: tuple[float, float] = (0.85, 1.15)) -> Callable[[float], float]:
+def phase_timer(
+    rng: np.random.Generator,
+    tempo: tuple[float, float] = (0.9, 1.1),
+    spread: tuple[float, float] = (0.85, 1.15),
+) -> Callable[[float], float]:
     """Per-episode timing variation: ``base -> base * tempo * u`` with a fresh ``u`` per call.
 
     Args:
@@ -47,8 +50,13 @@ class Tremor:
         n: sinusoids per component.
     """
 
-    def __init__(self, rng: np.random.Generator, rms: np.ndarray,
-                 band: tuple[float, float] = (8.0, 12.0), n: int = 3) -> None:
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        rms: np.ndarray,
+        band: tuple[float, float] = (8.0, 12.0),
+        n: int = 3,
+    ) -> None:
         self.rms = np.asarray(rms, dtype=np.float64)
         dim = self.rms.shape[0]
         self.freq = rng.uniform(band[0], band[1], size=(n, dim))
@@ -80,7 +88,8 @@ class LimbNoise:
     def __post_init__(self) -> None:
         t, s = np.asarray(self.tremor), np.asarray(self.sensor)
         if t.shape != s.shape or t.ndim != 1:
-            raise ValueError(f"tremor and sensor must be 1-D of one shape, got {t.shape} and "
-                             f"{s.shape}")
+            raise ValueError(
+                f"tremor and sensor must be 1-D of one shape, got {t.shape} and {s.shape}"
+            )
         if np.any(t < 0) or np.any(s < 0):
             raise ValueError("noise amplitudes must be non-negative")

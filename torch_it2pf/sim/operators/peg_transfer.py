@@ -19,10 +19,14 @@ from torch_it2pf.sim.operators.motion import LimbNoise, phase_timer
 
 __all__ = ["peg_transfer_plan"]
 
-_MAIN = LimbNoise(tremor=np.array([3e-4, 3e-4, 3e-4, 0.005, 0.01]),
-                  sensor=np.array([1e-4, 1e-4, 1e-4, 0.002, 0.005]))
-_ASSIST = LimbNoise(tremor=np.array([4e-4, 4e-4, 4e-4, 0.006, 0.012]),
-                    sensor=np.array([1.5e-4, 1.5e-4, 1.5e-4, 0.003, 0.006]))
+_MAIN = LimbNoise(
+    tremor=np.array([3e-4, 3e-4, 3e-4, 0.005, 0.01]),
+    sensor=np.array([1e-4, 1e-4, 1e-4, 0.002, 0.005]),
+)
+_ASSIST = LimbNoise(
+    tremor=np.array([4e-4, 4e-4, 4e-4, 0.006, 0.012]),
+    sensor=np.array([1.5e-4, 1.5e-4, 1.5e-4, 0.003, 0.006]),
+)
 _WALL = 0.0185  # ring centre to wall centre (m)
 _RING_TOP = 0.0075  # ring centre to its top face (m)
 _SHAFT_COS = 0.77  # cosine of the shafts' tilt from vertical near the board
@@ -59,14 +63,14 @@ def _ring_to(centre: np.ndarray):
     return lambda o, s: np.r_[centre + s[:3] - o["object_pose"][:3], s[3:]]
 
 
-def peg_transfer_plan(obs: Obs, layout: dict[str, np.ndarray],
-                      rng: np.random.Generator) -> Plan:
+def peg_transfer_plan(obs: Obs, layout: dict[str, np.ndarray], rng: np.random.Generator) -> Plan:
     """Main grasps, lifts, hands over; assistant takes the ring to the target peg."""
     dur = phase_timer(rng)
     open_main, open_assist = rng.uniform(0.85, 0.95, size=2)
     squeeze_main, squeeze_assist = rng.uniform(-0.35, -0.25, size=2)
-    handover = np.array([0.5 + rng.uniform(-0.015, 0.015), rng.uniform(-0.01, 0.01),
-                         rng.uniform(0.075, 0.09)])
+    handover = np.array(
+        [0.5 + rng.uniform(-0.015, 0.015), rng.uniform(-0.01, 0.01), rng.uniform(0.075, 0.09)]
+    )
     standby = handover + [-_WALL, 0.0, _RING_TOP + rng.uniform(0.025, 0.035)]
     above_target = layout["target_peg"] + [0.0, 0.0, rng.uniform(0.06, 0.07)]
     on_target = layout["target_peg"] + [0.0, 0.0, _RING_TOP + rng.uniform(0.001, 0.003)]
@@ -79,8 +83,11 @@ def peg_transfer_plan(obs: Obs, layout: dict[str, np.ndarray],
         Phase(dur(0.6), leader=_jaws(squeeze_main)),
         Phase(dur(0.3)),
         Phase(dur(1.0), leader=_moved([0.0, 0.0, rng.uniform(0.055, 0.065)])),
-        Phase(dur(1.8), leader=_ring_to(handover),
-              follower=lambda o, s: np.r_[standby, _roll(o), open_assist]),
+        Phase(
+            dur(1.8),
+            leader=_ring_to(handover),
+            follower=lambda o, s: np.r_[standby, _roll(o), open_assist],
+        ),
         Phase(dur(0.4)),
         Phase(dur(1.0), follower=_at_wall(-_WALL, grip[1], open_assist)),
         Phase(dur(0.6), follower=_jaws(squeeze_assist)),

@@ -60,11 +60,11 @@ class Task(ABC):
 
     def object_pose(self, data: mujoco.MjData) -> np.ndarray:
         """Object position and quaternion (wxyz), shape ``(7,)``."""
-        return data.qpos[self.object_qpos: self.object_qpos + 7].copy()
+        return data.qpos[self.object_qpos : self.object_qpos + 7].copy()
 
     def object_velocity(self, data: mujoco.MjData) -> np.ndarray:
         """Object linear (world) and angular (local) velocity, shape ``(6,)``."""
-        return data.qvel[self.object_dof: self.object_dof + 6].copy()
+        return data.qvel[self.object_dof : self.object_dof + 6].copy()
 
     def goal_pose(self) -> np.ndarray:
         """The goal landmark's position and an upright quaternion (wxyz), shape ``(7,)``."""
@@ -72,10 +72,14 @@ class Task(ABC):
 
     def set_object(self, data: mujoco.MjData, pos: np.ndarray, yaw: float = 0.0) -> None:
         """Place the object at rest at ``pos`` turned by ``yaw`` about z."""
-        data.qpos[self.object_qpos: self.object_qpos + 3] = pos
-        data.qpos[self.object_qpos + 3: self.object_qpos + 7] = [
-            np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
-        data.qvel[self.object_dof: self.object_dof + 6] = 0.0
+        data.qpos[self.object_qpos : self.object_qpos + 3] = pos
+        data.qpos[self.object_qpos + 3 : self.object_qpos + 7] = [
+            np.cos(yaw / 2),
+            0.0,
+            0.0,
+            np.sin(yaw / 2),
+        ]
+        data.qvel[self.object_dof : self.object_dof + 6] = 0.0
 
     @abstractmethod
     def reset(self, data: mujoco.MjData, rng: np.random.Generator) -> None:

@@ -72,8 +72,10 @@ class BallTask(HandFootTask):
         self.set_object(data, self.model.body_pos[self._pedestal] + self._rest)
 
     def layout(self) -> dict[str, np.ndarray]:
-        return {"start": self.model.body_pos[self._pedestal] + self._rest,
-                "basin": self.model.body_pos[self._basin].copy()}
+        return {
+            "start": self.model.body_pos[self._pedestal] + self._rest,
+            "basin": self.model.body_pos[self._basin].copy(),
+        }
 
     def success(self, data: mujoco.MjData) -> bool:
         pos = self.object_pose(data)[:3]
@@ -144,17 +146,22 @@ class ConveyorTask(HandFootTask):
         self._start = model.body_pos[self.object_body].copy()
 
     def reset(self, data: mujoco.MjData, rng: np.random.Generator) -> None:
-        self.model.body_pos[self._area] = self._nominal + rng.uniform([-0.02, -0.02, 0],
-                                                                      [0.02, 0.02, 0])
+        self.model.body_pos[self._area] = self._nominal + rng.uniform(
+            [-0.02, -0.02, 0], [0.02, 0.02, 0]
+        )
         self.belt_speed = float(rng.uniform(0.04, 0.06))
         data.qpos[self._belt_qpos] = 0.0
-        self._start = np.array([rng.uniform(0.92, 1.0), rng.uniform(-0.01, 0.01),
-                                self._belt_top + _HALF_BLOCK[2]])
+        self._start = np.array(
+            [rng.uniform(0.92, 1.0), rng.uniform(-0.01, 0.01), self._belt_top + _HALF_BLOCK[2]]
+        )
         self.set_object(data, self._start, rng.uniform(-0.05, 0.05))
 
     def layout(self) -> dict[str, np.ndarray]:
-        return {"start": self._start.copy(), "target_area": self.model.body_pos[self._area].copy(),
-                "rest_height": np.array([_HALF_BLOCK[2]])}
+        return {
+            "start": self._start.copy(),
+            "target_area": self.model.body_pos[self._area].copy(),
+            "rest_height": np.array([_HALF_BLOCK[2]]),
+        }
 
     def control(self, data: mujoco.MjData) -> None:
         data.ctrl[self._belt_act] = -self.belt_speed

@@ -31,10 +31,14 @@ class PegTransferTask(Task):
     name = "peg_transfer"
     goal = "target_peg"
     workspace = {
-        "leader": (np.array([0.38, -0.12, 0.004, -1.0, -0.5]),
-                   np.array([0.62, 0.16, 0.15, 1.0, 1.8])),
-        "follower": (np.array([0.38, -0.16, 0.004, -1.0, -0.5]),
-                     np.array([0.62, 0.12, 0.15, 1.0, 1.8])),
+        "leader": (
+            np.array([0.38, -0.12, 0.004, -1.0, -0.5]),
+            np.array([0.62, 0.16, 0.15, 1.0, 1.8]),
+        ),
+        "follower": (
+            np.array([0.38, -0.16, 0.004, -1.0, -0.5]),
+            np.array([0.62, 0.12, 0.15, 1.0, 1.8]),
+        ),
     }
 
     def __init__(self, model: mujoco.MjModel) -> None:
@@ -42,10 +46,12 @@ class PegTransferTask(Task):
         self._left = [model.geom(f"peg_l{i}").id for i in range(3)]
         self._right = [model.geom(f"peg_r{i}").id for i in range(3)]
         self._peg_rgba = model.geom_rgba[self._right[0]].copy()
-        self.jaws = body_geoms(model, "", ("left_jaw_a", "left_jaw_b", "right_jaw_a",
-                                           "right_jaw_b"))
-        self.ring = frozenset(g for g in range(model.ngeom)
-                              if model.geom_bodyid[g] == self.object_body)
+        self.jaws = body_geoms(
+            model, "", ("left_jaw_a", "left_jaw_b", "right_jaw_a", "right_jaw_b")
+        )
+        self.ring = frozenset(
+            g for g in range(model.ngeom) if model.geom_bodyid[g] == self.object_body
+        )
         self.start_peg, self.target_peg = self._left[0], self._right[0]
 
     def peg_position(self, geom: int) -> np.ndarray:
@@ -61,10 +67,12 @@ class PegTransferTask(Task):
         self.set_object(data, start, rng.uniform(-0.15, 0.15))
 
     def layout(self) -> dict[str, np.ndarray]:
-        return {"start": self.peg_position(self.start_peg) + [0.0, 0.0, _RING_HALF_HEIGHT],
-                "start_peg": self.peg_position(self.start_peg),
-                "target_peg": self.peg_position(self.target_peg),
-                "peg_top": np.array([_PEG_TOP])}
+        return {
+            "start": self.peg_position(self.start_peg) + [0.0, 0.0, _RING_HALF_HEIGHT],
+            "start_peg": self.peg_position(self.start_peg),
+            "target_peg": self.peg_position(self.target_peg),
+            "peg_top": np.array([_PEG_TOP]),
+        }
 
     def home(self) -> tuple[np.ndarray, np.ndarray]:
         return (np.array([0.5, 0.1, 0.09, 0.0, 0.3]), np.array([0.5, -0.1, 0.09, 0.0, 0.3]))
@@ -73,5 +81,9 @@ class PegTransferTask(Task):
         pos = self.object_pose(data)[:3]
         off_axis = np.linalg.norm(pos[:2] - self.model.geom_pos[self.target_peg][:2])
         slow = np.linalg.norm(self.object_velocity(data)[:3]) < 0.02
-        return (off_axis < 0.0135 and pos[2] < _PEG_TOP and slow
-                and not touching(data, self.jaws, self.ring))
+        return (
+            off_axis < 0.0135
+            and pos[2] < _PEG_TOP
+            and slow
+            and not touching(data, self.jaws, self.ring)
+        )
