@@ -193,28 +193,6 @@ def side_by_side_rows(modules: dict, x, repeats, warmup):
     ]
 
 
-def _eager_way_firing(
-    z: torch.Tensor,
-    centers: torch.Tensor,
-    chi: float,
-    train_x: torch.Tensor,
-    chol: torch.Tensor,
-    weights: torch.Tensor,
-    outputscale: torch.Tensor,
-    lengthscale: torch.Tensor,
-    alpha: float,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """LMF/UMF computed as ``GPMembership.forward`` does, scripted: the library kernel (which
-    rescales the observations on every call), a weighted sum and a triangular solve
-    (:func:`~torch_it2pf.membership.posterior.rbf_posterior` itself does not script: it calls
-    ``torch.finfo``)."""
-    k_star = rbf_kernel(train_x, z, outputscale, lengthscale)  # (l, m, B)
-    mean = fcm_membership(z, centers, chi) + (weights.unsqueeze(-1) * k_star).sum(-2).T
-    v = torch.linalg.solve_triangular(chol, k_star, upper=False)
-    std = (outputscale.unsqueeze(-1) - (v * v).sum(-2)).clamp_min(1e-300).sqrt().T
-    return (mean - alpha * std).clamp(0.0, 1.0), (mean + alpha * std).clamp(0.0, 1.0)
-
-
 def breakdown_rows(model, module, low_rank, x, repeats, warmup):
     """Median time of the exported GP-IT2PFL step and of its stages, at batch 1.
 
