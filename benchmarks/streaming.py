@@ -51,7 +51,7 @@ from model import bench_model, benchmark_data
 from torch_it2pf.clustering import fcm_grades, fcm_membership
 from torch_it2pf.export import build_predictor, export_model
 from torch_it2pf.export.exported_program import compile_package, export_program, load_package
-from torch_it2pf.membership.posterior import rbf_kernel
+from torch_it2pf.linalg import rbf_kernel
 from torch_it2pf.models._vertex_reduction import reduce_vertices
 from torch_it2pf.models.inference import low_rank_inference
 from torch_it2pf.registry import MODEL_NAMES
@@ -138,7 +138,7 @@ def _eager_way_firing(
     rescales the observations on every call), a weighted sum and a triangular solve
     (:func:`~torch_it2pf.membership.posterior.rbf_posterior` itself does not script: it calls
     ``torch.finfo``)."""
-    k_star = rbf_kernel(train_x, z, outputscale, lengthscale)  # (l, m, B)
+    k_star = rbf_kernel(train_x, z, lengthscale, outputscale)  # (l, m, B)
     mean = fcm_membership(z, centers, chi) + (weights.unsqueeze(-1) * k_star).sum(-2).T
     v = torch.linalg.solve_triangular(chol, k_star, upper=False)
     std = (outputscale.unsqueeze(-1) - (v * v).sum(-2)).clamp_min(1e-300).sqrt().T

@@ -16,9 +16,10 @@ from torch_it2pf.baselines import (
     NeuralNetworkConfig,
     NeuralNetworkRegressor,
 )
-from torch_it2pf.baselines._exact_gp import rbf_kernel, rbf_posterior_mean
+from torch_it2pf.baselines._exact_gp import rbf_posterior_mean
 from torch_it2pf.baselines._features import backward_difference, backward_difference_step
 from torch_it2pf.baselines.neural_network import validation_split
+from torch_it2pf.linalg import rbf_kernel
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
 
 DT = 0.02

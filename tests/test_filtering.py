@@ -15,7 +15,6 @@ from torch_it2pf.filtering import (
     estimate_derivatives,
     unscented_transform,
 )
-from torch_it2pf.filtering._linalg import robust_cholesky
 
 F64 = torch.float64
 
@@ -177,16 +176,6 @@ def test_unscented_transform_exact_mean_of_quadratic(alpha):
     m, c, _ = unscented_transform(pts, wm, wc)
     np.testing.assert_allclose(m.numpy(), mu, atol=1e-9)
     np.testing.assert_allclose(c.numpy(), p, atol=1e-8 if alpha < 0.01 else 1e-12)
-
-
-def test_robust_cholesky_adds_jitter_only_where_needed():
-    good = torch.tensor([[2.0, 0.5], [0.5, 1.0]], dtype=F64)
-    singular = torch.tensor([[1.0, 1.0], [1.0, 1.0]], dtype=F64)
-    factor = robust_cholesky(torch.stack([good, singular]))
-    torch.testing.assert_close(factor[0], torch.linalg.cholesky(good), rtol=0, atol=0)
-    torch.testing.assert_close(factor[1] @ factor[1].T, singular, rtol=0, atol=1e-12)
-    with pytest.raises(ValueError, match="not positive definite"):
-        robust_cholesky(-torch.eye(2, dtype=F64))
 
 
 # ---------------------------------------------------------------- derivatives

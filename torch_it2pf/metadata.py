@@ -15,6 +15,8 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 __all__ = ["METADATA_VERSION", "Bounds", "ModelMetadata", "read_metadata", "write_metadata"]
 
 METADATA_VERSION = 1
@@ -36,6 +38,14 @@ class Bounds:
             lo > hi for lo, hi in zip(self.lower, self.upper, strict=True)
         ):
             raise ValueError(f"bounds need lower <= upper without NaN, got {self}")
+
+    @classmethod
+    def of_columns(cls, values: object) -> Bounds:
+        """The per-column minimum and maximum of ``values``, an ``(N, k)`` array, ``N >= 1``."""
+        array = np.asarray(values, dtype=np.float64)
+        if array.ndim != 2 or array.shape[0] == 0:
+            raise ValueError(f"bounds need an (N, k) array with N >= 1, got shape {array.shape}")
+        return cls(tuple(array.min(0).tolist()), tuple(array.max(0).tolist()))
 
     def to_dict(self) -> dict:
         return {"lower": list(self.lower), "upper": list(self.upper)}

@@ -16,6 +16,7 @@ import numpy as np
 
 from torch_it2pf.assist.data import load_columns
 from torch_it2pf.assist.experiment_config import ExperimentConfig, TaskData
+from torch_it2pf.metadata import Bounds, ModelMetadata, write_metadata
 from torch_it2pf.metrics import rmse_per_axis
 from torch_it2pf.registry import make_model
 from torch_it2pf.sim import CONTROL_DT, make_env
@@ -66,22 +67,24 @@ def fit_task_model(
     params = {"progress": False, **overrides}
     model = make_model(name, **params).fit(np.concatenate(x), np.concatenate(y), CONTROL_DT, index)
     x_all, y_all = np.concatenate(x), np.concatenate(y)
-    model.metadata = {
-        "model_name": name,
-        "fps": round(1 / CONTROL_DT),
-        "dt": CONTROL_DT,
-        "input_features": [cols["input"][0]],
-        "input_names": cols["input"][1],
-        "input_spec": [selection_spec(*cols["input"])],
-        "output_spec": [selection_spec(*cols["output"])],
-        "output_features": [cols["output"][0]],
-        "output_names": cols["output"][1],
-        "dataset": {"root": str(Path(data.dataset).resolve()), "repo_id": data.repo_id},
-        "train_episodes": list(data.train_episodes),
-        "test_episodes": list(data.test_episodes),
-        "workspace_bounds": {"lower": y_all.min(0).tolist(), "upper": y_all.max(0).tolist()},
-        "input_bounds": {"lower": x_all.min(0).tolist(), "upper": x_all.max(0).tolist()},
-    }
+    model.metadata = write_metadata(
+        ModelMetadata(
+            model_name=name,
+            input_features=(cols["input"][0],),
+            output_features=(cols["output"][0],),
+            input_spec=(selection_spec(*cols["input"]),),
+            output_spec=(selection_spec(*cols["output"]),),
+            input_names=tuple(cols["input"][1]),
+            output_names=tuple(cols["output"][1]),
+            fps=round(1 / CONTROL_DT),
+            dt=CONTROL_DT,
+            dataset={"root": str(Path(data.dataset).resolve()), "repo_id": data.repo_id},
+            train_episodes=tuple(data.train_episodes),
+            test_episodes=tuple(data.test_episodes),
+            input_bounds=Bounds.of_columns(x_all),
+            workspace_bounds=Bounds.of_columns(y_all),
+        )
+    )
     return model
 
 

@@ -15,14 +15,14 @@ from __future__ import annotations
 
 import gpytorch
 import torch
-from linear_operator.utils.cholesky import psd_safe_cholesky
 from torch import Tensor
 from tqdm.auto import tqdm
+
+from torch_it2pf.linalg import cholesky_with_jitter, rbf_kernel
 
 __all__ = [
     "BatchIndependentExactGP",
     "posterior_mean_weights",
-    "rbf_kernel",
     "rbf_posterior_mean",
     "train_exact_gp",
 ]
@@ -88,21 +88,6 @@ def train_exact_gp(
     return model, likelihood
 
 
-def rbf_kernel(a: Tensor, b: Tensor, lengthscale: Tensor, outputscale: Tensor) -> Tensor:
-    """Batched ARD RBF kernel ``(p, A, B)`` of ``a (A, d)``, ``b (B, d)``, ``lengthscale (p, d)``.
-
-    TorchScript-compatible.
-    """
-    a_s = a.unsqueeze(0) / lengthscale.unsqueeze(1)
-    b_s = b.unsqueeze(0) / lengthscale.unsqueeze(1)
-    sq = (
-        a_s.pow(2).sum(-1, keepdim=True)
-        + b_s.pow(2).sum(-1).unsqueeze(1)
-        - 2.0 * a_s @ b_s.transpose(-1, -2)
-    ).clamp_min(0.0)
-    return outputscale.unsqueeze(-1).unsqueeze(-1) * torch.exp(-0.5 * sq)
-
-
 def rbf_posterior_mean(
     u: Tensor,
     train_u: Tensor,
@@ -140,7 +125,7 @@ def posterior_mean_weights(
         }
         gram = rbf_kernel(train_u, train_u, weights["lengthscale"], weights["outputscale"])
         gram = gram + torch.diag_embed(weights["noise"].unsqueeze(-1).expand(-1, train_u.shape[0]))
-        chol = psd_safe_cholesky(gram)  # adds jitter only if the factorisation fails
+        chol = cholesky_with_jitter(gram, "check the GP hyperparameters")
         residual = (model.train_targets - weights["constant"].unsqueeze(-1)).unsqueeze(-1)
         weights["alpha"] = torch.cholesky_solve(residual, chol).squeeze(-1)
     return weights

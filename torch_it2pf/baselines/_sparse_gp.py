@@ -24,10 +24,11 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from torch_it2pf.constraints import inverse_softplus
-
-from ._exact_gp import rbf_kernel
+from torch_it2pf.linalg import cholesky_with_jitter, rbf_kernel
 
 __all__ = ["train_sparse_gp"]
+
+_HINT = "check the sparse GP hyperparameters and inducing points"
 
 
 def _factors(
@@ -40,7 +41,7 @@ def _factors(
     residual = y.T - raw["constant"].unsqueeze(-1)  # (p, N)
     eye = torch.eye(m, dtype=u.dtype, device=u.device)
     k_zz = rbf_kernel(z, z, lengthscale, outputscale) + jitter * outputscale.reshape(-1, 1, 1) * eye
-    chol_z = torch.linalg.cholesky(k_zz)
+    chol_z = cholesky_with_jitter(k_zz, _HINT)
     sigma = noise.sqrt().reshape(-1, 1, 1)
     a = (
         torch.linalg.solve_triangular(
@@ -48,7 +49,7 @@ def _factors(
         )
         / sigma
     )  # (p, M, N)
-    chol_b = torch.linalg.cholesky(eye + a @ a.transpose(-1, -2))
+    chol_b = cholesky_with_jitter(eye + a @ a.transpose(-1, -2), _HINT)
     c = torch.linalg.solve_triangular(chol_b, a @ residual.unsqueeze(-1), upper=False) / sigma
     bound = (
         -0.5 * n * math.log(2.0 * math.pi)

@@ -5,9 +5,12 @@ import math
 import torch
 from torch import Tensor
 
-from ._linalg import robust_cholesky
+from torch_it2pf.linalg import cholesky_with_jitter
 
 __all__ = ["MerweSigmaPoints", "unscented_transform", "weighted_outer"]
+
+#: What to check when a covariance does not factor even with jitter.
+COVARIANCE_HINT = "check the noise covariances and initial state"
 
 
 class MerweSigmaPoints:
@@ -48,7 +51,9 @@ class MerweSigmaPoints:
 
     def points(self, mean: Tensor, cov: Tensor) -> Tensor:
         """Sigma points, shape ``(*batch, 2 s + 1, s)``, of ``N(mean (*batch, s), cov)``."""
-        offsets = math.sqrt(self.spread) * robust_cholesky(cov).transpose(-1, -2)
+        offsets = math.sqrt(self.spread) * cholesky_with_jitter(cov, COVARIANCE_HINT).transpose(
+            -1, -2
+        )
         centre = mean.unsqueeze(-2)
         return torch.cat([centre, centre + offsets, centre - offsets], dim=-2)
 

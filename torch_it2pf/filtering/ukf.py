@@ -3,7 +3,7 @@
 The filter carries ``(mean (*batch, s), cov (*batch, s, s))`` in and out, so the same object
 streams and filters whole sequences. Sigma points are redrawn from the current Gaussian at every
 predict and update (no hidden state between the two); covariances are symmetrised after each
-update and factored with :func:`~torch_it2pf.filtering._linalg.robust_cholesky`. The paper uses a
+update and factored with :func:`~torch_it2pf.linalg.cholesky_with_jitter`. The paper uses a
 UKF for the derivatives of eq 7; :mod:`~torch_it2pf.filtering.derivatives` applies it.
 """
 
@@ -12,9 +12,15 @@ from collections.abc import Callable
 import torch
 from torch import Tensor, nn
 
+from torch_it2pf.linalg import cholesky_with_jitter, symmetrize
+
 from ._checks import check_finite, check_trailing
-from ._linalg import robust_cholesky, symmetrize
-from .sigma_points import MerweSigmaPoints, unscented_transform, weighted_outer
+from .sigma_points import (
+    COVARIANCE_HINT,
+    MerweSigmaPoints,
+    unscented_transform,
+    weighted_outer,
+)
 
 __all__ = ["UnscentedKalmanFilter"]
 
@@ -93,9 +99,9 @@ class UnscentedKalmanFilter(nn.Module):
         wm, wc = self.sigma.weights(mean.dtype, mean.device)
         z_mean, z_cov, z_dev = unscented_transform(predicted, wm, wc, self.measurement_noise)
         cross = weighted_outer(wc, points - mean.unsqueeze(-2), z_dev)
-        gain = torch.cholesky_solve(cross.transpose(-1, -2), robust_cholesky(z_cov)).transpose(
-            -1, -2
-        )
+        gain = torch.cholesky_solve(
+            cross.transpose(-1, -2), cholesky_with_jitter(z_cov, COVARIANCE_HINT)
+        ).transpose(-1, -2)
         new_mean = mean + (gain @ (z - z_mean).unsqueeze(-1)).squeeze(-1)
         new_cov = cov - gain @ z_cov @ gain.transpose(-1, -2)
         return new_mean, symmetrize(new_cov)
@@ -182,7 +188,9 @@ class UnscentedKalmanFilter(nn.Module):
         for t in range(means.shape[-2] - 2, -1, -1):
             f_mean, f_cov = means[..., t, :], covs[..., t, :, :]
             pred_mean, pred_cov, cross = self._propagate(f_mean, f_cov)
-            gain = torch.cholesky_solve(cross.transpose(-1, -2), robust_cholesky(pred_cov))
+            gain = torch.cholesky_solve(
+                cross.transpose(-1, -2), cholesky_with_jitter(pred_cov, COVARIANCE_HINT)
+            )
             gain = gain.transpose(-1, -2)
             mean = f_mean + (gain @ (mean - pred_mean).unsqueeze(-1)).squeeze(-1)
             cov = symmetrize(f_cov + gain @ (cov - pred_cov) @ gain.transpose(-1, -2))

@@ -4,7 +4,7 @@
 from torch_it2pf.membership.base import MembershipLayer, normalized_firing
 from torch_it2pf.membership.gaussian_it2 import GAUSSIAN_UNCERTAINTIES, GaussianIT2Membership
 from torch_it2pf.membership.gp_membership import GPMembership
-from torch_it2pf.membership.posterior import interval_bounds, rbf_kernel, rbf_posterior
+from torch_it2pf.membership.posterior import interval_bounds, rbf_posterior
 from torch_it2pf.membership.type1 import FCMMembership
 
 __all__ = [
@@ -15,6 +15,5 @@ __all__ = [
     "MembershipLayer",
     "interval_bounds",
     "normalized_firing",
-    "rbf_kernel",
     "rbf_posterior",
 ]

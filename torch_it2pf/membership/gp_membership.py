@@ -29,13 +29,9 @@ from torch import Tensor, nn
 
 from torch_it2pf.clustering import fcm_membership
 from torch_it2pf.constraints import inverse_softplus
+from torch_it2pf.linalg import cholesky_with_jitter, rbf_kernel
 from torch_it2pf.membership.base import MembershipLayer
-from torch_it2pf.membership.posterior import (
-    cholesky_with_jitter,
-    interval_bounds,
-    rbf_kernel,
-    rbf_posterior,
-)
+from torch_it2pf.membership.posterior import interval_bounds, rbf_posterior
 
 __all__ = ["GP_OPTIMIZERS", "GPMembership"]
 
@@ -324,10 +320,10 @@ class GPMembership(MembershipLayer):
         """
         if self.train_x.shape[0] == 0:
             raise ValueError("GPMembership has no observations: call fit() first")
-        gram = rbf_kernel(self.train_x, self.train_x, self.outputscale, self.lengthscale)
+        gram = rbf_kernel(self.train_x, self.train_x, self.lengthscale, self.outputscale)
         eye = torch.eye(gram.shape[-1], dtype=gram.dtype, device=gram.device)
         gram = gram + self.noise_std.pow(2).reshape(-1, 1, 1) * eye
-        chol = cholesky_with_jitter(gram)
+        chol = cholesky_with_jitter(gram, "check the kernel hyperparameters")
         residual = self.train_y - self.prior(self.train_x).transpose(0, 1)
         weights = torch.cholesky_solve(residual.unsqueeze(-1), chol).squeeze(-1)
         return chol, weights

@@ -10,58 +10,9 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-__all__ = ["cholesky_with_jitter", "interval_bounds", "rbf_kernel", "rbf_posterior"]
+from torch_it2pf.linalg import rbf_kernel
 
-
-def rbf_kernel(a: Tensor, b: Tensor, outputscale: Tensor, lengthscale: Tensor) -> Tensor:
-    """Squared-exponential kernel of eq 16, batched over rules.
-
-    Args:
-        a: ``(l, M, n)`` or ``(M, n)`` inputs.
-        b: ``(l, K, n)`` or ``(K, n)`` inputs.
-        outputscale: ``(l,)`` kernel variance sigma_kappa^2.
-        lengthscale: ``(l,)`` length scale eta_kappa.
-
-    Returns:
-        ``(l, M, K)`` kernel matrices.
-    """
-    ell = lengthscale.reshape(-1, 1, 1)
-    if a.dim() == 2:
-        a = a.unsqueeze(0)
-    if b.dim() == 2:
-        b = b.unsqueeze(0)
-    a = a / ell
-    b = b / ell
-    cross = a @ b.transpose(-1, -2)
-    sq = (a * a).sum(-1).unsqueeze(-1) + (b * b).sum(-1).unsqueeze(-2) - 2.0 * cross
-    return outputscale.reshape(-1, 1, 1) * torch.exp(-0.5 * sq.clamp_min(0.0))
-
-
-def cholesky_with_jitter(matrix: Tensor, max_tries: int = 6) -> Tensor:
-    """Cholesky factor of a batch of SPD matrices, adding jitter that grows tenfold on failure.
-
-    Args:
-        matrix: ``(*batch, m, m)`` symmetric positive (semi)definite matrices.
-        max_tries: how many growing jitter levels to try after the plain factorisation.
-
-    Returns:
-        ``(*batch, m, m)`` lower-triangular factors.
-    """
-    chol, info = torch.linalg.cholesky_ex(matrix)
-    if not bool((info > 0).any()):
-        return chol
-    eye = torch.eye(matrix.shape[-1], dtype=matrix.dtype, device=matrix.device)
-    scale = matrix.diagonal(dim1=-2, dim2=-1).abs().mean().clamp_min(1.0)
-    jitter = 100.0 * torch.finfo(matrix.dtype).eps * scale
-    for _ in range(max_tries):
-        chol, info = torch.linalg.cholesky_ex(matrix + jitter * eye)
-        if not bool((info > 0).any()):
-            return chol
-        jitter = jitter * 10.0
-    raise ValueError(
-        "GP covariance is not positive definite even with jitter "
-        f"{float(jitter):.3g}; check the kernel hyperparameters"
-    )
+__all__ = ["interval_bounds", "rbf_posterior"]
 
 
 def rbf_posterior(
@@ -88,7 +39,7 @@ def rbf_posterior(
         ``(correction, std)``, each ``(B, l)``: the additive posterior-mean correction and the
         latent posterior standard deviation sigma_omega.
     """
-    k_star = rbf_kernel(train_x, query, outputscale, lengthscale)  # (l, m, B)
+    k_star = rbf_kernel(train_x, query, lengthscale, outputscale)  # (l, m, B)
     correction = (weights.unsqueeze(-1) * k_star).sum(-2)  # (l, B)
     v = torch.linalg.solve_triangular(chol, k_star, upper=False)  # (l, m, B)
     variance = outputscale.unsqueeze(-1) - (v * v).sum(-2)

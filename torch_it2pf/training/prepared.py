@@ -25,6 +25,7 @@ from torch_it2pf.data.selection import (
 )
 from torch_it2pf.data.source import LeRobotSource
 from torch_it2pf.data.splits import DatasetSplit, Segment, split_dataset
+from torch_it2pf.metadata import Bounds, ModelMetadata, write_metadata
 from torch_it2pf.training.config import (
     ContextConfig,
     DataConfig,
@@ -116,35 +117,30 @@ class PreparedData:
         return dataclasses.replace(self, split=split)
 
     def metadata(self, model_name: str) -> dict:
-        """The JSON ``model.metadata`` a checkpoint carries (keys listed in the trainer docs)."""
-        y_train = self.part("train").y
-        x_train = self.part("train").x
-        return {
-            "model_name": model_name,
-            "input_features": list(dict.fromkeys(s.key for s in self.inputs)),
-            "output_features": list(dict.fromkeys(s.key for s in self.outputs)),
-            "input_spec": [s.spec for s in self.inputs],
-            "output_spec": [s.spec for s in self.outputs],
-            "input_names": self.input_names,
-            "output_names": self.output_names,
-            "fps": self.fps,
-            "dt": self.dt,
-            "dataset": {"root": str(self.source.root), "repo_id": self.source.repo_id},
-            "derived": {k: v.to_dict() for k, v in self.derived.items()},
-            "split": self.split.to_dict(),
-            **{f"{n}_episodes": self.split.episodes(n) for n in ("train", "val", "test")},
-            "workspace_bounds": {
-                "lower": y_train.min(0).tolist(),
-                "upper": y_train.max(0).tolist(),
-            },
-            "input_bounds": {"lower": x_train.min(0).tolist(), "upper": x_train.max(0).tolist()},
-            **(
-                {"context": {k: v.to_dict() for k, v in self.context.items()}}
-                if self.context
-                else {}
-            ),
-            **({"frames": {k: v.to_dict() for k, v in self.frames.items()}} if self.frames else {}),
-        }
+        """The JSON ``model.metadata`` a checkpoint carries (a written :class:`ModelMetadata`)."""
+        return write_metadata(
+            ModelMetadata(
+                model_name=model_name,
+                input_features=tuple(dict.fromkeys(s.key for s in self.inputs)),
+                output_features=tuple(dict.fromkeys(s.key for s in self.outputs)),
+                input_spec=tuple(s.spec for s in self.inputs),
+                output_spec=tuple(s.spec for s in self.outputs),
+                input_names=tuple(self.input_names),
+                output_names=tuple(self.output_names),
+                fps=self.fps,
+                dt=self.dt,
+                dataset={"root": str(self.source.root), "repo_id": self.source.repo_id},
+                derived={k: v.to_dict() for k, v in self.derived.items()},
+                context={k: v.to_dict() for k, v in self.context.items()},
+                frames={k: v.to_dict() for k, v in self.frames.items()},
+                split=self.split.to_dict(),
+                train_episodes=tuple(self.split.episodes("train")),
+                val_episodes=tuple(self.split.episodes("val")),
+                test_episodes=tuple(self.split.episodes("test")),
+                input_bounds=Bounds.of_columns(self.part("train").x),
+                workspace_bounds=Bounds.of_columns(self.part("train").y),
+            )
+        )
 
 
 def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> PreparedData:
