@@ -26,6 +26,7 @@ from torch_it2pf.training import (
 )
 from torch_it2pf.training.tuner import optimize
 from torch_it2pf.training.tuning import (
+    config_updates,
     hyperparameters,
     refit_consequents,
     tunable_parameters,
@@ -140,6 +141,24 @@ def test_tunable_parameter_errors():
         tunable_parameters(model, ["chi", "gamma"])
     type1, _, _ = _small(membership="type1")
     assert "alpha" not in tunable_parameters(type1)
+
+
+def test_the_tunable_table_names_each_raw_parameter_and_its_config_field():
+    """Moving a table entry's raw parameter moves the value it names, and the config sync
+    writes the new scalar into the named field."""
+    model, _, _ = _small()
+    fields = set(GPIT2PFLConfig().to_dict())
+    for name, entry in TUNABLE.items():
+        module = getattr(model, entry.module)
+        before = getattr(module, name).detach().clone()
+        with torch.no_grad():
+            getattr(module, entry.raw).add_(0.3)
+        assert not torch.allclose(getattr(module, name), before), name
+        assert entry.config_field is None or entry.config_field in fields, name
+    updates = config_updates(model)
+    assert updates["beta0"] == pytest.approx(float(model.rls.beta0))
+    assert updates["rls_delta"] == pytest.approx(float(model.rls.delta))
+    assert set(updates) == {e.config_field for e in TUNABLE.values()} - {None}
 
 
 @pytest.fixture(scope="module")

@@ -33,6 +33,7 @@ from torch_it2pf.training.prepared import PreparedData, config_from_metadata, pr
 from torch_it2pf.training.trainer import write_json, write_plots
 from torch_it2pf.training.tuning import (
     TuningData,
+    config_updates,
     hyperparameters,
     refit_consequents,
     tunable_parameters,
@@ -125,7 +126,7 @@ def _move_off_boundary(model: GPIT2PFL) -> list[str]:
             model.rls.raw_beta_star.fill_(inverse_softplus(_OFF_BOUNDARY))
             notes.append(f"beta_star 0 -> {_OFF_BOUNDARY} (off the boundary so it can move)")
         if float(model.rls.beta0) == 1.0:
-            model.rls.raw_beta0.fill_(math.log((1 - _OFF_BOUNDARY) / _OFF_BOUNDARY))
+            model.rls.raw_beta0.fill_(torch.logit(torch.tensor(1.0 - _OFF_BOUNDARY)))
             notes.append(f"beta0 1 -> {1 - _OFF_BOUNDARY}")
     return notes
 
@@ -133,16 +134,7 @@ def _move_off_boundary(model: GPIT2PFL) -> list[str]:
 def _sync_config(model: GPIT2PFL) -> None:
     """Copies the tuned scalar hyperparameters into the config (the per-rule GP values live in
     the state dict)."""
-    values = hyperparameters(model)
-    update = {
-        "chi": values["chi"],
-        "alpha": values["alpha"],
-        "beta0": values["beta0"],
-        "beta_star": values["beta_star"],
-        "rls_delta": values["delta"],
-        "temperature": values.get("temperature", model.config.temperature),
-    }
-    model.config = GPIT2PFLConfig.from_dict({**model.config.to_dict(), **update})
+    model.config = GPIT2PFLConfig.from_dict({**model.config.to_dict(), **config_updates(model)})
 
 
 def tune(

@@ -45,7 +45,10 @@ from torch_it2pf.type_reduction import TypeReducer
 __all__ = [
     "FOLD_MEANS",
     "TUNABLE",
+    "Tunable",
     "TuningData",
+    "applicable_hyperparameters",
+    "config_updates",
     "hyperparameters",
     "refit_consequents",
     "tunable_parameters",
@@ -54,20 +57,38 @@ __all__ = [
     "use_soft_reducer",
 ]
 
-#: Tunable hyperparameter -> (submodule, raw parameter).
+
+class Tunable(NamedTuple):
+    """Where a tunable hyperparameter lives in a GP-IT2PFL and what it needs.
+
+    Attributes:
+        module: the model's submodule holding it (``membership``, ``rls``, ``type_reducer``).
+        raw: the raw ``nn.Parameter`` gradient tuning moves (mapped by softplus or sigmoid).
+        config_field: the :class:`~torch_it2pf.models.GPIT2PFLConfig` field the tuned scalar is
+            copied into, or None for per-rule values that live only in the state dict.
+        needs: ``"gp"`` (the GP membership), ``"soft"`` (the soft type reducer) or None.
+    """
+
+    module: str
+    raw: str
+    config_field: str | None
+    needs: str | None
+
+
+#: The one table of tunable hyperparameters: name (the constrained attribute of ``module``) ->
+#: where it lives. The tuner, the reports and the config sync all read it.
 TUNABLE = {
-    "alpha": ("membership", "raw_alpha"),
-    "outputscale": ("membership", "raw_outputscale"),
-    "lengthscale": ("membership", "raw_lengthscale"),
-    "noise_std": ("membership", "raw_noise_std"),
-    "chi": ("membership", "raw_chi"),
-    "beta0": ("rls", "raw_beta0"),
-    "beta_star": ("rls", "raw_beta_star"),
-    "delta": ("rls", "raw_delta"),
-    "temperature": ("type_reducer", "raw_temperature"),
+    "alpha": Tunable("membership", "raw_alpha", "alpha", "gp"),
+    "outputscale": Tunable("membership", "raw_outputscale", None, "gp"),
+    "lengthscale": Tunable("membership", "raw_lengthscale", None, "gp"),
+    "noise_std": Tunable("membership", "raw_noise_std", None, "gp"),
+    "chi": Tunable("membership", "raw_chi", "chi", None),
+    "beta0": Tunable("rls", "raw_beta0", "beta0", None),
+    "beta_star": Tunable("rls", "raw_beta_star", "beta_star", None),
+    "delta": Tunable("rls", "raw_delta", "rls_delta", None),
+    "temperature": Tunable("type_reducer", "raw_temperature", "temperature", "soft"),
 }
 FOLD_MEANS = ("geometric", "arithmetic")
-_GP_ONLY = ("alpha", "outputscale", "lengthscale", "noise_std")
 
 
 class TuningData(NamedTuple):
@@ -153,12 +174,7 @@ def tunable_parameters(model: GPIT2PFL, names: list[str] | None = None) -> dict[
         ValueError: on an unknown or inapplicable name.
     """
     model = _check(model)
-    applicable = [
-        n
-        for n in TUNABLE
-        if not (n in _GP_ONLY and model.config.membership != "gp")
-        and not (n == "temperature" and model.config.type_reducer != "soft")
-    ]
+    applicable = applicable_hyperparameters(model)
     names = applicable if names is None else list(names)
     bad = [n for n in names if n not in applicable]
     if bad:
@@ -166,24 +182,33 @@ def tunable_parameters(model: GPIT2PFL, names: list[str] | None = None) -> dict[
             f"cannot tune {bad}: tunable here are {applicable} (temperature needs "
             "the soft type reducer, GP terms the gp membership)"
         )
-    return {n: getattr(getattr(model, TUNABLE[n][0]), TUNABLE[n][1]) for n in names}
+    return {n: getattr(getattr(model, TUNABLE[n].module), TUNABLE[n].raw) for n in names}
+
+
+def applicable_hyperparameters(model: GPIT2PFL) -> list[str]:
+    """The names of :data:`TUNABLE` this model has (no GP terms for a type-1 membership, no
+    temperature without the soft reducer)."""
+    present = {"gp": model.config.membership == "gp", "soft": model.config.type_reducer == "soft"}
+    return [n for n, t in TUNABLE.items() if t.needs is None or present[t.needs]]
 
 
 def hyperparameters(model: GPIT2PFL) -> dict[str, float | list[float]]:
-    """The constrained values of every tunable hyperparameter (for reports)."""
+    """The constrained values of every applicable tunable hyperparameter (for reports)."""
     model = _check(model)
-    values = {
-        "alpha": model.membership.alpha,
-        "outputscale": model.membership.outputscale,
-        "lengthscale": model.membership.lengthscale,
-        "noise_std": model.membership.noise_std,
-        "chi": model.membership.chi,
-        "beta0": model.rls.beta0,
-        "beta_star": model.rls.beta_star,
-        "delta": model.rls.delta,
-        "temperature": model.type_reducer.temperature,
+    return {
+        n: getattr(getattr(model, TUNABLE[n].module), n).detach().tolist()
+        for n in applicable_hyperparameters(model)
     }
-    return {k: v.detach().tolist() for k, v in values.items() if v is not None}
+
+
+def config_updates(model: GPIT2PFL) -> dict[str, float]:
+    """The :class:`~torch_it2pf.models.GPIT2PFLConfig` fields of the tuned scalar values."""
+    values = hyperparameters(model)
+    return {
+        t.config_field: values[n]
+        for n, t in TUNABLE.items()
+        if t.config_field is not None and n in values
+    }
 
 
 def _consequents(model: GPIT2PFL, position: Tensor, regressors: Tensor, targets: Tensor) -> Tensor:
