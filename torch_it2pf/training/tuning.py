@@ -201,7 +201,7 @@ def hyperparameters(model: GPIT2PFL) -> dict[str, float | list[float]]:
     }
 
 
-def config_updates(model: GPIT2PFL) -> dict[str, float]:
+def config_updates(model: GPIT2PFL) -> dict[str, float | list[float]]:
     """The :class:`~torch_it2pf.models.GPIT2PFLConfig` fields of the tuned scalar values."""
     values = hyperparameters(model)
     return {
