@@ -18,89 +18,82 @@ holds the follower, it never aborts the episode.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from torch_it2pf.cli._errors import fail
 from torch_it2pf.sim.env import TASKS
+from torch_it2pf.training.command_line import parse_args
 
-__all__ = ["build_parser", "main"]
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The command-line interface."""
-    p = argparse.ArgumentParser(prog="it2pf-assist", description=__doc__.split("\n")[0])
-    p.add_argument("--task", required=True, choices=TASKS)
-    p.add_argument("--checkpoint", type=Path, help="model directory written by a model's save")
-    p.add_argument(
-        "--exported",
-        type=Path,
-        help="TorchScript file from it2pf-export (used instead of the eager checkpoint)",
-    )
-    p.add_argument(
-        "--reference",
-        action="store_true",
-        help="drive the follower by the operator's own second limb (no model)",
-    )
-    p.add_argument("--episodes", type=int, default=5)
-    p.add_argument("--seed", type=int, default=1000, help="seed of episode 0 (default 1000)")
-    p.add_argument("--no-safety", action="store_true", help="command the raw prediction")
-    p.add_argument("--safety-config", type=Path, help="JSON of SafetyConfig fields")
-    p.add_argument("--max-steps", type=int, default=None, help="cap on steps per episode")
-    p.add_argument("--frames", type=Path, help="write a frame strip PNG per episode here")
-    p.add_argument("--json", type=Path, help="write the summary and per-episode metrics here")
-    p.add_argument(
-        "--tracker-noise",
-        type=float,
-        default=0.0,
-        help="tracker position noise std per axis (mm, default 0)",
-    )
-    p.add_argument(
-        "--tracker-latency", type=float, default=0.0, help="tracker latency (ms, default 0)"
-    )
-    p.add_argument(
-        "--tracker-dropout",
-        type=float,
-        default=0.0,
-        help="probability that a tracker reading is missing (default 0)",
-    )
-    p.add_argument(
-        "--context-samples",
-        type=int,
-        default=1,
-        help="tracker readings averaged into each context value (default 1)",
-    )
-    p.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="torch CPU threads (default 1: fastest for a batch-1 stream)",
-    )
-    return p
+__all__ = ["AssistConfig", "main"]
 
 
-def _check(args: argparse.Namespace) -> None:
-    if args.episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.context_samples < 1:
-        raise ValueError(f"--context-samples must be >= 1, got {args.context_samples}")
-    if args.threads < 1:
-        raise ValueError(f"--threads must be >= 1, got {args.threads}")
-    if args.max_steps is not None and args.max_steps < 1:
-        raise ValueError(f"--max-steps must be >= 1, got {args.max_steps}")
-    if not args.reference and args.checkpoint is None and args.exported is None:
-        raise ValueError("give --checkpoint or --exported (or --reference)")
-    for path in (args.checkpoint, args.exported, args.safety_config):
-        if path is not None and not path.exists():
-            raise ValueError(f"{path} does not exist")
+@dataclass
+class AssistConfig:
+    """Options of ``it2pf-assist``.
+
+    Attributes:
+        task: one of the simulated tasks (ball, block, conveyor, peg_transfer).
+        checkpoint: model directory written by a model's save.
+        exported: TorchScript file from it2pf-export (used instead of the eager checkpoint).
+        reference: drive the follower by the operator's own second limb (no model).
+        episodes: episodes to run (>= 1); episode i is seeded seed + i.
+        seed: seed of episode 0.
+        safety: run the safety layer (--no-safety commands the raw prediction).
+        safety_config: JSON file of SafetyConfig fields.
+        max_steps: cap on steps per episode.
+        frames: directory to write a frame strip PNG per episode to.
+        json: file to write the summary and per-episode metrics to.
+        tracker_noise: tracker position noise std per axis (mm).
+        tracker_latency: tracker latency (ms).
+        tracker_dropout: probability that a tracker reading is missing.
+        context_samples: tracker readings averaged into each context value (>= 1).
+        threads: torch CPU threads (1: fastest for a batch-1 stream).
+    """
+
+    task: str = ""
+    checkpoint: str | None = None
+    exported: str | None = None
+    reference: bool = False
+    episodes: int = 5
+    seed: int = 1000
+    safety: bool = True
+    safety_config: str | None = None
+    max_steps: int | None = None
+    frames: str | None = None
+    json: str | None = None
+    tracker_noise: float = 0.0
+    tracker_latency: float = 0.0
+    tracker_dropout: float = 0.0
+    context_samples: int = 1
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {self.task!r}")
+        if self.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
+        if self.context_samples < 1:
+            raise ValueError(f"--context-samples must be >= 1, got {self.context_samples}")
+        if self.threads < 1:
+            raise ValueError(f"--threads must be >= 1, got {self.threads}")
+        if self.max_steps is not None and self.max_steps < 1:
+            raise ValueError(f"--max-steps must be >= 1, got {self.max_steps}")
+        if not 0.0 <= self.tracker_dropout <= 1.0:
+            raise ValueError(f"--tracker-dropout must be in [0, 1], got {self.tracker_dropout}")
+        if not self.reference and self.checkpoint is None and self.exported is None:
+            raise ValueError("give --checkpoint or --exported (or --reference)")
+        for path in (self.checkpoint, self.exported, self.safety_config):
+            if path is not None and not Path(path).exists():
+                raise ValueError(f"{path} does not exist")
 
 
-def _assistant_factory(args: argparse.Namespace):
+def _assistant_factory(args: AssistConfig):
     """``(describe, build(env) -> Assistant | None)`` from the arguments."""
     if args.reference:
         return "reference (scripted second limb)", lambda env, seed: None
@@ -111,15 +104,13 @@ def _assistant_factory(args: argparse.Namespace):
     from torch_it2pf.registry import load_model
 
     model = (
-        torch.jit.load(str(args.exported))
-        if args.exported is not None
-        else load_model(args.checkpoint)
+        torch.jit.load(args.exported) if args.exported is not None else load_model(args.checkpoint)
     )
     predictor = StreamingPredictor(model)
     config = None
     calibration = None
-    if not args.no_safety:
-        fields = json.loads(args.safety_config.read_text()) if args.safety_config else {}
+    if args.safety:
+        fields = json.loads(Path(args.safety_config).read_text()) if args.safety_config else {}
         valid = [f.name for f in dataclasses.fields(SafetyConfig)]
         if not isinstance(fields, dict) or set(fields) - set(valid):
             raise ValueError(
@@ -178,10 +169,10 @@ def _summary_line(summary: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``it2pf-assist``."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        _check(args)
+        args = parse_args(AssistConfig, argv, "it2pf-assist", __doc__.split("\n")[0])
+        assert isinstance(args, AssistConfig)
         import torch
 
         torch.set_num_threads(args.threads)
@@ -216,20 +207,20 @@ def main(argv: list[str] | None = None) -> int:
         )
         if recorder is not None:
             recorder.save_strip(
-                args.frames / f"assist_{args.task}_seed{seed}.png",
+                Path(args.frames) / f"assist_{args.task}_seed{seed}.png",
                 title=f"{args.task} seed {seed}: {describe}",
             )
         env.close()
     summary = summarise(metrics)
     print(f"it2pf-assist {args.task} ({describe}): {_summary_line(summary)}")
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(
             json.dumps(
                 {
                     "task": args.task,
                     "driver": describe,
-                    "command": "it2pf-assist " + " ".join(sys.argv[1:] if argv is None else argv),
+                    "command": "it2pf-assist " + " ".join(argv),
                     "summary": summary,
                     "episodes": [dataclasses.asdict(m) for m in metrics],
                 },

@@ -12,9 +12,9 @@ no file and an earlier ``OUT.pt`` untouched.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -23,53 +23,43 @@ from torch_it2pf.cli._errors import one_line
 from torch_it2pf.export import export_model
 from torch_it2pf.export.verify import check_parity, probe_inputs
 from torch_it2pf.registry import load_model
+from torch_it2pf.training.command_line import parse_args
 
-__all__ = ["build_parser", "main"]
+__all__ = ["ExportConfig", "main"]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The command-line interface of ``it2pf-export``."""
-    parser = argparse.ArgumentParser(prog="it2pf-export", description=__doc__.split("\n")[0])
-    parser.add_argument("checkpoint", type=Path, help="checkpoint directory (model's save)")
-    parser.add_argument("output", type=Path, help="TorchScript file to write, e.g. model.pt")
-    parser.add_argument(
-        "--freeze",
-        action="store_true",
-        help="torch.jit.freeze the module (buffers become constants)",
-    )
-    parser.add_argument(
-        "--no-verify",
-        dest="verify",
-        action="store_false",
-        help="skip the parity check against the eager model",
-    )
-    parser.add_argument(
-        "--tolerance",
-        type=float,
-        default=1e-5,
-        help="largest allowed |exported - eager| in output units (default 1e-5)",
-    )
-    parser.add_argument(
-        "--probe-steps",
-        type=int,
-        default=200,
-        help="samples per probe trajectory of the parity check (default 200)",
-    )
-    parser.add_argument(
-        "--low-rank",
-        dest="low_rank",
-        action="store_true",
-        help="GP-IT2PFL: low-rank GP variance (about 1.7x faster step, "
-        "predictions within about 1e-10; checked by the parity test)",
-    )
-    parser.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="torch CPU threads (default 1: these small matrices run fastest on "
-        "one thread, see README 'Speed')",
-    )
-    return parser
+@dataclass
+class ExportConfig:
+    """Options of ``it2pf-export``.
+
+    Attributes:
+        checkpoint: checkpoint directory (a model's save), the first bare argument.
+        output: TorchScript file to write, e.g. model.pt, the second bare argument.
+        freeze: torch.jit.freeze the module (buffers become constants).
+        verify: check parity against the eager model (--no-verify skips it).
+        tolerance: largest allowed |exported - eager| in output units.
+        probe_steps: samples per probe trajectory of the parity check (>= 3).
+        low_rank: GP-IT2PFL: low-rank GP variance (faster step, predictions within about 1e-10;
+            checked by the parity test).
+        threads: torch CPU threads (1: these small matrices run fastest on one thread).
+    """
+
+    checkpoint: str = ""
+    output: str = ""
+    freeze: bool = False
+    verify: bool = True
+    tolerance: float = 1e-5
+    probe_steps: int = 200
+    low_rank: bool = False
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.probe_steps < 3:
+            raise ValueError(f"--probe-steps must be >= 3, got {self.probe_steps}")
+        if self.threads < 1:
+            raise ValueError(f"--threads must be >= 1, got {self.threads}")
+        if not self.checkpoint or not self.output:
+            raise ValueError("give the checkpoint and the file to write: it2pf-export CKPT OUT.pt")
 
 
 _BOUNDS = {
@@ -99,16 +89,20 @@ def _summary(module: torch.jit.ScriptModule, path: Path) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
-    args = build_parser().parse_args(argv)
-    temp = args.output.with_name(f".{args.output.name}.tmp-{os.getpid()}")
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        if args.probe_steps < 3:
-            raise ValueError(f"--probe-steps must be >= 3, got {args.probe_steps}")
-        if args.threads < 1:
-            raise ValueError(f"--threads must be >= 1, got {args.threads}")
+        args = parse_args(
+            ExportConfig, argv, "it2pf-export", __doc__.split("\n")[0], ("checkpoint", "output")
+        )
+    except ValueError as err:
+        print(f"error: {one_line(err)}", file=sys.stderr)
+        return 2
+    output = Path(args.output)
+    temp = output.with_name(f".{output.name}.tmp-{os.getpid()}")
+    try:
         torch.set_num_threads(args.threads)
-        if args.output.is_dir():
-            raise ValueError(f"{args.output} is a directory; give the file to write")
+        if output.is_dir():
+            raise ValueError(f"{output} is a directory; give the file to write")
         model = load_model(args.checkpoint)
         export_model(model, temp, freeze=args.freeze, low_rank=args.low_rank)
         loaded = torch.jit.load(str(temp))
@@ -125,13 +119,13 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
             )
             return 1
-        os.replace(temp, args.output)
+        os.replace(temp, output)
     except (ValueError, OSError, RuntimeError) as err:  # torch.jit.Error is a RuntimeError
         print(f"error: {one_line(err)}", file=sys.stderr)
         return 2
     finally:
         temp.unlink(missing_ok=True)
-    print(_summary(loaded, args.output))
+    print(_summary(loaded, output))
     if deviation is not None:
         print(
             f"  parity with the eager model on 2 x {args.probe_steps} probe samples: max |diff| "

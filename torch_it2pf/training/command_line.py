@@ -8,7 +8,9 @@ and exit status 2, so a user sees the message, not a traceback.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
+import typing
 from collections.abc import Callable, Sequence
 
 from torch_it2pf.training.overrides import (
@@ -21,36 +23,74 @@ from torch_it2pf.training.overrides import (
 __all__ = ["parse_args", "run_cli"]
 
 
-def _help(cls: type, prog: str, description: str) -> str:
+def _help(cls: type, prog: str, description: str, positional: Sequence[str]) -> str:
     rows = [
         ("--config FILE", "JSON or YAML file of options; later options override it"),
         *option_rows(cls),
     ]
     width = max(len(option) for option, _ in rows) + 2
+    heads = "".join(f" {name.upper()}" for name in positional)
     return "\n".join(
         [
-            f"usage: {prog} [--config FILE] [--OPTION VALUE ...]",
+            f"usage: {prog}{heads} [--config FILE] [--OPTION VALUE ...]",
             "",
             description,
             "",
-            "options (dotted, as in LeRobot; lists as a,b or [a, b]):",
+            "options (dotted, as in LeRobot; lists as a,b or [a, b]; - and _ alike in undotted",
+            "names; a bare --FLAG means true, --no-FLAG false):",
             *(f"  {option.ljust(width)}{text}" for option, text in rows),
         ]
     )
 
 
-def parse_args(cls: type, argv: Sequence[str], prog: str, description: str) -> object:
+def _tokens(
+    cls: type, argv: list[str], prog: str, positional: Sequence[str]
+) -> list[tuple[str, str]]:
+    """``(dotted key, value)`` pairs of ``argv``, positionals named, ``-`` read as ``_``."""
+    flags = {f.name for f in dataclasses.fields(cls) if typing.get_type_hints(cls)[f.name] is bool}
+    slots, pairs, i = list(positional), [], 0
+    while i < len(argv):
+        token = argv[i]
+        if not token.startswith("--") or token == "--":
+            if not slots:
+                raise ValueError(
+                    f"unexpected argument {token!r}; options are --KEY VALUE (see {prog} --help)"
+                )
+            pairs.append((slots.pop(0), token))
+            i += 1
+            continue
+        key, eq, value = token[2:].partition("=")
+        if "." not in key:  # argparse-style names; a dotted key may hold a user's NAME
+            key = key.replace("-", "_")
+        if not eq:
+            has_value = i + 1 < len(argv) and not argv[i + 1].startswith("--")
+            if key.startswith("no_") and key[3:] in flags and not has_value:
+                key, value = key[3:], "false"
+            else:
+                value = argv[i + 1] if has_value else "true"
+                i += has_value
+        pairs.append((key, value))
+        i += 1
+    return pairs
+
+
+def parse_args(
+    cls: type, argv: Sequence[str], prog: str, description: str, positional: Sequence[str] = ()
+) -> object:
     """Builds config ``cls`` from ``argv``.
 
     ``--config FILE`` (JSON or YAML) is read first, whatever its position; then every
-    ``--a.b VALUE`` / ``--a.b=VALUE`` overrides it (a bare ``--flag`` means ``true``). A
+    ``--a.b VALUE`` / ``--a.b=VALUE`` overrides it (a bare ``--flag`` means ``true`` and
+    ``--no-flag`` ``false`` for a boolean field; ``-`` and ``_`` are the same in a name). A
     ``--model.name`` that names another model than the file's drops the file's model fields
     (they belong to that other model's config class).
 
     Args:
-        cls: a config dataclass of :mod:`torch_it2pf.training.config`.
+        cls: a config dataclass (those of :mod:`torch_it2pf.training.config` and the console
+            scripts' own, e.g. ``cli/export.py``'s).
         argv: the arguments after the program name.
         prog, description: for ``--help``.
+        positional: fields set, in order, by the bare arguments.
 
     Returns:
         The validated config instance.
@@ -61,24 +101,10 @@ def parse_args(cls: type, argv: Sequence[str], prog: str, description: str) -> o
     """
     argv = list(argv)
     if "-h" in argv or "--help" in argv:
-        print(_help(cls, prog, description))
+        print(_help(cls, prog, description, positional))
         raise SystemExit(0)
+    pairs = _tokens(cls, argv, prog, positional)
     data: dict = {}
-    pairs = []
-    i = 0
-    while i < len(argv):
-        token = argv[i]
-        if not token.startswith("--") or token == "--":
-            raise ValueError(
-                f"unexpected argument {token!r}; options are --KEY VALUE (see {prog} --help)"
-            )
-        key, eq, value = token[2:].partition("=")
-        if not eq:
-            has_value = i + 1 < len(argv) and not argv[i + 1].startswith("--")
-            value = argv[i + 1] if has_value else "true"
-            i += has_value
-        pairs.append((key, value))
-        i += 1
     for key, value in pairs:
         if key == "config":
             data = merge_configs(data, load_config_file(value))

@@ -55,7 +55,7 @@ def load_config_file(path: str | Path) -> dict:
 
 def option_rows(cls: type, prefix: str = "") -> list[tuple[str, str]]:
     """``(option, description)`` of every leaf option of config ``cls``."""
-    hints, rows = typing.get_type_hints(cls), []
+    hints, rows, docs = typing.get_type_hints(cls), [], _attribute_docs(cls)
     for f in dataclasses.fields(cls):
         hint, name = _strip_none(hints[f.name]), f"--{prefix}{f.name}"
         args = typing.get_args(hint)
@@ -74,7 +74,13 @@ def option_rows(cls: type, prefix: str = "") -> list[tuple[str, str]]:
                 for g in dataclasses.fields(args[1])
             ]
         else:
-            rows.append((name, f"{_type_name(hint)}, default {_default(f)!r}"))
+            text = docs.get(f.name, "").replace("``", "")
+            rows.append(
+                (
+                    name,
+                    f"{_type_name(hint)}, default {_default(f)!r}" + (f": {text}" if text else ""),
+                )
+            )
     return rows
 
 
