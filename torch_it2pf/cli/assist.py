@@ -103,9 +103,11 @@ def _assistant_factory(args: AssistConfig):
     from torch_it2pf.assist.data import training_inputs
     from torch_it2pf.registry import load_model
 
-    model = (
-        torch.jit.load(args.exported) if args.exported is not None else load_model(args.checkpoint)
-    )
+    if args.exported is not None:
+        model = torch.jit.load(args.exported)
+    else:
+        assert args.checkpoint is not None  # AssistConfig checks one of them is given
+        model = load_model(args.checkpoint)
     predictor = StreamingPredictor(model)
     config = None
     calibration = None
@@ -172,7 +174,6 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         args = parse_args(AssistConfig, argv, "it2pf-assist", __doc__.split("\n")[0])
-        assert isinstance(args, AssistConfig)
         import torch
 
         torch.set_num_threads(args.threads)
@@ -186,7 +187,8 @@ def main(argv: list[str] | None = None) -> int:
     for i in range(args.episodes):
         seed = args.seed + i
         env = make_env(args.task, seed)
-        recorder = FrameRecorder() if args.frames is not None else None
+        frames = None if args.frames is None else Path(args.frames)
+        recorder = FrameRecorder() if frames is not None else None
         try:
             episode = run_episode(
                 env,
@@ -205,9 +207,9 @@ def main(argv: list[str] | None = None) -> int:
             f"interventions {sum(m.interventions.values())}",
             flush=True,
         )
-        if recorder is not None:
+        if recorder is not None and frames is not None:
             recorder.save_strip(
-                Path(args.frames) / f"assist_{args.task}_seed{seed}.png",
+                frames / f"assist_{args.task}_seed{seed}.png",
                 title=f"{args.task} seed {seed}: {describe}",
             )
         env.close()

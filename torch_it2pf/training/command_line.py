@@ -74,9 +74,13 @@ def _tokens(
     return pairs
 
 
-def parse_args(
-    cls: type, argv: Sequence[str], prog: str, description: str, positional: Sequence[str] = ()
-) -> object:
+def parse_args[Config](
+    cls: type[Config],
+    argv: Sequence[str],
+    prog: str,
+    description: str,
+    positional: Sequence[str] = (),
+) -> Config:
     """Builds config ``cls`` from ``argv``.
 
     ``--config FILE`` (JSON or YAML) is read first, whatever its position; then every
@@ -121,7 +125,7 @@ def parse_args(
                 if not isinstance(node, dict):
                     raise ValueError(f"--{key}: {part} is not a section")
             node[leaf] = value
-    return build_config(cls, data)
+    return typing.cast(Config, build_config(cls, data))
 
 
 def run_cli(main: Callable[[], int]) -> int:
