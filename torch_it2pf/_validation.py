@@ -53,7 +53,11 @@ def as_float_tensor(value: object, name: str, dtype: torch.dtype) -> Tensor:
 
 
 def check_finite(tensor: Tensor, name: str) -> None:
-    """Raises if ``tensor`` holds NaN or inf, naming the first offending entry."""
+    """Requires a floating-point tensor without NaN or inf; names the first offending entry."""
+    if not isinstance(tensor, Tensor):
+        raise ValueError(f"{name} must be a torch.Tensor, got {type(tensor).__name__}")
+    if not tensor.is_floating_point():
+        raise ValueError(f"{name} must have a floating dtype, got {tensor.dtype}")
     bad = ~torch.isfinite(tensor)
     if bool(bad.any()):
         first = tuple(int(i) for i in bad.nonzero()[0])

@@ -2,10 +2,11 @@
 
 from collections.abc import Sequence
 
-import torch
 from torch import Tensor
 
-__all__ = ["check_finite", "check_samples", "column_label"]
+from torch_it2pf._validation import check_finite
+
+__all__ = ["check_samples", "column_label"]
 
 
 def column_label(index: int, names: Sequence[str] | None) -> str:
@@ -15,19 +16,9 @@ def column_label(index: int, names: Sequence[str] | None) -> str:
     return f"column {index} ({names[index]!r})"
 
 
-def check_finite(name: str, x: Tensor) -> None:
-    """Raise ValueError if ``x`` is not a floating tensor or holds NaN/inf."""
-    if not isinstance(x, Tensor):
-        raise ValueError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
-    if not x.is_floating_point():
-        raise ValueError(f"{name} must have a floating dtype, got {x.dtype}")
-    if not bool(torch.isfinite(x).all()):
-        raise ValueError(f"{name} contains NaN or inf")
-
-
 def check_samples(name: str, x: Tensor, min_rows: int = 1) -> None:
     """Raise ValueError unless ``x`` is a finite ``(N, n)`` matrix with ``N >= min_rows``."""
-    check_finite(name, x)
+    check_finite(x, name)
     if x.dim() != 2:
         raise ValueError(f"{name} must have shape (N, n), got {tuple(x.shape)}")
     if x.shape[0] < min_rows:

@@ -12,7 +12,9 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-from ._checks import check_finite, check_samples
+from torch_it2pf._validation import check_finite
+
+from ._checks import check_samples
 from .grade import fcm_membership
 
 __all__ = ["FCMResult", "fuzzy_c_means"]
@@ -85,7 +87,7 @@ def fuzzy_c_means(
         pick = torch.randperm(n_samples, generator=generator)[:n_clusters].to(z.device)
         centers = z[pick].clone()
     else:
-        check_finite("init", init)
+        check_finite(init, "init")
         if init.shape != (n_clusters, n_dims):
             raise ValueError(
                 f"init must have shape ({n_clusters}, {n_dims}), got {tuple(init.shape)}"

@@ -11,7 +11,7 @@ is 0 in practice) 0 elsewhere, with finite gradients on and near the centre.
 import torch
 from torch import Tensor
 
-from ._checks import check_finite
+from torch_it2pf._validation import check_finite
 
 __all__ = ["fcm_grades", "fcm_membership"]
 
@@ -58,8 +58,8 @@ def fcm_membership(z: Tensor, centers: Tensor, chi: float = 2.0) -> Tensor:
 
 @torch.jit.unused
 def _check_membership_args(z: Tensor, centers: Tensor, chi: float) -> None:
-    check_finite("z", z)
-    check_finite("centers", centers)
+    check_finite(z, "z")
+    check_finite(centers, "centers")
     if centers.dim() != 2 or centers.shape[0] < 1:
         raise ValueError(f"centers must have shape (l, n) with l >= 1, got {tuple(centers.shape)}")
     if z.dim() < 1 or z.shape[-1] != centers.shape[1]:

@@ -5,7 +5,9 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
-from ._checks import check_finite, check_samples, column_label
+from torch_it2pf._validation import check_finite
+
+from ._checks import check_samples, column_label
 
 __all__ = ["ZScore"]
 
@@ -100,7 +102,7 @@ class ZScore(nn.Module):
     def _check_input(self, name: str, x: Tensor) -> None:
         if self.std.numel() == 0 or not bool((self.std > 0).all()):
             raise ValueError("ZScore is not fitted: call fit(x) first")
-        check_finite(name, x)
+        check_finite(x, name)
         if x.dim() < 1 or x.shape[-1] != self.std.numel():
             raise ValueError(
                 f"{name} must have shape (*batch, {self.std.numel()}), got {tuple(x.shape)}"

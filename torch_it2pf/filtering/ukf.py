@@ -12,9 +12,10 @@ from collections.abc import Callable
 import torch
 from torch import Tensor, nn
 
+from torch_it2pf._validation import check_finite
 from torch_it2pf.linalg import cholesky_with_jitter, symmetrize
 
-from ._checks import check_finite, check_trailing
+from ._checks import check_trailing
 from .sigma_points import (
     COVARIANCE_HINT,
     MerweSigmaPoints,
@@ -59,7 +60,7 @@ class UnscentedKalmanFilter(nn.Module):
             ("process_noise", process_noise),
             ("measurement_noise", measurement_noise),
         ):
-            check_finite(name, noise)
+            check_finite(noise, name)
             if noise.dim() < 2 or noise.shape[-1] != noise.shape[-2]:
                 raise ValueError(f"{name} must have shape (*batch, k, k), got {tuple(noise.shape)}")
         self.fx, self.hx = fx, hx
