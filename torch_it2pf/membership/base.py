@@ -11,7 +11,19 @@ RLS (eq 12-14).
 import torch
 from torch import Tensor, nn
 
-__all__ = ["MembershipLayer", "normalized_firing"]
+__all__ = ["MembershipLayer", "check_centers", "normalized_firing"]
+
+
+def check_centers(centers: object) -> Tensor:
+    """``centers`` as given, once checked to be a finite floating ``(l, n)`` tensor, l, n >= 1."""
+    if not isinstance(centers, Tensor) or centers.dim() != 2 or min(centers.shape) < 1:
+        raise ValueError(
+            "centers must be a tensor of shape (l, n) with l, n >= 1, got "
+            f"{getattr(centers, 'shape', type(centers).__name__)}"
+        )
+    if not centers.is_floating_point() or not bool(torch.isfinite(centers).all()):
+        raise ValueError("centers must be finite and floating")
+    return centers
 
 
 class MembershipLayer(nn.Module):

@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from torch_it2pf.constraints import inverse_softplus
-from torch_it2pf.membership.base import MembershipLayer
+from torch_it2pf.membership.base import MembershipLayer, check_centers
 
 __all__ = ["GAUSSIAN_UNCERTAINTIES", "GaussianIT2Membership"]
 
@@ -76,13 +76,7 @@ class GaussianIT2Membership(MembershipLayer):
             raise ValueError(
                 f"unknown uncertainty {uncertainty!r}; valid: {', '.join(GAUSSIAN_UNCERTAINTIES)}"
             )
-        if not isinstance(centers, Tensor) or centers.dim() != 2 or min(centers.shape) < 1:
-            raise ValueError(
-                "centers must be a tensor of shape (l, n) with l, n >= 1, got "
-                f"{getattr(centers, 'shape', type(centers).__name__)}"
-            )
-        if not centers.is_floating_point() or not bool(torch.isfinite(centers).all()):
-            raise ValueError("centers must be finite and floating")
+        check_centers(centers)
         self.n_rules, self.n_inputs = int(centers.shape[0]), int(centers.shape[1])
         self.uncertainty = uncertainty
         self.centers = nn.Parameter(centers.detach().clone())

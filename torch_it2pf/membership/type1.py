@@ -8,7 +8,7 @@ from torch import Tensor, nn
 
 from torch_it2pf.clustering import fcm_grades
 from torch_it2pf.constraints import inverse_softplus
-from torch_it2pf.membership.base import MembershipLayer
+from torch_it2pf.membership.base import MembershipLayer, check_centers
 
 __all__ = ["FCMMembership"]
 
@@ -44,13 +44,7 @@ class FCMMembership(MembershipLayer):
         learn_chi: bool = False,
     ) -> None:
         super().__init__()
-        if not isinstance(centers, Tensor) or centers.dim() != 2 or min(centers.shape) < 1:
-            raise ValueError(
-                "centers must be a tensor of shape (l, n) with l, n >= 1, got "
-                f"{getattr(centers, 'shape', type(centers).__name__)}"
-            )
-        if not centers.is_floating_point() or not bool(torch.isfinite(centers).all()):
-            raise ValueError("centers must be finite and floating")
+        check_centers(centers)
         if not 1.0 < float(chi) < math.inf:
             raise ValueError(f"chi must be finite and > 1, got {chi}")
         self.n_rules, self.n_inputs = int(centers.shape[0]), int(centers.shape[1])
