@@ -30,6 +30,7 @@ import torch
 from torch_it2pf.cli._errors import fail
 from torch_it2pf.data.recording import EpisodeStats, create_dataset, write_card
 from torch_it2pf.sim.env import CONTROL_DT, TASKS, TeleopEnv, make_env
+from torch_it2pf.sim.operators.profiles import PROFILES
 
 __all__ = ["build_parser", "main"]
 
@@ -40,6 +41,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", required=True, choices=TASKS)
     p.add_argument("--episodes", type=int, default=5, help="episodes to write (default 5)")
     p.add_argument("--seed", type=int, default=0, help="seed of placements and operator")
+    p.add_argument(
+        "--profile",
+        default="nominal",
+        choices=list(PROFILES),
+        help="scripted operator profile (default nominal: the shipped datasets' operator)",
+    )
     p.add_argument("--root", type=Path, help="dataset directory (must not exist)")
     p.add_argument("--repo-id", help="LeRobot repo id (default torch-it2pf/<task>)")
     p.add_argument("--max-frames", type=int, default=None, help="cap on frames per episode")
@@ -98,6 +105,8 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"--evaluate ({args.evaluate}) must be >= --episodes ({args.episodes})")
     if args.evaluate and args.interactive:
         raise ValueError("--evaluate runs the scripted operator; drop it with --interactive")
+    if args.profile != "nominal" and args.interactive:
+        raise ValueError("--profile sets the scripted operator; drop it with --interactive")
     if not args.no_save and args.root is None:
         raise ValueError("--root is required unless --no-save is given")
     if not args.no_save and args.root.exists():
@@ -111,7 +120,7 @@ def _scripted(args: argparse.Namespace, env: TeleopEnv, dataset) -> list[Episode
     from torch_it2pf.sim.episode import record_episode
     from torch_it2pf.sim.operators import make_operator
 
-    operator = make_operator(env, args.seed)
+    operator = make_operator(env, args.seed, args.profile)
     stats = []
     for i in tqdm(
         range(max(args.episodes, args.evaluate)), desc=f"it2pf-record {args.task}", unit="episode"
@@ -192,7 +201,8 @@ def main(argv: list[str] | None = None) -> int:
         from torch_it2pf.sim.snapshot import episode_snapshots, save_png
 
         shots = make_env(args.task, args.seed)
-        save_png(episode_snapshots(shots, make_operator(shots, args.seed)), args.render_image)
+        operator = make_operator(shots, args.seed, args.profile)
+        save_png(episode_snapshots(shots, operator), args.render_image)
     rec = [s for s in stats if s.recorded]
     wins = sum(s.success for s in rec)
     print(
@@ -219,6 +229,7 @@ def main(argv: list[str] | None = None) -> int:
             command,
             args.render_image,
             how="interactive operator" if args.interactive else "scripted operator",
+            profile=None if args.interactive else args.profile,
         )
     return 0
 

@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from torch_it2pf.sim.env import CONTROL_DT, TeleopEnv
-from torch_it2pf.sim.episode import Episode
-from torch_it2pf.sim.operators import PLANNERS
+from torch_it2pf.sim.env import CONTROL_DT, TeleopEnv, make_env
+from torch_it2pf.sim.episode import Episode, record_episode
+from torch_it2pf.sim.operators import PLANNERS, get_profile, make_operator
 
 __all__ = [
     "FPS",
@@ -40,6 +40,7 @@ __all__ = [
     "dataset_features",
     "episode_frames",
     "make_frame",
+    "record_columns",
     "write_card",
 ]
 
@@ -131,6 +132,40 @@ def episode_frames(episode: Episode) -> Iterator[dict]:
         )
 
 
+def record_columns(
+    task: str,
+    profile: str = "nominal",
+    seed: int = 0,
+    episodes: int = 1,
+    max_frames: int | None = None,
+) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, dict], list[EpisodeStats]]:
+    """Scripted episodes as the columns a dataset of them would hold, without writing one.
+
+    The same frames as ``it2pf-record --task TASK --profile PROFILE --seed SEED --episodes N``
+    (float32 as stored; ``next.success`` bool).
+
+    Returns:
+        ``{feature: (T, size)}`` columns, ``(T,)`` int64 episode index, the features (as
+        :func:`dataset_features`), and each episode's :class:`EpisodeStats`.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    env = make_env(task, seed)
+    operator = make_operator(env, seed, profile)
+    rows: dict[str, list[np.ndarray]] = {}
+    index, stats = [], []
+    for i in range(episodes):
+        episode = record_episode(env, operator, max_frames=max_frames)
+        stats.append(EpisodeStats.of(episode))
+        index.append(np.full(len(episode), i, dtype=np.int64))
+        for frame in episode_frames(episode):
+            for key, value in frame.items():
+                if key != "task":
+                    rows.setdefault(key, []).append(value)
+    columns = {key: np.stack(values) for key, values in rows.items()}
+    return columns, np.concatenate(index), dataset_features(env), stats
+
+
 def create_dataset(env: TeleopEnv, repo_id: str, root: str | Path):
     """An empty LeRobot dataset for ``env``'s features at ``root`` (must not exist yet)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -193,6 +228,7 @@ def write_card(
     command: str,
     image: str | Path | None = None,
     how: str = "scripted operator",
+    profile: str | None = "nominal",
 ) -> Path:
     """Write the dataset card ``root/README.md``: provenance, features, statistics, command.
 
@@ -206,6 +242,7 @@ def write_card(
         command: the exact command that re-creates the dataset.
         image: optional picture of the scene (linked relative to ``root``).
         how: who drove the limbs.
+        profile: name of the scripted operator's profile (``None``: no scripted operator).
     """
     root = Path(root)
     rec = [s for s in stats if s.recorded]
@@ -234,6 +271,11 @@ def write_card(
         f"- Control: {FPS} Hz, {env.n_substeps} physics steps of "
         f"{1e3 * env.model.opt.timestep:.0f} ms per frame; position actuators with "
         "gravity compensation.",
+    ]
+    if profile is not None:
+        fields = ", ".join(f"{k} {v:g}" for k, v in vars(get_profile(profile)).items())
+        lines.append(f"- Operator profile: {profile} ({fields}).")
+    lines += [
         "",
         "Re-create it (deterministic):",
         "",

@@ -10,10 +10,12 @@ from torch_it2pf.sim.env import CONTROL_DT, TeleopEnv
 from torch_it2pf.sim.operators.base import Obs, Plan, PlanOperator
 from torch_it2pf.sim.operators.hand_foot import ball_plan, block_plan, conveyor_plan
 from torch_it2pf.sim.operators.peg_transfer import peg_transfer_plan
+from torch_it2pf.sim.operators.profiles import OperatorProfile, apply_profile, get_profile
 
 __all__ = ["PLANNERS", "ScriptedOperator", "make_operator"]
 
-PLANNERS: dict[str, Callable[[Obs, dict[str, np.ndarray], np.random.Generator], Plan]] = {
+Planner = Callable[[Obs, dict[str, np.ndarray], np.random.Generator, OperatorProfile], Plan]
+PLANNERS: dict[str, Planner] = {
     "ball": ball_plan,
     "block": block_plan,
     "conveyor": conveyor_plan,
@@ -33,20 +35,28 @@ class ScriptedOperator:
         task: one of ``PLANNERS``.
         seed: seed of the operator's generator.
         dt: control period (s).
+        profile: an :class:`~torch_it2pf.sim.operators.profiles.OperatorProfile` or the name of
+            one in ``PROFILES`` (``nominal``: the recorded datasets' operator).
     """
 
-    def __init__(self, task: str, seed: int = 0, dt: float = CONTROL_DT) -> None:
+    def __init__(
+        self,
+        task: str,
+        seed: int = 0,
+        dt: float = CONTROL_DT,
+        profile: str | OperatorProfile = "nominal",
+    ) -> None:
         if task not in PLANNERS:
             raise ValueError(f"unknown task {task!r}; valid tasks: {', '.join(PLANNERS)}")
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt}")
-        self.task, self.dt = task, dt
+        self.task, self.dt, self.profile = task, dt, get_profile(profile)
         self.rng = np.random.default_rng(seed)
         self._player: PlanOperator | None = None
 
     def reset(self, obs: Obs, layout: dict[str, np.ndarray]) -> None:
         """Plan a new episode from the first observation and the task layout."""
-        plan = PLANNERS[self.task](obs, layout, self.rng)
+        plan = apply_profile(PLANNERS[self.task](obs, layout, self.rng, self.profile), self.profile)
         start = (obs["leader_pose"], obs["follower_pose"])
         self._player = PlanOperator(plan, start, self.rng, self.dt)
 
@@ -65,6 +75,8 @@ class ScriptedOperator:
         return self._require()(obs)
 
 
-def make_operator(env: TeleopEnv, seed: int = 0) -> ScriptedOperator:
-    """Scripted operator for ``env``'s task and control period."""
-    return ScriptedOperator(env.task_name, seed, dt=CONTROL_DT)
+def make_operator(
+    env: TeleopEnv, seed: int = 0, profile: str | OperatorProfile = "nominal"
+) -> ScriptedOperator:
+    """Scripted operator for ``env``'s task and control period, with operator ``profile``."""
+    return ScriptedOperator(env.task_name, seed, dt=CONTROL_DT, profile=profile)
