@@ -36,8 +36,9 @@ def dtype_name(dtype: torch.dtype) -> str:
 
 
 def check_finite(name: str, x: Tensor) -> None:
-    """Raises if ``x`` holds NaN or inf."""
-    if not bool(torch.isfinite(x).all()):
+    """Raises if ``x`` holds NaN or inf (``x - x`` is 0 exactly where ``x`` is finite: three
+    operations, where ``isfinite`` takes five)."""
+    if not bool((x - x).eq(0.0).all()):
         raise ValueError(f"{name} contains NaN or inf")
 
 

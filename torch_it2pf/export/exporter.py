@@ -14,13 +14,15 @@ import dataclasses
 import json
 import os
 from pathlib import Path
+from typing import cast
 
 import torch
-from torch import nn
+from torch import Tensor, nn
 
 from torch_it2pf.baselines import GPRegressor, NeuralNetworkRegressor
+from torch_it2pf.membership.cached_posterior import CachedGPPosterior
 from torch_it2pf.models import GPIT2PFL
-from torch_it2pf.models.inference import low_rank_inference
+from torch_it2pf.models.inference import FuzzyInference, low_rank_inference
 from torch_it2pf.registry import load_model, model_name
 
 from ._metadata import collect_metadata
@@ -75,8 +77,42 @@ def build_predictor(model: nn.Module) -> Predictor:
     return predictor_class(model, meta).eval()
 
 
+#: Largest GP-variance error of the default low-rank export at the GP's observation inputs.
+LOW_RANK_TOLERANCE = 1e-14
+#: Largest firing-bound difference from the exact export, at the observation inputs and at
+#: them scaled by 1.5 (a shell just outside the data), for the default to keep the low rank.
+LOW_RANK_CHECK = 1e-8
+
+
+def _low_rank_if_accurate(core: FuzzyInference, required: bool) -> int:
+    """Switches ``core`` to the low-rank GP variance (eq 18-19) when it pays and is accurate.
+
+    Returns:
+        The rank kept; ``m`` when the exact solve stays (no saving, or, unless ``required``,
+        a firing-bound difference above :data:`LOW_RANK_CHECK` at the check points).
+    """
+    gp = cast(CachedGPPosterior, core.gp)
+    inputs, inv_lengthscale = cast(Tensor, gp.inputs), cast(Tensor, gp.inv_lengthscale)
+    points = inputs[0] / inv_lengthscale[0]  # (m, n) observation inputs, z units
+    points = torch.cat([points, 1.5 * points])
+    with torch.no_grad():
+        exact = core.firing(points)
+        rank = low_rank_inference(core, tolerance=LOW_RANK_TOLERANCE)
+        approx = core.firing(points)
+    error = max(float((a - b).abs().max()) for a, b in zip(exact, approx, strict=True))
+    if not required and error > LOW_RANK_CHECK:
+        chol = cast(Tensor, gp.chol)
+        gp.basis = chol.new_zeros(chol.shape[0], 0, 0)
+        return int(chol.shape[-1])
+    return rank
+
+
 def export_model(
-    model: nn.Module, path: str | Path, *, freeze: bool = False, low_rank: bool = False
+    model: nn.Module,
+    path: str | Path,
+    *,
+    freeze: bool = False,
+    low_rank: bool | None = None,
 ) -> torch.jit.ScriptModule:
     """Scripts the predictor of a fitted model and saves it to ``path``.
 
@@ -86,9 +122,13 @@ def export_model(
         freeze: apply ``torch.jit.freeze`` (buffers become constants; the metadata attributes
             and the interface methods are preserved). It brings no measurable gain on the
             streaming step (``benchmarks/streaming.py``), so it is off by default.
-        low_rank: evaluate the GP variance of a GP-IT2PFL model by a low-rank projection
-            (:func:`~torch_it2pf.models.inference.low_rank_inference`: rank about 40 of 256,
-            predictions within about 1e-10, the exact step about 1.7x faster).
+        low_rank: how a GP-IT2PFL export evaluates the GP variance. None (default): by a
+            low-rank projection (:func:`~torch_it2pf.models.inference.low_rank_inference`,
+            variance tolerance :data:`LOW_RANK_TOLERANCE`: rank about 50 of 256, the step
+            about 1.7x faster, predictions within about 1e-10 of the exact export) where its
+            firing bounds agree with the exact ones to :data:`LOW_RANK_CHECK`, else exactly;
+            False: exactly (the eager model's numbers to rounding); True: low rank without
+            the check (a ``ValueError`` for a model without GP memberships).
 
     Returns:
         The scripted module (as saved).
@@ -98,10 +138,12 @@ def export_model(
             to a temporary sibling and renamed into place, so a failed export leaves no file.
     """
     predictor = build_predictor(model)
-    if low_rank:
-        if not isinstance(predictor, FuzzyPredictor) or not predictor.core.use_gp:
-            raise ValueError("low_rank applies to GP-IT2PFL models with GP memberships")
-        low_rank_inference(predictor.core)
+    core = predictor.core if isinstance(predictor, FuzzyPredictor) else None
+    gp_model = isinstance(core, FuzzyInference) and core.use_gp
+    if low_rank and not gp_model:
+        raise ValueError("low_rank applies to GP-IT2PFL models with GP memberships")
+    if isinstance(core, FuzzyInference) and gp_model and low_rank is not False:
+        _low_rank_if_accurate(core, required=bool(low_rank))
     # a deployed module computes no gradients: outputs of its steps must not require grad
     predictor.requires_grad_(False)
     bad = sorted(
@@ -135,14 +177,18 @@ def export_model(
 
 
 def export_checkpoint(
-    checkpoint: str | Path, path: str | Path, *, freeze: bool = False
+    checkpoint: str | Path,
+    path: str | Path,
+    *,
+    freeze: bool = False,
+    low_rank: bool | None = None,
 ) -> torch.jit.ScriptModule:
     """Loads a checkpoint written by a model's ``save`` and exports it (see :func:`export_model`).
 
     Raises:
         torch_it2pf._checkpoint.CheckpointError: if the checkpoint cannot be read.
     """
-    return export_model(load_model(checkpoint), path, freeze=freeze)
+    return export_model(load_model(checkpoint), path, freeze=freeze, low_rank=low_rank)
 
 
 def metadata_of(path: str | Path) -> dict:

@@ -68,7 +68,7 @@ def _saturate(x: Tensor, lower: Tensor, upper: Tensor, margin: Tensor) -> Tensor
     with the same roundings (``tanh`` is odd).
     """
     inside = torch.clamp(x, lower, upper)
-    return inside + margin * torch.tanh((x - inside) / margin)
+    return torch.addcmul(inside, margin, torch.tanh((x - inside) / margin))
 
 
 def _regressor_map(
@@ -114,15 +114,36 @@ def inference_tensors(
     """
     h = model.consequents() if consequents is None else consequents
     gp = model.membership
+    cfg = model.config
     temperature = model.type_reducer.temperature
+    weights = h.permute(2, 1, 0).reshape(h.shape[2], -1)  # (D, p l)
+    regressor_map = _regressor_map(
+        cfg.regressor == "linear",
+        int(cfg.degree),
+        bool(cfg.bias),
+        list(cfg.terms),
+        int(model.n_inputs),
+        weights.dtype,
+        weights.device,
+    )
+    # Z_i H = [kin, 1] A H where Z_i is affine in kin = (pos, vel, acc): A H split into its
+    # (3 n, p l) kinematics rows and its constant row (p l,); empty if not affine
+    folded = weights.new_zeros(1, 0) if regressor_map is None else regressor_map @ weights
+    scale, shift = model.output_std, model.output_mean
     tensors = {
         "input_mean": model.input_scaler.mean,
         "input_std": model.input_scaler.std,
-        "output_shift": model.output_mean,
-        "output_scale": model.output_std,
+        "output_shift": shift,
+        "output_scale": scale,
+        # (3, p): y = (y_l + y_r) / 2 (eq 23), y_l, y_r rescaled by one addcmul
+        "output_factors": scale * scale.new_tensor([[0.5], [1.0], [1.0]]),
+        "rule_shift": shift.unsqueeze(-1),
+        "rule_scale": scale.unsqueeze(-1),
         "centers": gp.centers,
         "chi": gp.chi.reshape(()),
-        "consequents": h.permute(2, 1, 0).reshape(h.shape[2], -1),
+        "consequents": weights,
+        "affine_weights": folded[:-1],
+        "affine_bias": folded[-1],
         "temperature": gp.centers.new_zeros(())
         if temperature is None
         else temperature.to(gp.centers.dtype).reshape(()),
@@ -133,7 +154,7 @@ def inference_tensors(
         "output_upper": model.output_upper,
         "output_margin": model.output_margin,
     }
-    factors = posterior_factors(gp, used=model.config.membership == "gp", refactorize=refactorize)
+    factors = posterior_factors(gp, used=cfg.membership == "gp", refactorize=refactorize)
     tensors.update({f"gp.{name}": value for name, value in factors.items()})
     return tensors
 
@@ -183,20 +204,7 @@ class FuzzyInference(nn.Module):
         vertices = vertex_matrix(min(self.n_rules, MAX_VERTEX_RULES), self.centers.dtype)
         self.vertex_rows = VERTEX_BUDGET // vertices.size(0)  # largest block reduced by vertices
         self.register_buffer("vertices", vertices.to(self.centers.device))
-        regressor_map = _regressor_map(
-            self.linear,
-            self.degree,
-            self.bias,
-            self.terms,
-            self.n_inputs,
-            self.centers.dtype,
-            self.centers.device,
-        )
-        self.affine = regressor_map is not None
-        self.register_buffer(
-            "regressor_map",
-            self.centers.new_zeros(0, 0) if regressor_map is None else regressor_map,
-        )
+        self.affine = self.affine_bias.numel() > 0
         self.derivative_filter = DerivativeFilter(
             float(model.dt),
             process_noise=cfg.process_noise,
@@ -216,9 +224,8 @@ class FuzzyInference(nn.Module):
             kin = _saturate(kin, self.support_lower, self.support_upper, self.support_margin)
         rows = kin.size(0)
         if self.affine:
-            # Z_i is affine in (pos, vel, acc) here: fold its map into H, one product per call
-            folded = self.regressor_map @ self.consequents  # (3 n + 1, p l)
-            out = torch.addmm(folded[-1], kin.reshape(rows, -1), folded[:-1])
+            # Z_i is affine in (pos, vel, acc) here: its map is folded into H, one product
+            out = torch.addmm(self.affine_bias, kin.reshape(rows, -1), self.affine_weights)
         else:
             reg = polynomial_regressor_core(
                 kin[:, 0], kin[:, 1], kin[:, 2], self.degree, self.bias, self.terms
@@ -251,16 +258,16 @@ class FuzzyInference(nn.Module):
         interval = torch.stack([y_l, y_r], 1)  # (N, 2, p)
         if self.guard_outputs:
             interval = _saturate(interval, self.output_lower, self.output_upper, self.output_margin)
-        scale, shift = self.output_scale, self.output_shift
-        # crisp output (eq 23) beside the interval, all three rescaled by one product
-        outputs = torch.cat([interval.mean(1, keepdim=True), interval], 1) * scale + shift
+        # crisp output (eq 23) beside the interval, all three rescaled by one addcmul
+        ends = torch.cat([interval.sum(1, keepdim=True), interval], 1)
+        y, y_l, y_r = torch.addcmul(self.output_shift, ends, self.output_factors).unbind(1)
         return (
-            outputs[:, 0],
-            outputs[:, 1],
-            outputs[:, 2],
+            y,
+            y_l,
+            y_r,
             lower,
             upper,
-            rules * scale.unsqueeze(-1) + shift.unsqueeze(-1),
+            torch.addcmul(self.rule_shift, rules, self.rule_scale),
         )
 
     def forward(self, pos: Tensor, vel: Tensor, acc: Tensor) -> InferenceOutput:
