@@ -73,9 +73,11 @@ def _negative_mll(
     outputscale = F.softplus(raw_outputscale).reshape(-1, 1, 1)
     lengthscale = F.softplus(raw_lengthscale).reshape(-1, 1, 1)
     noise = F.softplus(raw_noise) + NOISE_FLOOR
-    scaled = sqdist / lengthscale.square()  # (l, m, m)
-    unit = torch.exp(-0.5 * scaled)
-    gram = outputscale * unit + torch.diag_embed(noise.unsqueeze(-1).expand(-1, m))
+    # full (l, m, m) passes are most of an evaluation besides the two factorisations: each
+    # product below is written once and updated in place
+    unit = torch.mul(sqdist, -0.5 / lengthscale.square()).exp_()  # exp(-d^2 / (2 eta^2))
+    gram = unit * outputscale
+    gram.diagonal(dim1=-2, dim2=-1).add_(noise.unsqueeze(-1))
     chol = torch.linalg.cholesky(gram)
     alpha = torch.cholesky_solve(residual.unsqueeze(-1), chol)  # (l, m, 1)
     quad = (residual * alpha.squeeze(-1)).sum(-1)
@@ -83,18 +85,24 @@ def _negative_mll(
     loss = 0.5 * (quad + logdet + m * math.log(2.0 * math.pi)) / m
     if not with_grad:
         return loss, []
-    weight = torch.cholesky_inverse(chol) - alpha @ alpha.transpose(-1, -2)  # (l, m, m)
-    weighted = weight * unit
+    # K^-1 - a a^T, then times dK / d sigma^2 = unit (whose diagonal is 1)
+    weighted = torch.cholesky_inverse(chol).baddbmm_(alpha, alpha.transpose(-1, -2), alpha=-1.0)
+    grad_noise = torch.diagonal(weighted, dim1=-2, dim2=-1).sum(-1)
+    weighted.mul_(unit)
+    # its plain sum (d / d sigma^2) and its d^2-weighted sum (dK / d eta = sigma^2 unit d^2 /
+    # eta^3) in one product that reads it once
+    flat = sqdist.reshape(-1)
+    sums = weighted.reshape(weighted.shape[0], -1) @ torch.stack([torch.ones_like(flat), flat], 1)
     half = 0.5 / m
-    grad_outputscale = half * weighted.sum((-1, -2)) * torch.sigmoid(raw_outputscale)
+    grad_outputscale = half * sums[:, 0] * torch.sigmoid(raw_outputscale)
     grad_lengthscale = (
         half
         * outputscale.reshape(-1)
-        * (weighted * scaled).sum((-1, -2))
-        / lengthscale.reshape(-1)
+        * sums[:, 1]
+        / lengthscale.reshape(-1).pow(3)
         * torch.sigmoid(raw_lengthscale)
     )
-    grad_noise = half * torch.diagonal(weight, dim1=-2, dim2=-1).sum(-1) * torch.sigmoid(raw_noise)
+    grad_noise = half * grad_noise * torch.sigmoid(raw_noise)
     return loss, [grad_outputscale, grad_lengthscale, grad_noise]
 
 
