@@ -8,7 +8,12 @@ A recipe (``trainers/cross_operator.json``) lists splits of two kinds:
   case;
 * ``lerobot``: a LeRobot dataset on disk whose episodes come from different operators
   (``"root"``, ``"input"``, ``"output"`` feature selections, ``"train_episodes"``,
-  ``"test_episodes"``).
+  ``"test_episodes"``);
+* ``mujoco``: episodes of a MuJoCo task recorded on the fly by the scripted operator with one
+  profile (:data:`torch_it2pf.sim.operators.PROFILES`) for training and another for testing
+  (``"task"``, ``"input"``, ``"output"``, ``"train": {"profile", "episodes", "seed"}``, same
+  for ``"test"``): the frames ``it2pf-record --task TASK --profile PROFILE --seed SEED
+  --episodes N`` would write, so a split is deterministic; every episode must succeed.
 
 Every registry model of ``"models"`` is fitted at its defaults on the training part only (no
 choice reads the test part) and scored by the mean of the per-axis RMSEs on the test part, next
@@ -72,6 +77,24 @@ def _lerobot_parts(spec: dict) -> tuple[Part, Part, float]:
     return part(spec["train_episodes"]), part(spec["test_episodes"]), 1.0 / source.fps
 
 
+def _mujoco_part(spec: dict, part: dict) -> tuple[Part, float]:
+    from torch_it2pf.data.recording import FPS, record_columns  # loads the simulator
+
+    columns, episode, features, stats = record_columns(
+        spec["task"], part["profile"], int(part["seed"]), int(part["episodes"])
+    )
+    failed = [i for i, s in enumerate(stats) if not s.success]
+    if failed:
+        raise ValueError(
+            f"{spec['task']} profile {part['profile']!r} seed {part['seed']}: episodes {failed} "
+            "did not succeed; a split needs successful demonstrations"
+        )
+    inputs = resolve_selection(spec["input"], features)
+    outputs = resolve_selection(spec["output"], features)
+    x, y = select_columns(columns, inputs), select_columns(columns, outputs)
+    return (x, y, episode), 1.0 / FPS
+
+
 def load_split(spec: dict) -> tuple[Part, Part, float]:
     """``(train, test, dt)`` of one split of the recipe (see the module docstring)."""
     if spec["kind"] == "synthetic":
@@ -79,7 +102,10 @@ def load_split(spec: dict) -> tuple[Part, Part, float]:
         return train, test, dt
     if spec["kind"] == "lerobot":
         return _lerobot_parts(spec)
-    raise ValueError(f"unknown split kind {spec['kind']!r}; valid: synthetic, lerobot")
+    if spec["kind"] == "mujoco":
+        (train, dt), (test, _) = _mujoco_part(spec, spec["train"]), _mujoco_part(spec, spec["test"])
+        return train, test, dt
+    raise ValueError(f"unknown split kind {spec['kind']!r}; valid: synthetic, lerobot, mujoco")
 
 
 def _score_split(job: tuple[dict, dict[str, dict]]) -> dict:
