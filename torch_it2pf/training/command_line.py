@@ -12,7 +12,9 @@ import dataclasses
 import sys
 import typing
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
+from torch_it2pf.parallel import RayConfig
 from torch_it2pf.training.overrides import (
     build_config,
     load_config_file,
@@ -20,7 +22,32 @@ from torch_it2pf.training.overrides import (
     option_rows,
 )
 
-__all__ = ["parse_args", "run_cli"]
+__all__ = ["ParallelRecipeOptions", "RecipeOptions", "parse_args", "run_cli"]
+
+
+@dataclass
+class RecipeOptions:
+    """Options of a study run from a recipe: ``python -m MODULE RECIPE [--output-dir DIR]``.
+
+    Attributes:
+        recipe: the recipe file (JSON), the bare argument.
+        output_dir: where results go instead of the recipe's output_dir.
+    """
+
+    recipe: str = ""
+    output_dir: str | None = None
+
+    def __post_init__(self) -> None:
+        if not self.recipe:
+            raise ValueError("give the recipe file, e.g. python -m MODULE trainers/RECIPE.json")
+
+
+@dataclass
+class ParallelRecipeOptions(RecipeOptions):
+    """A recipe study whose independent runs are Ray tasks (``--ray.address``, ``--ray.off``,
+    ``--ray.num_cpus``; :class:`~torch_it2pf.parallel.RayConfig`)."""
+
+    ray: RayConfig = field(default_factory=RayConfig)
 
 
 def _help(cls: type, prog: str, description: str, positional: Sequence[str]) -> str:

@@ -19,7 +19,6 @@ joins a cluster, ``--ray.off`` runs serially, with the same numbers. Run::
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -27,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from torch_it2pf.data.splits import split_dataset
-from torch_it2pf.parallel import RayConfig, add_ray_arguments, parallel_map, ray_config
-from torch_it2pf.training.command_line import run_cli
+from torch_it2pf.parallel import RayConfig, parallel_map
+from torch_it2pf.training.command_line import ParallelRecipeOptions, parse_args, run_cli
 from torch_it2pf.training.config import DataConfig, DatasetConfig, ModelConfig
 from torch_it2pf.training.evaluation import part_metrics
 from torch_it2pf.training.overrides import load_config_file
@@ -181,21 +180,21 @@ def run_cross_validation(
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m torch_it2pf.training.cross_validation RECIPE [--output-dir DIR]``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m torch_it2pf.training.cross_validation",
-        description="Leave-one-episode-out cross-validation.",
-    )
-    parser.add_argument("recipe", help="recipe file, e.g. trainers/defaults_cv.json")
-    parser.add_argument("--output-dir", default=None, help="override the recipe's output_dir")
-    add_ray_arguments(parser)
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
 
     def run() -> int:
-        run_cross_validation(args.recipe, args.output_dir, ray=ray_config(args))
+        args = parse_args(
+            ParallelRecipeOptions,
+            argv,
+            "python -m torch_it2pf.training.cross_validation",
+            "Leave-one-episode-out cross-validation.",
+            ("recipe",),
+        )
+        run_cross_validation(args.recipe, args.output_dir, ray=args.ray)
         return 0
 
     return run_cli(run)
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(main())

@@ -19,11 +19,10 @@ reports) go to ``runs_dir`` (default ``outputs/experiments/<recipe name>``). Run
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
-from torch_it2pf.training.command_line import run_cli
+from torch_it2pf.training.command_line import RecipeOptions, parse_args, run_cli
 from torch_it2pf.training.config import (
     DatasetConfig,
     ModelConfig,
@@ -222,15 +221,16 @@ def run_recipe(path: str | Path, output_dir: str | None = None, log=print) -> di
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m torch_it2pf.training.experiments RECIPE [--output-dir DIR]``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m torch_it2pf.training.experiments",
-        description="Run a paper experiment recipe.",
-    )
-    parser.add_argument("recipe", help="recipe file, e.g. trainers/table1_hand_foot.json")
-    parser.add_argument("--output-dir", default=None, help="override the recipe's output_dir")
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
 
     def run() -> int:
+        args = parse_args(
+            RecipeOptions,
+            argv,
+            "python -m torch_it2pf.training.experiments",
+            "Run a paper experiment recipe.",
+            ("recipe",),
+        )
         run_recipe(args.recipe, args.output_dir)
         return 0
 
@@ -238,4 +238,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(main())

@@ -119,7 +119,15 @@ def _model_rows(option: str) -> list[tuple[str, str]]:
 
 
 def _attribute_docs(cls: type) -> dict[str, str]:
-    """``{field: description}`` from the ``Attributes:`` section of a dataclass's docstring."""
+    """``{field: description}`` from the ``Attributes:`` sections of a dataclass's docstring and
+    its bases'."""
+    docs: dict[str, str] = {}
+    for base in reversed(cls.__mro__):
+        docs.update(_own_attribute_docs(base))
+    return docs
+
+
+def _own_attribute_docs(cls: type) -> dict[str, str]:
     docs, name, inside = {}, None, False
     for line in (cls.__doc__ or "").splitlines():
         text = line.strip()
