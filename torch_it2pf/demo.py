@@ -30,7 +30,7 @@ __all__ = ["DemoOptions", "main", "run_recorded_demo", "run_synthetic_benchmark"
 DEMO_MODELS = ("gp_it2pfl", "neural_network", "gp_regression")
 
 # Demo-sized settings: the GP baseline's exact fit is cubic in its training subset.
-_OVERRIDES = {
+_OVERRIDES: dict[str, dict] = {
     "neural_network": {"progress": False},
     "gp_regression": {"max_train_points": 600, "progress": False},
 }

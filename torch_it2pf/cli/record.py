@@ -17,11 +17,11 @@ the episode.
 
 from __future__ import annotations
 
-import argparse
 import logging
 import shlex
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -31,51 +31,68 @@ from torch_it2pf.cli._errors import fail
 from torch_it2pf.data.recording import EpisodeStats, create_dataset, write_card
 from torch_it2pf.sim.env import CONTROL_DT, TASKS, TeleopEnv, make_env
 from torch_it2pf.sim.operators.profiles import PROFILES
+from torch_it2pf.training.command_line import parse_args
 
-__all__ = ["build_parser", "main"]
+__all__ = ["RecordConfig", "main"]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The command-line interface."""
-    p = argparse.ArgumentParser(prog="it2pf-record", description=__doc__.split("\n")[0])
-    p.add_argument("--task", required=True, choices=TASKS)
-    p.add_argument("--episodes", type=int, default=5, help="episodes to write (default 5)")
-    p.add_argument("--seed", type=int, default=0, help="seed of placements and operator")
-    p.add_argument(
-        "--profile",
-        default="nominal",
-        choices=list(PROFILES),
-        help="scripted operator profile (default nominal: the shipped datasets' operator)",
-    )
-    p.add_argument("--root", type=Path, help="dataset directory (must not exist)")
-    p.add_argument("--repo-id", help="LeRobot repo id (default torch-it2pf/<task>)")
-    p.add_argument("--max-frames", type=int, default=None, help="cap on frames per episode")
-    p.add_argument(
-        "--evaluate",
-        type=int,
-        default=0,
-        metavar="N",
-        help="report the operator's statistics over N episodes (N >= --episodes)",
-    )
-    p.add_argument(
-        "--interactive",
-        action="store_true",
-        help="drive the targets with the mouse in the MuJoCo viewer",
-    )
-    p.add_argument(
-        "--render-image",
-        type=Path,
-        default=None,
-        help="write a PNG of the scene (start, grasp, end) here",
-    )
-    p.add_argument("--no-save", action="store_true", help="run without writing a dataset")
-    p.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="torch CPU threads (default 1: fastest for this small-matrix work)",
-    )
-    return p
+@dataclass
+class RecordConfig:
+    """Options of ``it2pf-record``.
+
+    Attributes:
+        task: the simulated task (ball, block, conveyor or peg_transfer).
+        episodes: episodes to write (>= 1).
+        seed: seed of placements and operator.
+        profile: scripted operator profile (nominal: the shipped datasets' operator).
+        root: dataset directory (must not exist).
+        repo_id: LeRobot repo id (default torch-it2pf/TASK).
+        max_frames: cap on frames per episode.
+        evaluate: report the operator's statistics over this many episodes (>= episodes; 0: no).
+        interactive: drive the targets with the mouse in the MuJoCo viewer.
+        render_image: write a PNG of the scene (start, grasp, end) here.
+        save: write the dataset (--no-save runs without writing one).
+        threads: torch CPU threads (1: fastest for this small-matrix work).
+    """
+
+    task: str = ""
+    episodes: int = 5
+    seed: int = 0
+    profile: str = "nominal"
+    root: str | None = None
+    repo_id: str | None = None
+    max_frames: int | None = None
+    evaluate: int = 0
+    interactive: bool = False
+    render_image: str | None = None
+    save: bool = True
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {self.task!r}")
+        if self.profile not in PROFILES:
+            raise ValueError(
+                f"--profile must be one of {', '.join(PROFILES)}, got {self.profile!r}"
+            )
+        if self.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
+        if self.threads < 1:
+            raise ValueError(f"--threads must be >= 1, got {self.threads}")
+        if self.max_frames is not None and self.max_frames < 1:
+            raise ValueError(f"--max-frames must be >= 1, got {self.max_frames}")
+        if self.evaluate and self.evaluate < self.episodes:
+            raise ValueError(
+                f"--evaluate ({self.evaluate}) must be >= --episodes ({self.episodes})"
+            )
+        if self.evaluate and self.interactive:
+            raise ValueError("--evaluate runs the scripted operator; drop it with --interactive")
+        if self.profile != "nominal" and self.interactive:
+            raise ValueError("--profile sets the scripted operator; drop it with --interactive")
+        if self.save and self.root is None:
+            raise ValueError("--root is required unless --no-save is given")
+        if self.save and self.root is not None and Path(self.root).exists():
+            raise ValueError(f"--root {self.root} already exists; choose a new directory")
 
 
 class _DropTorchcodecNotice(logging.Filter):
@@ -94,26 +111,7 @@ def _quiet_third_party() -> None:
     datasets.disable_progress_bars()  # "Map: 100%" per saved episode
 
 
-def _check(args: argparse.Namespace) -> None:
-    if args.episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.threads < 1:
-        raise ValueError(f"--threads must be >= 1, got {args.threads}")
-    if args.max_frames is not None and args.max_frames < 1:
-        raise ValueError(f"--max-frames must be >= 1, got {args.max_frames}")
-    if args.evaluate and args.evaluate < args.episodes:
-        raise ValueError(f"--evaluate ({args.evaluate}) must be >= --episodes ({args.episodes})")
-    if args.evaluate and args.interactive:
-        raise ValueError("--evaluate runs the scripted operator; drop it with --interactive")
-    if args.profile != "nominal" and args.interactive:
-        raise ValueError("--profile sets the scripted operator; drop it with --interactive")
-    if not args.no_save and args.root is None:
-        raise ValueError("--root is required unless --no-save is given")
-    if not args.no_save and args.root.exists():
-        raise ValueError(f"--root {args.root} already exists; choose a new directory")
-
-
-def _scripted(args: argparse.Namespace, env: TeleopEnv, dataset) -> list[EpisodeStats]:
+def _scripted(args: RecordConfig, env: TeleopEnv, dataset) -> list[EpisodeStats]:
     from tqdm import tqdm
 
     from torch_it2pf.data.recording import episode_frames
@@ -134,7 +132,7 @@ def _scripted(args: argparse.Namespace, env: TeleopEnv, dataset) -> list[Episode
     return stats
 
 
-def _interactive(args: argparse.Namespace, env: TeleopEnv, dataset) -> list[EpisodeStats]:
+def _interactive(args: RecordConfig, env: TeleopEnv, dataset) -> list[EpisodeStats]:
     import mujoco
     import mujoco.viewer
 
@@ -182,17 +180,17 @@ def _interactive(args: argparse.Namespace, env: TeleopEnv, dataset) -> list[Epis
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``it2pf-record``."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        _check(args)
+        args = parse_args(RecordConfig, argv, "it2pf-record", __doc__.split("\n")[0])
     except ValueError as err:
         fail(err)
     torch.set_num_threads(args.threads)
     _quiet_third_party()
     repo_id = args.repo_id or f"torch-it2pf/{args.task}"
     env = make_env(args.task, args.seed)
-    dataset = None if args.no_save else create_dataset(env, repo_id, args.root)
+    root = Path(args.root) if args.root is not None else None  # RecordConfig: set when saving
+    dataset = create_dataset(env, repo_id, root) if args.save and root is not None else None
     stats = (_interactive if args.interactive else _scripted)(args, env, dataset)
     if dataset is not None:
         dataset.finalize()
@@ -209,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
         f"it2pf-record {args.task}: {len(rec)} episodes, {sum(s.frames for s in rec)} frames, "
         f"success {wins}/{len(rec)} ({100.0 * wins / max(len(rec), 1):.0f}%), mean tracking "
         f"error {1e3 * np.mean([s.tracking_error for s in rec] or [np.nan]):.2f} mm"
-        + ("" if dataset is None else f" -> {args.root}")
+        + ("" if dataset is None else f" -> {root}")
     )
     if len(stats) > len(rec):
         print(
@@ -218,10 +216,10 @@ def main(argv: list[str] | None = None) -> int:
             f"{np.mean([s.frames for s in stats]):.0f} frames, mean tracking error "
             f"{1e3 * np.mean([s.tracking_error for s in stats]):.2f} mm"
         )
-    if dataset is not None:
-        command = "it2pf-record " + shlex.join(sys.argv[1:] if argv is None else argv)
+    if dataset is not None and root is not None:
+        command = "it2pf-record " + shlex.join(argv)
         write_card(
-            args.root,
+            root,
             env,
             repo_id,
             args.seed,
