@@ -85,8 +85,10 @@ def _negative_mll(
     loss = 0.5 * (quad + logdet + m * math.log(2.0 * math.pi)) / m
     if not with_grad:
         return loss, []
-    # K^-1 - a a^T, then times dK / d sigma^2 = unit (whose diagonal is 1)
-    weighted = torch.cholesky_inverse(chol).baddbmm_(alpha, alpha.transpose(-1, -2), alpha=-1.0)
+    # K^-1 - a a^T, then times dK / d sigma^2 = unit (whose diagonal is 1); LAPACK's inverse is
+    # column-major and exactly symmetric, so its transpose is the same matrix in row-major order
+    inverse = torch.cholesky_inverse(chol).mT
+    weighted = inverse.baddbmm_(alpha, alpha.transpose(-1, -2), alpha=-1.0)
     grad_noise = torch.diagonal(weighted, dim1=-2, dim2=-1).sum(-1)
     weighted.mul_(unit)
     # its plain sum (d / d sigma^2) and its d^2-weighted sum (dK / d eta = sigma^2 unit d^2 /
