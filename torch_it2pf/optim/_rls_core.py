@@ -34,6 +34,7 @@ def rls_dff_step(
     one: Tensor,
     beta_star: Tensor,
     inv_max_trace: Tensor,
+    constant_beta: bool = False,
 ) -> tuple[Tensor, Tensor]:
     """One weighted RLS-DFF update of all rules, in batched column-vector layout.
 
@@ -51,17 +52,23 @@ def rls_dff_step(
         one: ones, shape ``(l, 1, 1)`` (passed in to save an allocation per step).
         beta_star: eq-14 gain ``beta*``, 0-d.
         inv_max_trace: ``1 / max_trace``, 0-d.
+        constant_beta: ``beta* = 0`` (no gradient to it): eq 14 gives ``beta = 1`` exactly,
+            so the innovation's norm and ``tanh`` are skipped (the same numbers).
 
     Returns:
         Updated ``(H (l, p, D), P (l, D, D))``.
     """
     pz = torch.bmm(p, z)  # (l, D, 1)
+    pz_row = pz.transpose(1, 2)
     e = y - torch.bmm(h, z)  # (l, p, 1)
-    tanh = torch.tanh(beta_star * torch.bmm(e.transpose(1, 2), e))
-    beta = torch.addcmul(one, w_forget, tanh, value=-1.0)  # (l, 1, 1)
+    if constant_beta:
+        beta = one
+    else:
+        tanh = torch.tanh(beta_star * torch.bmm(e.transpose(1, 2), e))
+        beta = torch.addcmul(one, w_forget, tanh, value=-1.0)  # (l, 1, 1)
     g = w / torch.addcmul(beta, w, torch.bmm(z_row, pz))
-    h = torch.baddbmm(h, e, (g * pz).transpose(1, 2))
-    p = torch.addcmul(p, g, pz * pz.transpose(1, 2), value=-1.0)
+    h = torch.baddbmm(h, e, g * pz_row)
+    p = torch.addcmul(p, g, pz * pz_row, value=-1.0)
     trace = p.diagonal(0, 1, 2).sum(1, keepdim=True).unsqueeze(2)
     return h, p / torch.maximum(beta, trace * inv_max_trace)
 
@@ -99,6 +106,7 @@ def rls_dff_fit_loop(
     w_cols = ws.view(n_steps, n_rules, 1, 1)
     forget = w_cols * (1.0 - beta0)
     one = torch.ones_like(w_cols[0])
+    constant_beta = bool(beta_star == 0.0) and not beta_star.requires_grad
     for i in range(n_steps):
         h, p = rls_dff_step(
             h,
@@ -111,5 +119,6 @@ def rls_dff_fit_loop(
             one,
             beta_star,
             inv_max_trace,
+            constant_beta,
         )
     return h, p
