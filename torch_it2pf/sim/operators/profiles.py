@@ -73,7 +73,7 @@ class OperatorProfile:
 #: Named profiles, the same for every task: ``nominal`` (the recorded datasets' operator);
 #: ``brisk`` (30 % faster, half the pauses and inter-limb lag, approaches from the +side, flat
 #: paths, twice the tremor); ``cautious`` (20 % slower, long pauses and hesitation before each
-#: grasp and release, 1.5x the lag, approaches from the -side, high arcs, placements twice as
+#: grasp and release, 1.5x the lag, approaches from the -side, high arcs, placements 1.5x as
 #: spread, steadier hand).
 PROFILES = {
     "nominal": OperatorProfile(),
@@ -87,7 +87,7 @@ PROFILES = {
         hesitation=0.5,
         side=-1.0,
         height=1.25,
-        spread=2.0,
+        spread=1.5,
         tremor=0.6,
     ),
 }
