@@ -39,8 +39,9 @@ class ExportConfig:
         verify: check parity against the eager model (--no-verify skips it).
         tolerance: largest allowed |exported - eager| in output units.
         probe_steps: samples per probe trajectory of the parity check (>= 3).
-        low_rank: GP-IT2PFL: low-rank GP variance (faster step, predictions within about 1e-10;
-            checked by the parity test).
+        low_rank: GP-IT2PFL: low-rank GP variance even where its firing bounds were not checked
+            against the exact ones (by default it is used where they agree, see export_model).
+        exact: GP-IT2PFL: the exact GP variance (the eager model's numbers to rounding).
         threads: torch CPU threads (1: these small matrices run fastest on one thread).
     """
 
@@ -51,6 +52,7 @@ class ExportConfig:
     tolerance: float = 1e-5
     probe_steps: int = 200
     low_rank: bool = False
+    exact: bool = False
     threads: int = 1
 
     def __post_init__(self) -> None:
@@ -58,6 +60,8 @@ class ExportConfig:
             raise ValueError(f"--probe-steps must be >= 3, got {self.probe_steps}")
         if self.threads < 1:
             raise ValueError(f"--threads must be >= 1, got {self.threads}")
+        if self.low_rank and self.exact:
+            raise ValueError("--low-rank and --exact exclude each other")
         if not self.checkpoint or not self.output:
             raise ValueError("give the checkpoint and the file to write: it2pf-export CKPT OUT.pt")
 
@@ -104,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
         if output.is_dir():
             raise ValueError(f"{output} is a directory; give the file to write")
         model = load_model(args.checkpoint)
-        export_model(model, temp, freeze=args.freeze, low_rank=args.low_rank)
+        low_rank = False if args.exact else (True if args.low_rank else None)
+        export_model(model, temp, freeze=args.freeze, low_rank=low_rank)
         loaded = torch.jit.load(str(temp))
         deviation = (
             check_parity(model, loaded, probe_inputs(model, steps=args.probe_steps))
