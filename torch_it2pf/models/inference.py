@@ -315,14 +315,14 @@ class FuzzyInference(nn.Module):
         """Filter state after sample ``x_t (B, n)``; a stream not yet started restarts on it."""
         started = state[2]
         z = (x_t - self.input_mean) / self.input_std
-        if bool(started.all()):
+        if bool(started.all()):  # the running stream: its all-True flags stay as they are
             _, _, _, mean, cov = self.derivative_filter.step(z, state[0], state[1])
-        else:
-            mean, cov = self.derivative_filter.init_state(z)
-            if bool(started.any()):
-                _, _, _, old_mean, old_cov = self.derivative_filter.step(z, state[0], state[1])
-                mean = torch.where(started.reshape(-1, 1, 1), old_mean, mean)
-                cov = torch.where(started.reshape(-1, 1, 1, 1), old_cov, cov)
+            return mean, cov, started
+        mean, cov = self.derivative_filter.init_state(z)
+        if bool(started.any()):
+            _, _, _, old_mean, old_cov = self.derivative_filter.step(z, state[0], state[1])
+            mean = torch.where(started.reshape(-1, 1, 1), old_mean, mean)
+            cov = torch.where(started.reshape(-1, 1, 1, 1), old_cov, cov)
         return mean, cov, torch.ones_like(started)
 
     @torch.jit.export
@@ -335,8 +335,9 @@ class FuzzyInference(nn.Module):
 def low_rank_inference(
     core: FuzzyInference, probes: Tensor | None = None, tolerance: float = 1e-12
 ) -> int:
-    """Opt-in, on a deployed copy: ``core``'s GP variance by a rank-``r`` projection instead of
-    the triangular solve (:func:`~torch_it2pf.membership.cached_posterior.low_rank_variance`).
+    """On a deployed copy: ``core``'s GP variance by a rank-``r`` projection instead of the
+    triangular solve (:func:`~torch_it2pf.membership.cached_posterior.low_rank_variance`);
+    :func:`~torch_it2pf.export.export_model` applies it by default where it passes its check.
 
     Args:
         core: the inference module (e.g. an exported predictor's ``core``); changed in place.
