@@ -5,9 +5,10 @@ with the configs of ``benchmarks/model.py``, exported with :func:`torch_it2pf.ex
 and loaded back with ``torch.jit.load``, as a deployment would. Sections:
 
 * the headline: the batch-1 step of the exported network and GP-IT2PFL side by side in one
-  process, GP-IT2PFL as TorchScript (plain and frozen), as a ``torch.export`` program and (full
-  runs, with a C++ compiler) its AOTInductor package, each exact and with the opt-in low-rank
-  GP variance (its rank and largest difference printed);
+  process, GP-IT2PFL as TorchScript (plain and frozen; ``export_model``'s default, the low-rank
+  GP variance where it passes its check, and exact with ``low_rank=False``), as a
+  ``torch.export`` program and (full runs, with a C++ compiler) its AOTInductor package, each
+  exact and low-rank (the rank and the largest difference from the exact export printed);
 * latency of one step at batch 1 (the 1 kHz haptic-loop case), median and p99 over a held-out
   episode: eager ``model.step`` (with its input validation), the exported ``step`` and the
   exported ``step`` after ``torch.jit.freeze``, measured in alternating blocks of 20 calls so that
@@ -51,9 +52,9 @@ from model import bench_model, benchmark_data
 from torch_it2pf.clustering import fcm_grades, fcm_membership
 from torch_it2pf.export import build_predictor, export_model
 from torch_it2pf.export.exported_program import compile_package, export_program, load_package
+from torch_it2pf.export.exporter import LOW_RANK_TOLERANCE
 from torch_it2pf.linalg import rbf_kernel
 from torch_it2pf.models._vertex_reduction import reduce_vertices
-from torch_it2pf.models.inference import low_rank_inference
 from torch_it2pf.registry import MODEL_NAMES
 
 
@@ -145,19 +146,10 @@ def _eager_way_firing(
     return (mean - alpha * std).clamp(0.0, 1.0), (mean + alpha * std).clamp(0.0, 1.0)
 
 
-def low_rank_predictor(model, train, path: Path, freeze: bool = False):
-    """The exported GP-IT2PFL with the opt-in low-rank GP variance (tolerance 1e-12 at the
-    training positions), saved to ``path`` and loaded back; returns ``(module, rank)``."""
-    predictor = build_predictor(model)
-    probes = model.features(train.x, train.dt, train.episode_index)[0]
-    rank = low_rank_inference(predictor.core, probes, tolerance=1e-12)
-    module = torch.jit.script(predictor)
-    if freeze:
-        module = torch.jit.freeze(
-            module.eval(), preserved_attrs=["step", "init_state", "forward_details"]
-        )
-    module.save(str(path))
-    return torch.jit.load(str(path)), rank
+def load_export(model, path: Path, **options):
+    """``export_model(model, path, **options)`` loaded back, as a deployment loads it."""
+    export_model(model, path, **options)
+    return torch.jit.load(str(path))
 
 
 class ProgramStepper:
@@ -182,7 +174,7 @@ def side_by_side_rows(modules: dict, x, repeats, warmup):
         state = (
             module.init_state(1)
             if not isinstance(module, ProgramStepper)
-            else modules["gp_it2pfl script"].init_state(1)
+            else modules["gp_it2pfl script exact (low_rank=False)"].init_state(1)
         )
         calls[name] = stepper(module.step, x, state)
     with torch.inference_mode():
@@ -194,7 +186,8 @@ def side_by_side_rows(modules: dict, x, repeats, warmup):
 
 
 def breakdown_rows(model, module, low_rank, x, repeats, warmup):
-    """Median time of the exported GP-IT2PFL step and of its stages, at batch 1.
+    """Median time of the exported GP-IT2PFL step and of its stages, at batch 1: ``module``
+    the exact export, ``low_rank`` the default (low-rank variance) one.
 
     Stages are the inference core's scripted methods timed alone on the state of a running
     stream: filter (eq 7), regressor and rule outputs (eq 11), membership (FCM eq 6, GP bounds
@@ -214,7 +207,7 @@ def breakdown_rows(model, module, low_rank, x, repeats, warmup):
         lower, upper = core.gp(pos, prior)
         rules = core._rules(kin)
     parts = {
-        "step (all)": lambda: module.step(x_t, state),
+        "step (all), exact": lambda: module.step(x_t, state),
         "input checks": lambda: module._check_step(x_t, state),
         "filter: z-score + derivative filter step (eq 7)": lambda: core.advance(x_t, state),
         "rows: regressor .. output scaling": lambda: core._block(kin),
@@ -225,7 +218,8 @@ def breakdown_rows(model, module, low_rank, x, repeats, warmup):
         "type reduction by vertices (eq 21-22)": lambda: vertices(
             rules, lower.unsqueeze(-2), upper.unsqueeze(-2), core.vertices
         ),
-        "step, low-rank variance": lambda: low_rank.step(x_t, state),
+        "step (all), low-rank variance (the default export)": lambda: low_rank.step(x_t, state),
+        "rows, low-rank variance": lambda: low_rank.core._block(kin),
     }
     gp = model.membership
     eager_way = torch.jit.script(_eager_way_firing)
@@ -332,18 +326,20 @@ def main() -> None:
             export_model(models[name], Path(folder) / f"{name}-frozen.pt", freeze=True)
             exported[name] = torch.jit.load(str(Path(folder) / f"{name}.pt"))
             frozen[name] = torch.jit.load(str(Path(folder) / f"{name}-frozen.pt"))
-        low_rank, rank = low_rank_predictor(
-            models["gp_it2pfl"], train, Path(folder) / "low-rank.pt"
+        fuzzy = models["gp_it2pfl"]
+        exact, exact_frozen = (
+            load_export(fuzzy, Path(folder) / f"exact{k}.pt", freeze=k == 1, low_rank=False)
+            for k in (0, 1)
         )
-        low_rank_frozen, _ = low_rank_predictor(
-            models["gp_it2pfl"], train, Path(folder) / "low-rank-frozen.pt", freeze=True
+        # the default export's rank; m when the low rank did not pay (the exact solve stays)
+        rank = int(exported["gp_it2pfl"].core.gp.basis.shape[-1]) or int(
+            fuzzy.membership.chol.shape[-1]
         )
-        probes = models["gp_it2pfl"].features(train.x, train.dt, train.episode_index)[0]
         programs = {}
-        low = {"low_rank": True, "probes": probes}
-        for label, extra in (("", {}), (f" low-rank (r={rank})", low)):
+        low = {"low_rank": True, "tolerance": LOW_RANK_TOLERANCE}
+        for label, extra in ((" exact", {}), (f" low-rank (r={rank})", low)):
             path = Path(folder) / f"program{len(programs)}.pt2"
-            program = export_program(models["gp_it2pfl"], path, **extra)
+            program = export_program(fuzzy, path, **extra)
             programs[f"gp_it2pfl{label} torch.export"] = ProgramStepper(
                 torch.export.load(str(path)).module()
             )
@@ -354,10 +350,10 @@ def main() -> None:
         {
             "neural_network script": exported["neural_network"],
             "neural_network frozen": frozen["neural_network"],
-            "gp_it2pfl script": exported["gp_it2pfl"],
-            "gp_it2pfl frozen": frozen["gp_it2pfl"],
-            f"gp_it2pfl low-rank (r={rank}) script": low_rank,
-            f"gp_it2pfl low-rank (r={rank}) frozen": low_rank_frozen,
+            f"gp_it2pfl script (default: low-rank, r={rank})": exported["gp_it2pfl"],
+            f"gp_it2pfl frozen (default: low-rank, r={rank})": frozen["gp_it2pfl"],
+            "gp_it2pfl script exact (low_rank=False)": exact,
+            "gp_it2pfl frozen exact (low_rank=False)": exact_frozen,
             **programs,
         },
         x,
@@ -374,10 +370,11 @@ def main() -> None:
     accuracy = {
         "rank": rank,
         "m": int(models["gp_it2pfl"].membership.chol.shape[-1]),
-        **low_rank_accuracy(models["gp_it2pfl"], exported["gp_it2pfl"], low_rank, x),
+        **low_rank_accuracy(fuzzy, exact, exported["gp_it2pfl"], x),
     }
     print(
-        f"\nlow-rank variance: rank {rank} of m = {accuracy['m']}; largest difference from "
+        f"\ndefault export's low-rank variance: rank {rank} of m = {accuracy['m']}; largest "
+        "difference from "
         f"the exact export: held-out y {accuracy['held_out_max_abs_y']:.1e}, bounds "
         f"{accuracy['held_out_max_abs_bounds']:.1e}; wide inputs y "
         f"{accuracy['wide_max_abs_y']:.1e}, bounds {accuracy['wide_max_abs_bounds']:.1e}"
@@ -396,9 +393,7 @@ def main() -> None:
             ("speedup", "eager/script", ".1f"),
         ],
     )
-    breakdown = breakdown_rows(
-        models["gp_it2pfl"], exported["gp_it2pfl"], low_rank, x, repeats, warmup
-    )
+    breakdown = breakdown_rows(fuzzy, exact, exported["gp_it2pfl"], x, repeats, warmup)
     print("\nExported GP-IT2PFL step at batch 1, by stage (median us)")
     print_table(breakdown, [("part", "part", "s"), ("median_us", "median us", ".0f")])
     threads = thread_rows(exported["gp_it2pfl"], x, repeats, warmup)
