@@ -22,7 +22,7 @@ from torch_it2pf.training.overrides import (
     option_rows,
 )
 
-__all__ = ["ParallelRecipeOptions", "RecipeOptions", "parse_args", "run_cli"]
+__all__ = ["ParallelRecipeOptions", "RecipeOptions", "parse_args", "run_cli", "run_recipe_cli"]
 
 
 @dataclass
@@ -163,3 +163,21 @@ def run_cli(main: Callable[[], int]) -> int:
     except (ValueError, OSError) as err:
         print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
+
+
+def run_recipe_cli[Options: RecipeOptions](
+    cls: type[Options],
+    argv: Sequence[str] | None,
+    prog: str,
+    description: str,
+    study: Callable[[Options], object],
+) -> int:
+    """The ``main`` of a recipe study: parse ``argv`` (default ``sys.argv[1:]``) into ``cls``
+    with the recipe as the bare argument, run ``study(options)``; errors as :func:`run_cli`."""
+    args = sys.argv[1:] if argv is None else list(argv)
+
+    def run() -> int:
+        study(parse_args(cls, args, prog, description, ("recipe",)))
+        return 0
+
+    return run_cli(run)

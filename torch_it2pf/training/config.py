@@ -31,6 +31,7 @@ __all__ = [
     "TrainConfig",
     "TuneConfig",
     "config_to_dict",
+    "require_data",
 ]
 
 
@@ -225,13 +226,7 @@ class TrainConfig(DataConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         _check_threads(self.threads)
-        if not self.dataset.root:
-            raise ValueError("dataset.root is required: --dataset.root DIR (a LeRobot dataset)")
-        if not self.input or not self.output:
-            raise ValueError(
-                "input and output are required, e.g. --input "
-                "observation.leader_ee --output observation.follower_ee"
-            )
+        require_data(self)
 
 
 @dataclass
@@ -318,6 +313,17 @@ class TuneConfig(DataConfig):
         for name in ("lr", "temperature"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+
+
+def require_data(config: DataConfig) -> None:
+    """Raises unless ``config`` names a dataset and its input and output selections."""
+    if not config.dataset.root:
+        raise ValueError("dataset.root is required: --dataset.root DIR (a LeRobot dataset)")
+    if not config.input or not config.output:
+        raise ValueError(
+            "input and output selections are required, e.g. --input "
+            "observation.leader_ee --output observation.follower_ee"
+        )
 
 
 def _check_threads(threads: int) -> None:

@@ -27,7 +27,7 @@ import numpy as np
 
 from torch_it2pf.data.splits import split_dataset
 from torch_it2pf.parallel import RayConfig, parallel_map
-from torch_it2pf.training.command_line import ParallelRecipeOptions, parse_args, run_cli
+from torch_it2pf.training.command_line import ParallelRecipeOptions, run_recipe_cli
 from torch_it2pf.training.config import DataConfig, DatasetConfig, ModelConfig
 from torch_it2pf.training.evaluation import part_metrics
 from torch_it2pf.training.overrides import load_config_file
@@ -180,20 +180,13 @@ def run_cross_validation(
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m torch_it2pf.training.cross_validation RECIPE [--output-dir DIR]``."""
-    argv = sys.argv[1:] if argv is None else argv
-
-    def run() -> int:
-        args = parse_args(
-            ParallelRecipeOptions,
-            argv,
-            "python -m torch_it2pf.training.cross_validation",
-            "Leave-one-episode-out cross-validation.",
-            ("recipe",),
-        )
-        run_cross_validation(args.recipe, args.output_dir, ray=args.ray)
-        return 0
-
-    return run_cli(run)
+    return run_recipe_cli(
+        ParallelRecipeOptions,
+        argv,
+        "python -m torch_it2pf.training.cross_validation",
+        "Leave-one-episode-out cross-validation.",
+        lambda o: run_cross_validation(o.recipe, o.output_dir, ray=o.ray),
+    )
 
 
 if __name__ == "__main__":

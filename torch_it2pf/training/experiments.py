@@ -22,7 +22,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from torch_it2pf.training.command_line import RecipeOptions, parse_args, run_cli
+from torch_it2pf.training.command_line import RecipeOptions, run_recipe_cli
 from torch_it2pf.training.config import (
     DatasetConfig,
     ModelConfig,
@@ -221,20 +221,13 @@ def run_recipe(path: str | Path, output_dir: str | None = None, log=print) -> di
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m torch_it2pf.training.experiments RECIPE [--output-dir DIR]``."""
-    argv = sys.argv[1:] if argv is None else argv
-
-    def run() -> int:
-        args = parse_args(
-            RecipeOptions,
-            argv,
-            "python -m torch_it2pf.training.experiments",
-            "Run a paper experiment recipe.",
-            ("recipe",),
-        )
-        run_recipe(args.recipe, args.output_dir)
-        return 0
-
-    return run_cli(run)
+    return run_recipe_cli(
+        RecipeOptions,
+        argv,
+        "python -m torch_it2pf.training.experiments",
+        "Run a paper experiment recipe.",
+        lambda o: run_recipe(o.recipe, o.output_dir),
+    )
 
 
 if __name__ == "__main__":

@@ -33,6 +33,7 @@ from torch_it2pf.training.config import (
     ForwardKinematicsConfig,
     FrameConfig,
     SplitConfig,
+    require_data,
 )
 
 __all__ = ["Part", "PreparedData", "config_from_metadata", "prepare_data"]
@@ -150,13 +151,7 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
         ValueError: naming the problem (path, feature, slice, derived model, split, overlap, a
             NaN or inf in any part's rows).
     """
-    if not config.dataset.root:
-        raise ValueError("dataset.root is required: --dataset.root DIR (a LeRobot dataset)")
-    if not config.input or not config.output:
-        raise ValueError(
-            "input and output selections are required, e.g. --input "
-            "observation.leader_ee --output observation.follower_ee"
-        )
+    require_data(config)
     source = LeRobotSource(config.dataset.root, config.dataset.repo_id)
     features = dict(source.features)
     derived = {}
