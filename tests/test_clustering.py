@@ -345,3 +345,11 @@ def test_fcm_membership_gradcheck_and_script():
 def test_fcm_membership_rejects_bad_input(z, c, chi, match):
     with pytest.raises(ValueError, match=match):
         fcm_membership(z, c, chi)
+
+
+@pytest.mark.parametrize("chi", [2.0, 1.5])
+def test_fcm_memberships_are_eq6_of_the_final_centres_bit_for_bit(chi):
+    """The loop's grades from shared distances are ``fcm_membership``'s numbers exactly."""
+    z = _blobs(np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 1.0], [0.0, 3.0, -1.0]]), 200, 0.7, 3)
+    result = fuzzy_c_means(z, 3, chi=chi, max_iter=40)
+    assert torch.equal(result.memberships, fcm_membership(z, result.centers, chi))

@@ -409,3 +409,26 @@ def test_fused_regressor_equals_the_blockwise_operator(degree, terms, bias):
         rtol=1e-13,
         atol=1e-13,
     )
+
+
+def test_default_export_takes_the_low_rank_variance_where_it_passes_its_check(
+    tmp_path, monkeypatch
+):
+    """export_model's default: the rank-r GP variance within LOW_RANK_CHECK of the exact export;
+    low_rank=False (or a failed check) keeps the exact solve, equal to the eager model."""
+    from torch_it2pf.export import exporter
+
+    data = make_coupled_limb_benchmark(n_episodes=2, samples_per_episode=300, seed=6)
+    # m = 256 observations, length scales about 1.2 after 30 steps: rank about 70
+    model = make_model("gp_it2pfl", n_rules=4, gp_iterations=30)
+    model.fit(data.x, data.y, data.dt, data.episode_index)
+    default = export_model(model, tmp_path / "default.pt")
+    exact = export_model(model, tmp_path / "exact.pt", low_rank=False)
+    assert 0 < default.core.gp.basis.shape[-1] < 128 and exact.core.gp.basis.numel() == 0
+    x = probe_inputs(model, batch=2, steps=100, seed=3)
+    ours, reference = default.forward_details(x), exact.forward_details(x)
+    for a, b in zip(ours, reference, strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=exporter.LOW_RANK_CHECK)
+    torch.testing.assert_close(reference[0], eager_forward(model, x), rtol=0, atol=1e-13)
+    monkeypatch.setattr(exporter, "LOW_RANK_CHECK", 0.0)  # no projection is that close
+    assert export_model(model, tmp_path / "checked.pt").core.gp.basis.numel() == 0

@@ -293,3 +293,36 @@ def test_step_rejects_bad_shapes():
         module.step(state, *ok[:2], torch.zeros(3, dtype=F64))
     with pytest.raises(ValueError, match=r"state.P must have shape \(2, 3, 3\)"):
         module.step(RLSState(state.H, state.P[:, :2]), *ok)
+
+
+def test_constant_forgetting_shortcut_equals_the_eq14_path():
+    """beta* = 0: the loop skips eq 14's tanh (beta = 1); a beta* that needs a gradient takes
+    the full path, and both give the same H and P bit for bit."""
+    from torch_it2pf.optim._rls_core import rls_dff_fit_loop
+
+    generator = torch.Generator().manual_seed(4)
+    n, rules, width, outputs = 200, 3, 7, 2
+    zs = torch.randn(n, width, generator=generator, dtype=torch.float64)
+    ys = torch.randn(n, outputs, generator=generator, dtype=torch.float64)
+    ws = torch.rand(n, rules, generator=generator, dtype=torch.float64)
+    h = torch.zeros(rules, outputs, width, dtype=torch.float64)
+    p = 100.0 * torch.eye(width, dtype=torch.float64).expand(rules, -1, -1).contiguous()
+    beta0, inv_trace = (
+        torch.tensor(0.99, dtype=torch.float64),
+        torch.tensor(1e-4, dtype=torch.float64),
+    )
+    with torch.no_grad():
+        fast = rls_dff_fit_loop(
+            h, p, zs, ys, ws, beta0, torch.zeros((), dtype=torch.float64), inv_trace
+        )
+        full = rls_dff_fit_loop(
+            h,
+            p,
+            zs,
+            ys,
+            ws,
+            beta0,
+            torch.zeros((), dtype=torch.float64, requires_grad=True),
+            inv_trace,
+        )
+    assert torch.equal(fast[0], full[0]) and torch.equal(fast[1], full[1])
