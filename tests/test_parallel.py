@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from torch_it2pf.parallel import RayConfig, add_ray_arguments, parallel_map, ray_config
@@ -132,3 +133,25 @@ def test_cross_operator_splits_on_ray_equal_serial(local_ray, tmp_path):
     assert remote["summary"] == serial["summary"]
     for name, split in serial["splits"].items():
         assert remote["splits"][name]["rmse"] == split["rmse"]
+
+
+def test_recording_episodes_on_ray_equal_serial_and_their_own_seeds(local_ray, tmp_path):
+    """``it2pf-record --episode-seeds``: the Ray run writes the serial run's frames, and
+    episode i is the episode a fresh environment and operator seeded seed + i record."""
+    from _parquet import parquet_columns
+
+    from torch_it2pf.cli.record import main as record
+    from torch_it2pf.cli.record import record_seeded_episode
+    from torch_it2pf.data.recording import episode_frames
+
+    args = ["--task", "ball", "--episodes", "2", "--seed", "50", "--max-frames", "40"]
+    ray_args = ["--ray.num_cpus", str(local_ray.num_cpus)]
+    assert record([*args, "--episode-seeds", "--ray.off", "--root", str(tmp_path / "a")]) == 0
+    assert record([*args, "--episode-seeds", *ray_args, "--root", str(tmp_path / "b")]) == 0
+    keys = ["action", "observation.state", "observation.object_pose"]
+    serial, remote = (parquet_columns(tmp_path / d, keys) for d in ("a", "b"))
+    for key in keys:
+        np.testing.assert_array_equal(remote[key], serial[key])
+    second = record_seeded_episode("ball", 51, "nominal", 40)
+    frames = np.stack([f["action"] for f in episode_frames(second)]).astype(np.float64)
+    np.testing.assert_array_equal(serial["action"][40:], frames)

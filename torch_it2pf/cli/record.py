@@ -21,7 +21,9 @@ import logging
 import shlex
 import sys
 import time
-from dataclasses import dataclass
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -29,11 +31,13 @@ import torch
 
 from torch_it2pf.cli._errors import fail
 from torch_it2pf.data.recording import EpisodeStats, create_dataset, write_card
+from torch_it2pf.parallel import RayConfig, parallel_map
 from torch_it2pf.sim.env import CONTROL_DT, TASKS, TeleopEnv, make_env
+from torch_it2pf.sim.episode import Episode, record_episode
 from torch_it2pf.sim.operators.profiles import PROFILES
 from torch_it2pf.training.command_line import parse_args
 
-__all__ = ["RecordConfig", "main"]
+__all__ = ["RecordConfig", "main", "record_seeded_episode"]
 
 
 @dataclass
@@ -52,6 +56,10 @@ class RecordConfig:
         interactive: drive the targets with the mouse in the MuJoCo viewer.
         render_image: write a PNG of the scene (start, grasp, end) here.
         save: write the dataset (--no-save runs without writing one).
+        episode_seeds: episode i runs a fresh environment and operator seeded seed + i (as
+            it2pf-assist does) instead of the i-th reset of one environment seeded seed (the
+            shipped datasets' scheme); the episodes are then independent and run as Ray tasks.
+        ray: where those tasks run (a local Ray by default; --ray.off serially).
         threads: torch CPU threads (1: fastest for this small-matrix work).
     """
 
@@ -66,6 +74,8 @@ class RecordConfig:
     interactive: bool = False
     render_image: str | None = None
     save: bool = True
+    episode_seeds: bool = False
+    ray: RayConfig = field(default_factory=RayConfig)
     threads: int = 1
 
     def __post_init__(self) -> None:
@@ -87,6 +97,10 @@ class RecordConfig:
             )
         if self.evaluate and self.interactive:
             raise ValueError("--evaluate runs the scripted operator; drop it with --interactive")
+        if self.episode_seeds and self.interactive:
+            raise ValueError(
+                "--episode-seeds seeds the scripted operator; drop it with --interactive"
+            )
         if self.profile != "nominal" and self.interactive:
             raise ValueError("--profile sets the scripted operator; drop it with --interactive")
         if self.save and self.root is None:
@@ -111,19 +125,42 @@ def _quiet_third_party() -> None:
     datasets.disable_progress_bars()  # "Map: 100%" per saved episode
 
 
-def _scripted(args: RecordConfig, env: TeleopEnv, dataset) -> list[EpisodeStats]:
-    from tqdm import tqdm
-
-    from torch_it2pf.data.recording import episode_frames
-    from torch_it2pf.sim.episode import record_episode
+def record_seeded_episode(task: str, seed: int, profile: str, max_frames: int | None) -> Episode:
+    """One scripted episode of a fresh environment and operator both seeded ``seed`` (a task
+    of ``--episode-seeds``: it depends on nothing but its arguments)."""
     from torch_it2pf.sim.operators import make_operator
 
+    env = make_env(task, seed)
+    try:
+        return record_episode(env, make_operator(env, seed, profile), max_frames=max_frames)
+    finally:
+        env.close()
+
+
+def _episodes(args: RecordConfig, env: TeleopEnv) -> Iterator[Episode]:
+    """The scripted episodes in order: the resets of ``env`` and one operator, or with
+    ``--episode-seeds`` independent episodes run by :func:`parallel_map`."""
+    from tqdm import tqdm
+
+    from torch_it2pf.sim.operators import make_operator
+
+    count = max(args.episodes, args.evaluate)
+    if args.episode_seeds:
+        one = partial(
+            record_seeded_episode, args.task, profile=args.profile, max_frames=args.max_frames
+        )
+        yield from parallel_map(one, [args.seed + i for i in range(count)], args.ray)
+        return
     operator = make_operator(env, args.seed, args.profile)
+    for _ in tqdm(range(count), desc=f"it2pf-record {args.task}", unit="episode"):
+        yield record_episode(env, operator, max_frames=args.max_frames)
+
+
+def _scripted(args: RecordConfig, env: TeleopEnv, dataset) -> list[EpisodeStats]:
+    from torch_it2pf.data.recording import episode_frames
+
     stats = []
-    for i in tqdm(
-        range(max(args.episodes, args.evaluate)), desc=f"it2pf-record {args.task}", unit="episode"
-    ):
-        episode = record_episode(env, operator, max_frames=args.max_frames)
+    for i, episode in enumerate(_episodes(args, env)):
         stats.append(EpisodeStats.of(episode, recorded=i < args.episodes))
         if dataset is not None and i < args.episodes:
             for frame in episode_frames(episode):
