@@ -22,10 +22,10 @@ command::
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -189,44 +189,72 @@ def run_dagger(
     return record
 
 
+@dataclass
+class DaggerOptions:
+    """Options of ``python -m torch_it2pf.assist.dagger``.
+
+    Attributes:
+        task: the simulated task.
+        config: an it2pf-train config (dataset, inputs, frame, context, outputs, model).
+        iterations: aggregation iterations (>= 1).
+        episodes: assisted episodes per iteration (>= 1).
+        seed: first aggregation seed (keep them apart from the evaluation seeds).
+        output_dir: where each iteration's dataset and model go.
+        safety_config: JSON file of SafetyConfig fields.
+        max_steps: cap on assisted steps per episode.
+    """
+
+    task: str = ""
+    config: str = ""
+    iterations: int = 3
+    episodes: int = 8
+    seed: int = 5000
+    output_dir: str = ""
+    safety_config: str | None = None
+    max_steps: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {self.task!r}")
+        if not self.config or not self.output_dir:
+            raise ValueError("give --config (an it2pf-train config) and --output_dir")
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m torch_it2pf.assist.dagger --task T --config C [...]`` (module docstring)."""
+    from torch_it2pf.training.command_line import parse_args, run_cli
     from torch_it2pf.training.overrides import load_config_file
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--task", required=True, choices=TASKS)
-    parser.add_argument("--config", type=Path, required=True, help="an it2pf-train config")
-    parser.add_argument("--iterations", type=int, default=3)
-    parser.add_argument("--episodes", type=int, default=8, help="assisted episodes per iteration")
-    parser.add_argument("--seed", type=int, default=5000, help="first aggregation seed")
-    parser.add_argument("--output_dir", type=Path, required=True)
-    parser.add_argument("--safety-config", type=Path, help="JSON of SafetyConfig fields")
-    parser.add_argument("--max-steps", type=int, default=None, help="cap on assisted steps")
-    args = parser.parse_args(argv)
-    try:
-        config_data = load_config_file(args.config)
+    args = sys.argv[1:] if argv is None else list(argv)
+
+    def run() -> int:
+        options = parse_args(
+            DaggerOptions,
+            args,
+            "python -m torch_it2pf.assist.dagger",
+            __doc__.split("\n")[0],
+            options_file=False,
+        )
         safety = SafetyConfig(
-            **(json.loads(args.safety_config.read_text()) if args.safety_config else {})
+            **(json.loads(Path(options.safety_config).read_text()) if options.safety_config else {})
         )
+        output_dir = Path(options.output_dir)
         record = run_dagger(
-            args.task,
-            config_data,
-            args.iterations,
-            args.episodes,
-            args.seed,
-            args.output_dir,
+            options.task,
+            load_config_file(options.config),
+            options.iterations,
+            options.episodes,
+            options.seed,
+            output_dir,
             safety,
-            max_steps=args.max_steps,
+            max_steps=options.max_steps,
         )
-    except (ValueError, OSError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    record["command"] = "python -m torch_it2pf.assist.dagger " + " ".join(
-        sys.argv[1:] if argv is None else argv
-    )
-    (args.output_dir / "dagger.json").write_text(json.dumps(record, indent=1, default=float))
-    print(f"wrote {args.output_dir / 'final' / 'checkpoint'} and {args.output_dir / 'dagger.json'}")
-    return 0
+        record["command"] = "python -m torch_it2pf.assist.dagger " + " ".join(args)
+        (output_dir / "dagger.json").write_text(json.dumps(record, indent=1, default=float))
+        print(f"wrote {output_dir / 'final' / 'checkpoint'} and {output_dir / 'dagger.json'}")
+        return 0
+
+    return run_cli(run)
 
 
 if __name__ == "__main__":

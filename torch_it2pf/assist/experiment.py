@@ -20,10 +20,11 @@ is independent, so the numbers are the same either way.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
+import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -44,9 +45,10 @@ from torch_it2pf.assist.monitor import calibrate
 from torch_it2pf.assist.predictor import StreamingPredictor
 from torch_it2pf.assist.report import write_report
 from torch_it2pf.assist.runner import run_episode
-from torch_it2pf.parallel import RayConfig, add_ray_arguments, parallel_map, ray_config
+from torch_it2pf.parallel import RayConfig, parallel_map
 from torch_it2pf.registry import load_model
 from torch_it2pf.sim import make_env, make_operator
+from torch_it2pf.training.command_line import parse_args, run_cli
 
 __all__ = ["closed_loop", "main", "run_task"]
 
@@ -196,31 +198,52 @@ def run_task(
     return result
 
 
+@dataclass
+class ExperimentOptions:
+    """Options of ``python -m torch_it2pf.assist.experiment``.
+
+    Attributes:
+        config: the experiment file (e.g. trainers/assist/experiment.json).
+        tasks: subset of the config's tasks (default all).
+        reuse: reuse saved checkpoints.
+        report_only: only rebuild the tables from the task JSONs present.
+        ray: where the closed-loop seeds run (a local Ray by default; --ray.off serially).
+    """
+
+    config: str = ""
+    tasks: list[str] | None = None
+    reuse: bool = False
+    report_only: bool = False
+    ray: RayConfig = field(default_factory=RayConfig)
+
+    def __post_init__(self) -> None:
+        if not self.config:
+            raise ValueError("give the experiment file: --config trainers/assist/experiment.json")
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m torch_it2pf.assist.experiment --config CONFIG [--tasks T ...] [--reuse]``."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--config", type=Path, required=True)
-    parser.add_argument("--tasks", nargs="*", default=None, help="subset of the config's tasks")
-    parser.add_argument("--reuse", action="store_true", help="reuse saved checkpoints")
-    parser.add_argument(
-        "--report-only",
-        action="store_true",
-        help="only rebuild the tables from the task JSONs present",
-    )
-    add_ray_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        cfg = ExperimentConfig.from_json(args.config)
-        tasks = cfg.check_tasks(args.tasks)
-    except ValueError as err:
-        parser.error(str(err))
-    if not args.report_only:
-        for task in tasks:
-            run_task(cfg, task, reuse=args.reuse, ray=ray_config(args))
-            print(f"{task}: done", flush=True)
-    paths = write_report(cfg)
-    print("wrote " + ", ".join(str(p) for p in paths))
-    return 0
+    args = sys.argv[1:] if argv is None else list(argv)
+
+    def run() -> int:
+        options = parse_args(
+            ExperimentOptions,
+            args,
+            "python -m torch_it2pf.assist.experiment",
+            __doc__.split("\n")[0],
+            options_file=False,
+        )
+        cfg = ExperimentConfig.from_json(options.config)
+        tasks = cfg.check_tasks(options.tasks)
+        if not options.report_only:
+            for task in tasks:
+                run_task(cfg, task, reuse=options.reuse, ray=options.ray)
+                print(f"{task}: done", flush=True)
+        paths = write_report(cfg)
+        print("wrote " + ", ".join(str(p) for p in paths))
+        return 0
+
+    return run_cli(run)
 
 
 if __name__ == "__main__":

@@ -18,10 +18,10 @@ and, for the tasks given, run in closed loop on the first ``n_seeds`` seeds with
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from torch_it2pf.assist.experiment import closed_loop
@@ -32,6 +32,7 @@ from torch_it2pf.assist.fitting import (
     load_task_episodes,
     task_columns,
 )
+from torch_it2pf.training.command_line import parse_args, run_cli
 
 __all__ = ["PAIRINGS", "main", "study_markdown", "study_task"]
 
@@ -108,26 +109,51 @@ def study_markdown(result: dict) -> str:
     return "\n".join(lines)
 
 
+@dataclass
+class StudyOptions:
+    """Options of ``python -m torch_it2pf.assist.study``.
+
+    Attributes:
+        config: the experiment file naming the tasks' datasets.
+        tasks: subset of its tasks (default all).
+        seeds: closed-loop seeds per pairing (>= 1).
+        closed_loop: tasks to run in the loop.
+        out: path stem of the tables written.
+    """
+
+    config: str = ""
+    tasks: list[str] | None = None
+    seeds: int = 10
+    closed_loop: list[str] = field(default_factory=list)
+    out: str = "trainers/assist/signals"
+
+    def __post_init__(self) -> None:
+        if not self.config:
+            raise ValueError("give the experiment file: --config trainers/assist/experiment.json")
+        if self.seeds < 1:
+            raise ValueError(f"--seeds must be >= 1, got {self.seeds}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m torch_it2pf.assist.study --config CONFIG [--seeds N] [--closed-loop T ...]``."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--config", type=Path, required=True)
-    parser.add_argument("--tasks", nargs="*", default=None)
-    parser.add_argument("--seeds", type=int, default=10, help="closed-loop seeds per pairing")
-    parser.add_argument("--closed-loop", nargs="*", default=[], help="tasks to run in the loop")
-    parser.add_argument("--out", default="trainers/assist/signals", help="path stem of the tables")
-    args = parser.parse_args(argv)
-    try:
-        cfg = ExperimentConfig.from_json(args.config)
-        tasks = cfg.check_tasks(args.tasks)
-        cfg.check_tasks(args.closed_loop or None)
-        if "gp_it2pfl" not in cfg.models or args.seeds < 1:
-            raise ValueError("the study needs gp_it2pfl in the config's models and --seeds >= 1")
-    except ValueError as err:
-        parser.error(str(err))
-    command = "python -m torch_it2pf.assist.study " + " ".join(
-        sys.argv[1:] if argv is None else argv
+    argv = sys.argv[1:] if argv is None else list(argv)
+    return run_cli(lambda: _study(argv))
+
+
+def _study(argv: list[str]) -> int:
+    args = parse_args(
+        StudyOptions,
+        argv,
+        "python -m torch_it2pf.assist.study",
+        __doc__.split("\n")[0],
+        options_file=False,
     )
+    cfg = ExperimentConfig.from_json(args.config)
+    tasks = cfg.check_tasks(args.tasks)
+    cfg.check_tasks(args.closed_loop or None)
+    if "gp_it2pfl" not in cfg.models:
+        raise ValueError("the study needs gp_it2pfl in the config's models")
+    command = "python -m torch_it2pf.assist.study " + " ".join(argv)
     result = {
         "command": command,
         "tasks": {t: study_task(cfg, t, args.seeds, t in args.closed_loop) for t in tasks},

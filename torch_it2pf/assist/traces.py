@@ -10,7 +10,8 @@ Every driver runs with the safety layer, calibrated on its training inputs as in
 
 from __future__ import annotations
 
-import argparse
+import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,7 @@ from torch_it2pf.assist.runner import AssistEpisode, run_episode
 from torch_it2pf.assist.safety import SafetyConfig
 from torch_it2pf.registry import load_model
 from torch_it2pf.sim import TASKS, make_env, make_operator
+from torch_it2pf.training.command_line import parse_args, run_cli
 
 __all__ = ["main", "plot_traces"]
 
@@ -75,24 +77,51 @@ def plot_traces(
     return save_figure(fig, path, dpi=90)
 
 
+@dataclass
+class TracesOptions:
+    """Options of ``python -m torch_it2pf.assist.traces``.
+
+    Attributes:
+        task: the simulated task.
+        seed: the seed of the one episode each checkpoint drives.
+        checkpoints: model directories to compare.
+        components: follower target components to plot.
+        out: the figure to write.
+    """
+
+    task: str = ""
+    seed: int = 0
+    checkpoints: list[str] = field(default_factory=list)
+    components: list[str] = field(default_factory=lambda: ["y", "z"])
+    out: str = ""
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {self.task!r}")
+        if not self.checkpoints or not self.out:
+            raise ValueError("give --checkpoints DIR [DIR ...] and --out FIGURE")
+        for checkpoint in self.checkpoints:
+            if not Path(checkpoint).exists():
+                raise ValueError(f"{checkpoint} does not exist")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run each checkpoint on one seed and plot the traces."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--task", required=True, choices=TASKS)
-    parser.add_argument("--seed", type=int, required=True)
-    parser.add_argument("--checkpoints", type=Path, nargs="+", required=True)
-    parser.add_argument("--components", nargs="+", default=["y", "z"])
-    parser.add_argument("--out", type=Path, required=True)
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    return run_cli(lambda: _traces(argv))
+
+
+def _traces(argv: list[str]) -> int:
+    args = parse_args(
+        TracesOptions, argv, "python -m torch_it2pf.assist.traces", __doc__.split("\n")[0]
+    )
     episodes = {}
-    for ckpt in args.checkpoints:
-        if not ckpt.exists():
-            parser.error(f"{ckpt} does not exist")
-        predictor = StreamingPredictor(load_model(ckpt))
+    for checkpoint in args.checkpoints:
+        predictor = StreamingPredictor(load_model(checkpoint))
         calibration = calibrate(predictor, training_inputs(predictor.metadata))
         env = make_env(args.task, args.seed)
         assistant = Assistant.build(predictor, env, SafetyConfig(), calibration)
-        episodes[ckpt.name] = run_episode(env, make_operator(env, args.seed), assistant)
+        episodes[Path(checkpoint).name] = run_episode(env, make_operator(env, args.seed), assistant)
     plot_traces(
         episodes,
         args.components,

@@ -50,21 +50,22 @@ class ParallelRecipeOptions(RecipeOptions):
     ray: RayConfig = field(default_factory=RayConfig)
 
 
-def _help(cls: type, prog: str, description: str, positional: Sequence[str]) -> str:
-    rows = [
-        ("--config FILE", "JSON or YAML file of options; later options override it"),
-        *option_rows(cls),
-    ]
+def _help(
+    cls: type, prog: str, description: str, positional: Sequence[str], options_file: bool
+) -> str:
+    file_row = ("--config FILE", "JSON or YAML file of options; later options override it")
+    rows = [*([file_row] if options_file else []), *option_rows(cls)]
     width = max(len(option) for option, _ in rows) + 2
     heads = "".join(f" {name.upper()}" for name in positional)
+    file_usage = " [--config FILE]" if options_file else ""
     return "\n".join(
         [
-            f"usage: {prog}{heads} [--config FILE] [--OPTION VALUE ...]",
+            f"usage: {prog}{heads}{file_usage} [--OPTION VALUE ...]",
             "",
             description,
             "",
-            "options (dotted, as in LeRobot; lists as a,b or [a, b]; - and _ alike in undotted",
-            "names; a bare --FLAG means true, --no-FLAG false):",
+            "options (dotted, as in LeRobot; lists as a,b, [a, b] or a b; - and _ alike in",
+            "undotted names; a bare --FLAG means true, --no-FLAG false):",
             *(f"  {option.ljust(width)}{text}" for option, text in rows),
         ]
     )
@@ -73,8 +74,11 @@ def _help(cls: type, prog: str, description: str, positional: Sequence[str]) -> 
 def _tokens(
     cls: type, argv: list[str], prog: str, positional: Sequence[str]
 ) -> list[tuple[str, str]]:
-    """``(dotted key, value)`` pairs of ``argv``, positionals named, ``-`` read as ``_``."""
-    flags = {f.name for f in dataclasses.fields(cls) if typing.get_type_hints(cls)[f.name] is bool}
+    """``(dotted key, value)`` pairs of ``argv``, positionals named, ``-`` read as ``_``; the
+    bare tokens after a top-level list option are its items (``--tasks ball block``)."""
+    hints = typing.get_type_hints(cls)
+    flags = {f.name for f in dataclasses.fields(cls) if hints[f.name] is bool}
+    lists = {f.name for f in dataclasses.fields(cls) if _is_list(hints[f.name])}
     slots, pairs, i = list(positional), [], 0
     while i < len(argv):
         token = argv[i]
@@ -93,6 +97,11 @@ def _tokens(
             has_value = i + 1 < len(argv) and not argv[i + 1].startswith("--")
             if key.startswith("no_") and key[3:] in flags and not has_value:
                 key, value = key[3:], "false"
+            elif key in lists and has_value:
+                end = i + 1
+                while end < len(argv) and not argv[end].startswith("--"):
+                    end += 1
+                value, i = ",".join(argv[i + 1 : end]), end - 1
             else:
                 value = argv[i + 1] if has_value else "true"
                 i += has_value
@@ -101,12 +110,18 @@ def _tokens(
     return pairs
 
 
+def _is_list(hint: object) -> bool:
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    return typing.get_origin(hint) is list or any(typing.get_origin(a) is list for a in args)
+
+
 def parse_args[Config](
     cls: type[Config],
     argv: Sequence[str],
     prog: str,
     description: str,
     positional: Sequence[str] = (),
+    options_file: bool = True,
 ) -> Config:
     """Builds config ``cls`` from ``argv``.
 
@@ -122,6 +137,8 @@ def parse_args[Config](
         argv: the arguments after the program name.
         prog, description: for ``--help``.
         positional: fields set, in order, by the bare arguments.
+        options_file: ``--config FILE`` is a file of options; False: ``config`` is a field of
+            ``cls`` like any other (the assistance studies name their experiment file so).
 
     Returns:
         The validated config instance.
@@ -132,19 +149,20 @@ def parse_args[Config](
     """
     argv = list(argv)
     if "-h" in argv or "--help" in argv:
-        print(_help(cls, prog, description, positional))
+        print(_help(cls, prog, description, positional, options_file))
         raise SystemExit(0)
     pairs = _tokens(cls, argv, prog, positional)
     data: dict = {}
+    file_key = "config" if options_file else None
     for key, value in pairs:
-        if key == "config":
+        if key == file_key:
             data = merge_configs(data, load_config_file(value))
     model = data.get("model")
     names = [value for key, value in pairs if key == "model.name"]
     if isinstance(model, dict) and names and names[-1] != model.get("name", names[-1]):
         data["model"] = {}
     for key, value in pairs:
-        if key != "config":
+        if key != file_key:
             node = data
             *parents, leaf = key.split(".")
             for part in parents:
