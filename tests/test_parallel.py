@@ -1,7 +1,6 @@
 """Ray tasks give the serial run's numbers: parallel_map, cross-validation folds and candidates,
 closed-loop assistance seeds."""
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -9,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from torch_it2pf.parallel import RayConfig, add_ray_arguments, parallel_map, ray_config
+from torch_it2pf.parallel import RayConfig, parallel_map
+from torch_it2pf.training.command_line import ParallelRecipeOptions, parse_args
 
 ROOT = Path(__file__).resolve().parents[1]
 PEG = ROOT / "datasets" / "peg_transfer"
@@ -30,15 +30,17 @@ def local_ray():
     ray.shutdown()
 
 
-def test_ray_arguments_and_config():
-    parser = argparse.ArgumentParser()
-    add_ray_arguments(parser)
-    args = parser.parse_args(["--ray.off", "--ray.num_cpus", "3"])
-    assert ray_config(args) == RayConfig(off=True, num_cpus=3)
-    args = parser.parse_args(["--ray.address", "10.0.0.1:6379"])
-    assert ray_config(args).address == "10.0.0.1:6379" and not ray_config(args).off
+def test_ray_options_on_the_command_line():
+    def parse(*argv):
+        return parse_args(ParallelRecipeOptions, ["r.json", *argv], "study", "", ("recipe",)).ray
+
+    assert parse("--ray.off", "--ray.num_cpus", "3") == RayConfig(off=True, num_cpus=3)
+    ray = parse("--ray.address", "10.0.0.1:6379")
+    assert ray.address == "10.0.0.1:6379" and not ray.off
     with pytest.raises(ValueError, match="threads must be >= 1"):
         RayConfig(threads=0)
+    with pytest.raises(ValueError, match="num_cpus must be >= 1"):
+        parse("--ray.num_cpus", "0")
 
 
 def test_serial_map_keeps_order_and_runs_one_thread():

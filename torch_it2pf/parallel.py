@@ -25,7 +25,6 @@ written by the driver only.
 
 from __future__ import annotations
 
-import argparse
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -33,7 +32,7 @@ from typing import Any
 
 import torch
 
-__all__ = ["RayConfig", "add_ray_arguments", "parallel_map", "ray_config"]
+__all__ = ["RayConfig", "parallel_map"]
 
 _NOTICE_SHOWN = False
 
@@ -61,32 +60,6 @@ class RayConfig:
             raise ValueError(f"threads must be >= 1, got {self.threads}")
         if self.num_cpus is not None and self.num_cpus < 1:
             raise ValueError(f"ray num_cpus must be >= 1, got {self.num_cpus}")
-
-
-def add_ray_arguments(parser: argparse.ArgumentParser) -> None:
-    """Adds ``--ray.address``, ``--ray.off`` and ``--ray.num_cpus`` to ``parser``."""
-    group = parser.add_argument_group("ray", "run independent folds/seeds as Ray tasks")
-    group.add_argument(
-        "--ray.address",
-        dest="ray_address",
-        default=None,
-        help="join this Ray cluster (default: RAY_ADDRESS, else a local Ray)",
-    )
-    group.add_argument(
-        "--ray.off", dest="ray_off", action="store_true", help="run serially in this process"
-    )
-    group.add_argument(
-        "--ray.num_cpus",
-        dest="ray_num_cpus",
-        type=int,
-        default=None,
-        help="CPUs of the local Ray (default: all)",
-    )
-
-
-def ray_config(args: argparse.Namespace) -> RayConfig:
-    """The :class:`RayConfig` of arguments added by :func:`add_ray_arguments`."""
-    return RayConfig(address=args.ray_address, off=args.ray_off, num_cpus=args.ray_num_cpus)
 
 
 def _call(fn: Callable[[Any], Any], item: Any, threads: int) -> Any:

@@ -27,7 +27,6 @@ and ``geomean_ratio_it2_vs_type1``. Splits run as Ray tasks from the command lin
 cluster, ``--ray.off`` serial).
 """
 
-import argparse
 import json
 import math
 import time
@@ -39,9 +38,10 @@ import torch
 from torch_it2pf.data.selection import resolve_selection, select_columns
 from torch_it2pf.data.source import LeRobotSource
 from torch_it2pf.metrics import mean_axis_rmse
-from torch_it2pf.parallel import RayConfig, add_ray_arguments, parallel_map, ray_config
+from torch_it2pf.parallel import RayConfig, parallel_map
 from torch_it2pf.registry import make_model
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
+from torch_it2pf.training.command_line import ParallelRecipeOptions, run_recipe_cli
 
 __all__ = ["load_split", "run_cross_operator", "summarise"]
 
@@ -230,24 +230,21 @@ def run_cross_operator(
     return results
 
 
+def _run(options: ParallelRecipeOptions) -> None:
+    torch.set_num_threads(options.ray.threads)
+    run_cross_operator(options.recipe, options.output_dir, ray=options.ray)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m torch_it2pf.training.cross_operator RECIPE [--output_dir DIR]``."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("recipe", help="recipe JSON, e.g. trainers/cross_operator.json")
-    parser.add_argument("--output_dir", default=None, help="default: the recipe's output_dir")
-    parser.add_argument(
-        "--threads", type=int, default=1, help="torch CPU threads per split (default 1)"
+    """``python -m torch_it2pf.training.cross_operator RECIPE [--output_dir DIR] [--ray.*]``
+    (``--ray.threads``: torch threads per split, default 1)."""
+    return run_recipe_cli(
+        ParallelRecipeOptions,
+        argv,
+        "python -m torch_it2pf.training.cross_operator",
+        __doc__.splitlines()[0],
+        _run,
     )
-    add_ray_arguments(parser)
-    args = parser.parse_args(argv)
-    torch.set_num_threads(args.threads)
-    config = ray_config(args)
-    run_cross_operator(
-        args.recipe,
-        args.output_dir,
-        ray=RayConfig(config.address, config.off, config.num_cpus, args.threads),
-    )
-    return 0
 
 
 if __name__ == "__main__":
