@@ -125,7 +125,8 @@ def export_model(
         low_rank: how a GP-IT2PFL export evaluates the GP variance. None (default): by a
             low-rank projection (:func:`~torch_it2pf.models.inference.low_rank_inference`,
             variance tolerance :data:`LOW_RANK_TOLERANCE`: rank about 50 of 256, the step
-            about 1.7x faster, predictions within about 1e-10 of the exact export) where its
+            about 1.6x faster, predictions within about 1e-11 of the exact export on data and
+            1e-9 three standard deviations out; ``benchmarks/SPEED.md``) where its
             firing bounds agree with the exact ones to :data:`LOW_RANK_CHECK`, else exactly;
             False: exactly (the eager model's numbers to rounding); True: low rank without
             the check (a ``ValueError`` for a model without GP memberships).
