@@ -9,6 +9,7 @@ floating dtype.
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 
 import numpy as np
 import torch
@@ -17,7 +18,9 @@ from torch import Tensor
 __all__ = [
     "DTYPES",
     "as_float_tensor",
+    "check_at_least",
     "check_batch_size",
+    "check_choice",
     "check_dt",
     "check_episode_index",
     "check_finite",
@@ -170,3 +173,15 @@ def validate_predict_data(
     x_t = as_float_tensor(x, "x", dtype)
     check_matrix(x_t, "x", n_columns=n_inputs)
     return x_t, check_dt(dt), check_episode_index(episode_index, x_t.shape[0])
+
+
+def check_at_least(option: str, value: float | None, minimum: float) -> None:
+    """Requires an option's ``value`` (None: unset) to be at least ``minimum``."""
+    if value is not None and not value >= minimum:
+        raise ValueError(f"{option} must be >= {minimum:g}, got {value}")
+
+
+def check_choice(option: str, value: str, choices: Collection[str]) -> None:
+    """Requires an option's ``value`` to be one of ``choices``."""
+    if value not in choices:
+        raise ValueError(f"{option} must be one of {', '.join(choices)}, got {value!r}")

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import torch
 
+from torch_it2pf._validation import check_at_least
 from torch_it2pf.metrics import mean_fou_width, regression_metrics, results_json, results_table
 from torch_it2pf.registry import MODEL_NAMES, make_model
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
@@ -104,8 +105,7 @@ class DemoOptions:
     def __post_init__(self) -> None:
         if self.episodes < 2:
             raise ValueError(f"--episodes must be >= 2 (one is held out), got {self.episodes}")
-        if self.threads < 1:
-            raise ValueError(f"--threads must be >= 1, got {self.threads}")
+        check_at_least("--threads", self.threads, 1)
 
 
 def _recording(options: DemoOptions, out: Path) -> Path:

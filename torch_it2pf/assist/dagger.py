@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from torch_it2pf._validation import check_choice
 from torch_it2pf.assist.assistant import Assistant
 from torch_it2pf.assist.data import training_inputs
 from torch_it2pf.assist.metrics import EpisodeMetrics, summarise
@@ -214,47 +214,39 @@ class DaggerOptions:
     max_steps: int | None = None
 
     def __post_init__(self) -> None:
-        if self.task not in TASKS:
-            raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {self.task!r}")
+        check_choice("--task", self.task, TASKS)
         if not self.config or not self.output_dir:
             raise ValueError("give --config (an it2pf-train config) and --output_dir")
 
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m torch_it2pf.assist.dagger --task T --config C [...]`` (module docstring)."""
-    from torch_it2pf.training.command_line import parse_args, run_cli
+    from torch_it2pf.training.command_line import run_options_cli
+
+    prog, about = "python -m torch_it2pf.assist.dagger", __doc__.split("\n")[0]
+    return run_options_cli(DaggerOptions, argv, prog, about, _dagger, options_file=False)
+
+
+def _dagger(options: DaggerOptions, argv: list[str]) -> None:
     from torch_it2pf.training.overrides import load_config_file
 
-    args = sys.argv[1:] if argv is None else list(argv)
-
-    def run() -> int:
-        options = parse_args(
-            DaggerOptions,
-            args,
-            "python -m torch_it2pf.assist.dagger",
-            __doc__.split("\n")[0],
-            options_file=False,
-        )
-        safety = SafetyConfig(
-            **(json.loads(Path(options.safety_config).read_text()) if options.safety_config else {})
-        )
-        output_dir = Path(options.output_dir)
-        record = run_dagger(
-            options.task,
-            load_config_file(options.config),
-            options.iterations,
-            options.episodes,
-            options.seed,
-            output_dir,
-            safety,
-            max_steps=options.max_steps,
-        )
-        record["command"] = "python -m torch_it2pf.assist.dagger " + " ".join(args)
-        (output_dir / "dagger.json").write_text(json.dumps(record, indent=1, default=float))
-        print(f"wrote {output_dir / 'final' / 'checkpoint'} and {output_dir / 'dagger.json'}")
-        return 0
-
-    return run_cli(run)
+    safety = SafetyConfig(
+        **(json.loads(Path(options.safety_config).read_text()) if options.safety_config else {})
+    )
+    output_dir = Path(options.output_dir)
+    record = run_dagger(
+        options.task,
+        load_config_file(options.config),
+        options.iterations,
+        options.episodes,
+        options.seed,
+        output_dir,
+        safety,
+        max_steps=options.max_steps,
+    )
+    record["command"] = "python -m torch_it2pf.assist.dagger " + " ".join(argv)
+    (output_dir / "dagger.json").write_text(json.dumps(record, indent=1, default=float))
+    print(f"wrote {output_dir / 'final' / 'checkpoint'} and {output_dir / 'dagger.json'}")
 
 
 if __name__ == "__main__":

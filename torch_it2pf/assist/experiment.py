@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,7 +47,7 @@ from torch_it2pf.assist.runner import run_episode
 from torch_it2pf.parallel import RayConfig, parallel_map
 from torch_it2pf.registry import load_model
 from torch_it2pf.sim import make_env, make_operator
-from torch_it2pf.training.command_line import parse_args, run_cli
+from torch_it2pf.training.command_line import run_options_cli
 
 __all__ = ["closed_loop", "main", "run_task"]
 
@@ -223,27 +222,19 @@ class ExperimentOptions:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m torch_it2pf.assist.experiment --config CONFIG [--tasks T ...] [--reuse]``."""
-    args = sys.argv[1:] if argv is None else list(argv)
+    prog, about = "python -m torch_it2pf.assist.experiment", __doc__.split("\n")[0]
+    return run_options_cli(ExperimentOptions, argv, prog, about, _experiment, options_file=False)
 
-    def run() -> int:
-        options = parse_args(
-            ExperimentOptions,
-            args,
-            "python -m torch_it2pf.assist.experiment",
-            __doc__.split("\n")[0],
-            options_file=False,
-        )
-        cfg = ExperimentConfig.from_json(options.config)
-        tasks = cfg.check_tasks(options.tasks)
-        if not options.report_only:
-            for task in tasks:
-                run_task(cfg, task, reuse=options.reuse, ray=options.ray)
-                print(f"{task}: done", flush=True)
-        paths = write_report(cfg)
-        print("wrote " + ", ".join(str(p) for p in paths))
-        return 0
 
-    return run_cli(run)
+def _experiment(options: ExperimentOptions, argv: list[str]) -> None:
+    cfg = ExperimentConfig.from_json(options.config)
+    tasks = cfg.check_tasks(options.tasks)
+    if not options.report_only:
+        for task in tasks:
+            run_task(cfg, task, reuse=options.reuse, ray=options.ray)
+            print(f"{task}: done", flush=True)
+    paths = write_report(cfg)
+    print("wrote " + ", ".join(str(p) for p in paths))
 
 
 if __name__ == "__main__":

@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from torch_it2pf._validation import check_at_least
 from torch_it2pf.assist.experiment import closed_loop
 from torch_it2pf.assist.experiment_config import ExperimentConfig
 from torch_it2pf.assist.fitting import (
@@ -32,7 +32,7 @@ from torch_it2pf.assist.fitting import (
     load_task_episodes,
     task_columns,
 )
-from torch_it2pf.training.command_line import parse_args, run_cli
+from torch_it2pf.training.command_line import run_options_cli
 
 __all__ = ["PAIRINGS", "main", "study_markdown", "study_task"]
 
@@ -130,24 +130,16 @@ class StudyOptions:
     def __post_init__(self) -> None:
         if not self.config:
             raise ValueError("give the experiment file: --config trainers/assist/experiment.json")
-        if self.seeds < 1:
-            raise ValueError(f"--seeds must be >= 1, got {self.seeds}")
+        check_at_least("--seeds", self.seeds, 1)
 
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m torch_it2pf.assist.study --config CONFIG [--seeds N] [--closed-loop T ...]``."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    return run_cli(lambda: _study(argv))
+    prog, about = "python -m torch_it2pf.assist.study", __doc__.split("\n")[0]
+    return run_options_cli(StudyOptions, argv, prog, about, _study, options_file=False)
 
 
-def _study(argv: list[str]) -> int:
-    args = parse_args(
-        StudyOptions,
-        argv,
-        "python -m torch_it2pf.assist.study",
-        __doc__.split("\n")[0],
-        options_file=False,
-    )
+def _study(args: StudyOptions, argv: list[str]) -> None:
     cfg = ExperimentConfig.from_json(args.config)
     tasks = cfg.check_tasks(args.tasks)
     cfg.check_tasks(args.closed_loop or None)
@@ -163,7 +155,6 @@ def _study(argv: list[str]) -> int:
     stem.with_suffix(".json").write_text(json.dumps(result, indent=1, default=float))
     stem.with_suffix(".md").write_text(study_markdown(result))
     print(f"wrote {stem.with_suffix('.json')}, {stem.with_suffix('.md')}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -10,12 +10,12 @@ Every driver runs with the safety layer, calibrated on its training inputs as in
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from torch_it2pf._validation import check_choice
 from torch_it2pf.assist.assistant import Assistant
 from torch_it2pf.assist.data import training_inputs
 from torch_it2pf.assist.monitor import calibrate
@@ -24,7 +24,7 @@ from torch_it2pf.assist.runner import AssistEpisode, run_episode
 from torch_it2pf.assist.safety import SafetyConfig
 from torch_it2pf.registry import load_model
 from torch_it2pf.sim import TASKS, make_env, make_operator
-from torch_it2pf.training.command_line import parse_args, run_cli
+from torch_it2pf.training.command_line import run_options_cli
 
 __all__ = ["main", "plot_traces"]
 
@@ -96,8 +96,7 @@ class TracesOptions:
     out: str = ""
 
     def __post_init__(self) -> None:
-        if self.task not in TASKS:
-            raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {self.task!r}")
+        check_choice("--task", self.task, TASKS)
         if not self.checkpoints or not self.out:
             raise ValueError("give --checkpoints DIR [DIR ...] and --out FIGURE")
         for checkpoint in self.checkpoints:
@@ -107,14 +106,11 @@ class TracesOptions:
 
 def main(argv: list[str] | None = None) -> int:
     """Run each checkpoint on one seed and plot the traces."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    return run_cli(lambda: _traces(argv))
+    prog, about = "python -m torch_it2pf.assist.traces", __doc__.split("\n")[0]
+    return run_options_cli(TracesOptions, argv, prog, about, _traces)
 
 
-def _traces(argv: list[str]) -> int:
-    args = parse_args(
-        TracesOptions, argv, "python -m torch_it2pf.assist.traces", __doc__.split("\n")[0]
-    )
+def _traces(args: TracesOptions, argv: list[str]) -> None:
     episodes = {}
     for checkpoint in args.checkpoints:
         predictor = StreamingPredictor(load_model(checkpoint))
@@ -129,7 +125,6 @@ def _traces(argv: list[str]) -> int:
         title=f"{args.task}, seed {args.seed}: follower command by driver",
     )
     print(f"wrote {args.out}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from torch_it2pf._validation import check_at_least, check_choice
 from torch_it2pf.cli._errors import fail
 from torch_it2pf.sim.env import TASKS
 from torch_it2pf.training.command_line import parse_args
@@ -74,16 +75,11 @@ class AssistConfig:
     threads: int = 1
 
     def __post_init__(self) -> None:
-        if self.task not in TASKS:
-            raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {self.task!r}")
-        if self.episodes < 1:
-            raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
-        if self.context_samples < 1:
-            raise ValueError(f"--context-samples must be >= 1, got {self.context_samples}")
-        if self.threads < 1:
-            raise ValueError(f"--threads must be >= 1, got {self.threads}")
-        if self.max_steps is not None and self.max_steps < 1:
-            raise ValueError(f"--max-steps must be >= 1, got {self.max_steps}")
+        check_choice("--task", self.task, TASKS)
+        check_at_least("--episodes", self.episodes, 1)
+        check_at_least("--context-samples", self.context_samples, 1)
+        check_at_least("--threads", self.threads, 1)
+        check_at_least("--max-steps", self.max_steps, 1)
         if not 0.0 <= self.tracker_dropout <= 1.0:
             raise ValueError(f"--tracker-dropout must be in [0, 1], got {self.tracker_dropout}")
         if not self.reference and self.checkpoint is None and self.exported is None:

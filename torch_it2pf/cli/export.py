@@ -19,6 +19,7 @@ from pathlib import Path
 
 import torch
 
+from torch_it2pf._validation import check_at_least
 from torch_it2pf.cli._errors import one_line
 from torch_it2pf.export import export_model
 from torch_it2pf.export.verify import check_parity, probe_inputs
@@ -56,10 +57,8 @@ class ExportConfig:
     threads: int = 1
 
     def __post_init__(self) -> None:
-        if self.probe_steps < 3:
-            raise ValueError(f"--probe-steps must be >= 3, got {self.probe_steps}")
-        if self.threads < 1:
-            raise ValueError(f"--threads must be >= 1, got {self.threads}")
+        check_at_least("--probe-steps", self.probe_steps, 3)
+        check_at_least("--threads", self.threads, 1)
         if self.low_rank and self.exact:
             raise ValueError("--low-rank and --exact exclude each other")
         if not self.checkpoint or not self.output:

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from torch_it2pf._validation import check_at_least, check_choice
 from torch_it2pf.cli._errors import fail
 from torch_it2pf.data.recording import EpisodeStats, create_dataset, write_card
 from torch_it2pf.parallel import RayConfig, parallel_map
@@ -79,18 +80,11 @@ class RecordConfig:
     threads: int = 1
 
     def __post_init__(self) -> None:
-        if self.task not in TASKS:
-            raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {self.task!r}")
-        if self.profile not in PROFILES:
-            raise ValueError(
-                f"--profile must be one of {', '.join(PROFILES)}, got {self.profile!r}"
-            )
-        if self.episodes < 1:
-            raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
-        if self.threads < 1:
-            raise ValueError(f"--threads must be >= 1, got {self.threads}")
-        if self.max_frames is not None and self.max_frames < 1:
-            raise ValueError(f"--max-frames must be >= 1, got {self.max_frames}")
+        check_choice("--task", self.task, TASKS)
+        check_choice("--profile", self.profile, PROFILES)
+        check_at_least("--episodes", self.episodes, 1)
+        check_at_least("--threads", self.threads, 1)
+        check_at_least("--max-frames", self.max_frames, 1)
         if self.evaluate and self.evaluate < self.episodes:
             raise ValueError(
                 f"--evaluate ({self.evaluate}) must be >= --episodes ({self.episodes})"

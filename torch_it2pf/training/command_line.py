@@ -22,7 +22,14 @@ from torch_it2pf.training.overrides import (
     option_rows,
 )
 
-__all__ = ["ParallelRecipeOptions", "RecipeOptions", "parse_args", "run_cli", "run_recipe_cli"]
+__all__ = [
+    "ParallelRecipeOptions",
+    "RecipeOptions",
+    "parse_args",
+    "run_cli",
+    "run_options_cli",
+    "run_recipe_cli",
+]
 
 
 @dataclass
@@ -183,6 +190,26 @@ def run_cli(main: Callable[[], int]) -> int:
         return 2
 
 
+def run_options_cli[Options](
+    cls: type[Options],
+    argv: Sequence[str] | None,
+    prog: str,
+    description: str,
+    run: Callable[[Options, list[str]], object],
+    positional: Sequence[str] = (),
+    options_file: bool = True,
+) -> int:
+    """The ``main`` of a ``python -m`` entry point: parse ``argv`` (default ``sys.argv[1:]``)
+    into ``cls`` (:func:`parse_args`), call ``run(options, argv)``; errors as :func:`run_cli`."""
+    args = sys.argv[1:] if argv is None else list(argv)
+
+    def main() -> int:
+        run(parse_args(cls, args, prog, description, positional, options_file), args)
+        return 0
+
+    return run_cli(main)
+
+
 def run_recipe_cli[Options: RecipeOptions](
     cls: type[Options],
     argv: Sequence[str] | None,
@@ -190,12 +217,7 @@ def run_recipe_cli[Options: RecipeOptions](
     description: str,
     study: Callable[[Options], object],
 ) -> int:
-    """The ``main`` of a recipe study: parse ``argv`` (default ``sys.argv[1:]``) into ``cls``
-    with the recipe as the bare argument, run ``study(options)``; errors as :func:`run_cli`."""
-    args = sys.argv[1:] if argv is None else list(argv)
-
-    def run() -> int:
-        study(parse_args(cls, args, prog, description, ("recipe",)))
-        return 0
-
-    return run_cli(run)
+    """:func:`run_options_cli` of a recipe study, the recipe being the bare argument."""
+    return run_options_cli(
+        cls, argv, prog, description, lambda options, _: study(options), ("recipe",)
+    )
