@@ -29,7 +29,8 @@ class OperatorProfile:
         lag: scale of each limb's maximum onset delay (inter-limb timing).
         pause: scale of the phases in which both limbs hold still.
         hesitation: extra hold before grasping and before releasing, drawn in
-            ``[0.5, 1] * hesitation`` s (0: none, and no random number is drawn).
+            ``[0.5, 1] * hesitation`` s and then scaled like every hold (``pause / speed``);
+            0: none, and no random number is drawn.
         side: approach side in ``[-1, 1]``: the approach and retreat waypoints move sideways by
             ``side`` times the task's reach (4 cm hand-foot along x, 1 cm peg transfer along y).
         height: scale of the approach, lift, carry and retreat heights (high arcs or flat).
