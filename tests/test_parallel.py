@@ -157,3 +157,30 @@ def test_recording_episodes_on_ray_equal_serial_and_their_own_seeds(local_ray, t
     second = record_seeded_episode("ball", 51, "nominal", 40)
     frames = np.stack([f["action"] for f in episode_frames(second)]).astype(np.float64)
     np.testing.assert_array_equal(serial["action"][40:], frames)
+
+
+def test_tuning_restarts_on_ray_equal_serial(local_ray):
+    """``it2pf-tune --restarts``: restart 0 is the plain run; Ray gives the serial records to
+    rounding (the unrolled RLS is a TorchScript function, whose profiling executor switches to
+    its optimised graph after a few calls: a fresh worker and this process differ by ~1e-16)."""
+    import copy
+    from functools import partial
+
+    import torch
+    from test_tuning import _small
+
+    from torch_it2pf.training.tuner import _restart, optimize
+
+    model, _, data = _small()
+    options = {"names": None, "steps": 3, "lr": 0.05, "progress": False, "fold_mean": "geometric"}
+    restart = partial(_restart, model, [data], first=7, **options)
+    serial = parallel_map(restart, [7, 8], RayConfig(off=True))
+    remote = parallel_map(restart, [7, 8], local_ray)
+    for (record, values), (ray_record, ray_values) in zip(serial, remote, strict=True):
+        assert ray_record["history"] == pytest.approx(record["history"], rel=1e-12, abs=0)
+        for name, value in values.items():
+            torch.testing.assert_close(ray_values[name], value, rtol=1e-10, atol=1e-12)
+    plain = copy.deepcopy(model)
+    record = optimize(plain, [data], None, 3, 0.05, False, "geometric")
+    assert serial[0][0]["history"] == pytest.approx(record["history"], rel=1e-12, abs=0)
+    assert serial[1][0]["history"][0] != record["history"][0]  # restart 1 starts elsewhere

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import yaml
 
 from torch_it2pf.data.selection import split_specs
+from torch_it2pf.parallel import RayConfig
 
 __all__ = [
     "ContextConfig",
@@ -275,6 +276,9 @@ class TuneConfig(DataConfig):
         min_improvement: keep the tuned values only if they lower the folds' validation RMSE
             (H refitted on the full fold sequences) by at least this fraction; otherwise the
             untuned model is written, and the report says so.
+        restarts: independent Adam runs, the first from the checkpoint's values, the others from
+            them perturbed (seeded by ``seed``); the lowest validation objective wins.
+        ray: where the restarts run (Ray tasks; a local Ray by default, ``--ray.off`` serially).
         threads: torch CPU threads of the console script.
     """
 
@@ -291,6 +295,8 @@ class TuneConfig(DataConfig):
     temperature: float = 0.05
     parameters: list[str] | None = None
     min_improvement: float = 0.01
+    restarts: int = 1
+    ray: RayConfig = field(default_factory=RayConfig)
     output_dir: str = "outputs/tune"
     plots: bool = True
     progress: bool = True
@@ -305,7 +311,7 @@ class TuneConfig(DataConfig):
             raise ValueError(f"fold_mean must be geometric or arithmetic, got {self.fold_mean!r}")
         if not 0.0 < self.validation < 1.0:
             raise ValueError(f"validation must be a fraction in (0, 1), got {self.validation}")
-        for name in ("folds", "steps", "max_fit_samples"):
+        for name in ("folds", "steps", "max_fit_samples", "restarts"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not 0.0 <= self.min_improvement < 1.0:

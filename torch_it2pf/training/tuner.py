@@ -18,7 +18,9 @@ import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 import torch
 from tqdm.auto import tqdm
@@ -26,6 +28,7 @@ from tqdm.auto import tqdm
 from torch_it2pf.constraints import inverse_softplus
 from torch_it2pf.data.splits import validation_folds
 from torch_it2pf.models import GPIT2PFL, GPIT2PFLConfig
+from torch_it2pf.parallel import parallel_map
 from torch_it2pf.registry import load_model
 from torch_it2pf.training.config import TuneConfig
 from torch_it2pf.training.folds import FoldKinematics, cross_validated
@@ -119,6 +122,28 @@ def optimize(
     }
 
 
+def _restart(
+    model: GPIT2PFL, data: list[TuningData], seed: int, **options: Any
+) -> tuple[dict, dict[str, torch.Tensor]]:
+    """:func:`optimize` on a copy of ``model``, its raw hyperparameters first perturbed by
+    ``0.25 max(1, |raw|) N(0, 1)`` (the scale Adam moves them by; seeded by ``seed``) unless
+    ``seed`` is the first restart's; returns the run's record and the best raw values."""
+    model = copy.deepcopy(model)
+    names = options.pop("names")
+    params = tunable_parameters(model, names)
+    first = options.pop("first")
+    if seed != first:
+        gen = torch.Generator().manual_seed(seed)
+        with torch.no_grad():
+            for parameter in params.values():
+                noise = torch.randn(parameter.shape, generator=gen, dtype=parameter.dtype)
+                scale = parameter.detach().abs().clamp_min(1.0)
+                finite = torch.isfinite(parameter)
+                parameter.add_(torch.where(finite, 0.25 * scale * noise, 0.0))
+    result = optimize(model, data, names, **options)
+    return result, {n: p.detach().clone() for n, p in params.items()}
+
+
 def _move_off_boundary(model: GPIT2PFL) -> list[str]:
     notes = []
     with torch.no_grad():
@@ -182,15 +207,28 @@ def tune(
     ]
     strides = [d.stride for d in fold_data]
     log(f"{len(folds)} fold(s); unrolled RLS on every {strides}-th fit sample")
-    result = optimize(
+    restart = partial(
+        _restart,
         model,
         fold_data,
-        config.parameters,
-        config.steps,
-        config.lr,
-        config.progress,
-        config.fold_mean,
+        names=config.parameters,
+        steps=config.steps,
+        lr=config.lr,
+        progress=config.progress and config.restarts == 1,
+        fold_mean=config.fold_mean,
+        first=config.seed,
     )
+    seeds = [config.seed + k for k in range(config.restarts)]
+    runs = parallel_map(restart, seeds, config.ray)
+    best = min(range(len(runs)), key=lambda k: runs[k][0]["best_loss"])
+    result, values = runs[best]
+    with torch.no_grad():
+        for name, parameter in tunable_parameters(model, config.parameters).items():
+            parameter.copy_(values[name])
+    if config.restarts > 1:
+        result["restarts"] = [run[0]["best_loss"] for run in runs]
+        result["best_restart"] = best
+        log(f"{config.restarts} restarts, best objectives {result['restarts']}: kept {best}")
     after = {"val": cross_validated(model, kin, folds)}
     gain = 1.0 - after["val"]["mean_axis_rmse"] / before["val"]["mean_axis_rmse"]
     kept = gain >= config.min_improvement
