@@ -13,7 +13,7 @@ from torch import Tensor
 
 from torch_it2pf._validation import check_finite
 
-__all__ = ["fcm_grades", "fcm_membership"]
+__all__ = ["fcm_grades", "fcm_grades_from_exponent", "fcm_membership"]
 
 
 def _smallest_normal(dtype: torch.dtype) -> float:
@@ -31,9 +31,16 @@ def fcm_grades(z: Tensor, centers: Tensor, chi: Tensor) -> Tensor:
     The form the scriptable inference core calls: ``chi`` stays a tensor, so gradients reach it
     when tuning and TorchScript keeps one signature. ``(*batch, n), (l, n) -> (*batch, l)``.
     """
+    return fcm_grades_from_exponent(z, centers, -1.0 / (chi - 1.0))
+
+
+def fcm_grades_from_exponent(z: Tensor, centers: Tensor, exponent: Tensor) -> Tensor:
+    """:func:`fcm_grades` with the 0-d ``exponent = -1 / (chi - 1)`` precomputed (eq 6):
+    ``softmax_j(exponent log d_j)``. ``(*batch, n), (l, n) -> (*batch, l)``."""
     sq_dist = (z.unsqueeze(-2) - centers).square().sum(-1)
-    logits = torch.log(sq_dist.clamp_min(_smallest_normal(sq_dist.dtype))) * (-1.0 / (chi - 1.0))
-    return torch.softmax(logits, dim=-1)
+    return torch.softmax(
+        torch.log(sq_dist.clamp_min(_smallest_normal(sq_dist.dtype))) * exponent, -1
+    )
 
 
 def fcm_membership(z: Tensor, centers: Tensor, chi: float = 2.0) -> Tensor:

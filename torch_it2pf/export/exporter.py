@@ -20,7 +20,7 @@ import torch
 from torch import Tensor, nn
 
 from torch_it2pf.baselines import GPRegressor, NeuralNetworkRegressor
-from torch_it2pf.membership.cached_posterior import CachedGPPosterior
+from torch_it2pf.membership.cached_posterior import CachedGPPosterior, exact_variance
 from torch_it2pf.models import GPIT2PFL
 from torch_it2pf.models.inference import FuzzyInference, low_rank_inference
 from torch_it2pf.registry import load_model, model_name
@@ -101,9 +101,8 @@ def _low_rank_if_accurate(core: FuzzyInference, required: bool) -> int:
         approx = core.firing(points)
     error = max(float((a - b).abs().max()) for a, b in zip(exact, approx, strict=True))
     if not required and error > LOW_RANK_CHECK:
-        chol = cast(Tensor, gp.chol)
-        gp.basis = chol.new_zeros(chol.shape[0], 0, 0)
-        return int(chol.shape[-1])
+        exact_variance(gp)
+        return int(cast(Tensor, gp.chol).shape[-1])
     return rank
 
 

@@ -56,6 +56,9 @@ class DerivativeFilter(nn.Module):
     cov_map: Tensor
     noise_entries: Tensor
     symmetric_index: Tensor
+    initial_entries: Tensor
+    pair_rows: Tensor
+    pair_columns: Tensor
 
     def __init__(
         self,
@@ -86,28 +89,39 @@ class DerivativeFilter(nn.Module):
         columns = torch.kron(transition, transition)[[3 * i + j for i, j in upper]]
         self.register_buffer("transition_t", transition.transpose(0, 1).contiguous())
         self.register_buffer("cov_map", columns.transpose(0, 1).contiguous())  # (9, 6)
-        self.register_buffer("noise_entries", noise[[i for i, _ in upper], [j for _, j in upper]])
+        # (i, j) of the six entries: the update's g g^T and the initial covariance on them
+        first, second = [i for i, _ in upper], [j for _, j in upper]
+        self.register_buffer("noise_entries", noise[first, second])
+        self.register_buffer("initial_entries", self.initial_cov[first, second])
+        self.register_buffer("pair_rows", torch.tensor(first))
+        self.register_buffer("pair_columns", torch.tensor(second))
         position = {pair: k for k, pair in enumerate(upper)}
         self.register_buffer(
             "symmetric_index",
             torch.tensor([position[(min(i, j), max(i, j))] for i in range(3) for j in range(3)]),
         )
 
-    def _update(self, x: Tensor, mean: Tensor, cov: Tensor) -> tuple[Tensor, Tensor]:
-        """Kalman update with each dimension's scalar measurement, gated (class docstring)."""
-        innovation_var = cov[..., 0, 0] + self.measurement_var
-        innovation = x - mean[..., 0]
+    def _update(self, x: Tensor, mean: Tensor, entries: Tensor) -> tuple[Tensor, Tensor]:
+        """Kalman update with each dimension's scalar measurement, gated (class docstring).
+
+        Args:
+            x: ``(*batch, n)`` samples.
+            mean: ``(*batch, n, 3)`` predicted mean.
+            entries: ``(*batch, n, 6)`` predicted covariance entries ``i <= j`` (row 0 first).
+
+        Returns:
+            The updated ``mean (*batch, n, 3)`` and ``cov (*batch, n, 3, 3)``:
+            ``P - g g^T s`` with gain ``g = P[0] / s`` on the six entries, then gathered to
+            3 x 3, so exactly symmetric.
+        """
+        innovation_var = entries[..., :1] + self.measurement_var  # s, (*batch, n, 1)
+        innovation = x.unsqueeze(-1) - mean[..., :1]
         accept = innovation.abs() <= self.gate * innovation_var.sqrt()  # False for NaN too
-        innovation = torch.where(accept, innovation, torch.zeros_like(innovation))
-        gain = torch.where(
-            accept.unsqueeze(-1),
-            cov[..., 0, :] / innovation_var.unsqueeze(-1),
-            torch.zeros_like(cov[..., 0, :]),
-        )
-        mean = mean + gain * innovation.unsqueeze(-1)
-        # g g^T s is symmetric entry for entry, so the updated covariance stays symmetric
-        cov = cov - gain.unsqueeze(-1) * gain.unsqueeze(-2) * innovation_var[..., None, None]
-        return mean, cov
+        gain = torch.where(accept, entries[..., :3] / innovation_var, 0.0)
+        mean = torch.addcmul(mean, gain, torch.where(accept, innovation, 0.0))
+        outer = gain.index_select(-1, self.pair_rows) * gain.index_select(-1, self.pair_columns)
+        entries = torch.addcmul(entries, outer, innovation_var, value=-1.0)
+        return mean, entries.index_select(-1, self.symmetric_index).unflatten(-1, (3, 3))
 
     @torch.jit.export
     def init_state(self, x0: Tensor) -> tuple[Tensor, Tensor]:
@@ -131,8 +145,7 @@ class DerivativeFilter(nn.Module):
         """:meth:`init_state` without the input checks (for ``torch.export``)."""
         zero = torch.zeros_like(x0)
         mean = torch.stack([x0, zero, zero], dim=-1)
-        cov = self.initial_cov.expand(x0.shape + (3, 3))
-        return self._update(x0, mean, cov)
+        return self._update(x0, mean, self.initial_entries.expand(x0.shape + (6,)))
 
     @torch.jit.export
     def step(
@@ -159,8 +172,7 @@ class DerivativeFilter(nn.Module):
         """:meth:`step` without the input checks (for ``torch.export``)."""
         mean = mean @ self.transition_t
         entries = cov.flatten(-2) @ self.cov_map + self.noise_entries  # (*batch, n, 6)
-        cov = entries.index_select(-1, self.symmetric_index).unflatten(-1, (3, 3))
-        mean, cov = self._update(x, mean, cov)
+        mean, cov = self._update(x, mean, entries)
         return mean[..., 0], mean[..., 1], mean[..., 2], mean, cov
 
     def forward(

@@ -5,13 +5,16 @@
     k_j = sigma_j^2 exp(-||z - Z*||^2 / (2 eta_j^2)),   mean = mu_j(z) + k_j^T w_j,
     var = sigma_j^2 - ||L_j^-1 k_j||^2,                  [LMF, UMF] = clamp(mean -/+ alpha std),
 
-rescaling the observation inputs by the length scale on every call. Here they are rescaled once
-and their squared norms stored, so the kernel is one batched product (for a few query rows, such
-as the streaming step, one ``cdist``) and the exponential of ``log sigma^2 - d^2 / 2``; the
-correction is a batched matrix-vector product and ``L^-1 k`` a triangular solve with the cached
-Cholesky factor. (Storing ``L^-1`` instead, to fold the correction and the solve into one
-product, was slower at every batch size: the dense inverse reads twice the memory of the
-triangular solve.) The same numbers as the membership module up to rounding.
+rescaling the observation inputs by the length scale on every call. Here the exponent
+``log sigma_j^2 - ||z - Z*_i||^2 / (2 eta_j^2)`` is expanded into
+``b_ji + A_ji . [z, z^2]`` with ``A``, ``b`` precomputed, so the whole kernel of every rule is one
+matrix product and one exponential; the correction ``k^T w`` and (after
+:func:`low_rank_variance`) the rank-``r`` variance projection are one batched product with the
+``(l, m, 1 + r)`` matrix ``projection = [w, B]``, else ``L^-1 k`` is a triangular solve with the
+cached Cholesky factor. (Storing ``L^-1`` instead, to fold the correction and the solve into
+one product, was slower at every batch size: the dense inverse reads twice the memory of the
+triangular solve.) The same numbers as the membership module up to rounding (the expanded
+square costs about ``1e-16 (|log sigma^2| + (|z|^2 + |Z*|^2) / eta^2)`` in the exponent).
 
 The solve reads ``l m^2 / 2`` numbers per call (2 MiB for 8 rules, m = 256: more than a core's
 L2 cache), about 90 us of a 1 kHz streaming step. :func:`low_rank_variance` is the
@@ -28,21 +31,23 @@ differentiable in every hyperparameter, so gradient tuning substitutes them into
 import torch
 from torch import Tensor, nn
 
-__all__ = ["CachedGPPosterior", "FACTOR_NAMES", "low_rank_variance", "posterior_factors"]
+__all__ = [
+    "CachedGPPosterior",
+    "FACTOR_NAMES",
+    "exact_variance",
+    "low_rank_variance",
+    "posterior_factors",
+]
 
 #: Buffers of :class:`CachedGPPosterior`, in the order :func:`posterior_factors` returns them.
-#: Up to this many query rows the kernel takes the differences directly (``torch.cdist``);
-#: above, the expanded square ``|x|^2 + |q|^2 - 2 x.q`` as one matrix product.
-_DIRECT_ROWS = 16
-
 FACTOR_NAMES = (
     "inv_lengthscale",
     "inputs",
-    "sqnorm",
-    "weights",
+    "kernel_map",
+    "kernel_bias",
+    "projection",
     "chol",
     "outputscale",
-    "log_outputscale",
     "alpha",
 )
 
@@ -60,9 +65,9 @@ def posterior_factors(
 
     Returns:
         ``{name: tensor}`` for :data:`FACTOR_NAMES`: ``inv_lengthscale (l, 1, 1)``, scaled
-        observation inputs ``(l, m, n)``, their squared norms ``(l, m, 1)``, posterior weights
-        ``(l, 1, m)``, Cholesky factors ``(l, m, m)``, kernel variances ``(l, 1)`` and their logs
-        ``(l, 1, 1)``, alpha ``()``.
+        observation inputs ``(l, m, n)``, the kernel exponent's map ``A (2 n, l m)`` and bias
+        ``b (l m,)`` (module docstring), the posterior weights as ``projection (l, m, 1)``,
+        Cholesky factors ``(l, m, m)``, kernel variances ``(l, 1)``, alpha ``()``.
     """
     m = membership.chol.shape[-1] if used else 0
     if refactorize and used:
@@ -71,14 +76,19 @@ def posterior_factors(
         chol, weights = membership.chol[:, :m, :m], membership.weights[:, :m]
     inv_ell = (1.0 / membership.lengthscale).reshape(-1, 1, 1)
     scaled = membership.train_x[:m].unsqueeze(0) * inv_ell  # (l, m, n)
+    l, n = inv_ell.shape[0], scaled.shape[-1]
+    # exponent = log s^2 - |Z*/eta|^2 / 2 + (Z*/eta^2) . z - |z|^2 / (2 eta^2)
+    square = (-0.5 * inv_ell.square()).expand(l, m, n)
+    kernel_map = torch.cat([scaled * inv_ell, square], -1).reshape(l * m, 2 * n).transpose(0, 1)
+    log_outputscale = membership.outputscale.log().reshape(-1, 1)
     return {
         "inv_lengthscale": inv_ell,
         "inputs": scaled,
-        "sqnorm": scaled.square().sum(-1, keepdim=True),
-        "weights": weights.unsqueeze(-2),
+        "kernel_map": kernel_map,
+        "kernel_bias": (log_outputscale - 0.5 * scaled.square().sum(-1)).reshape(l * m),
+        "projection": weights.unsqueeze(-1),
         "chol": chol,
         "outputscale": membership.outputscale.reshape(-1, 1),
-        "log_outputscale": membership.outputscale.log().reshape(-1, 1, 1),
         "alpha": membership.alpha.reshape(()),
     }
 
@@ -93,7 +103,6 @@ class CachedGPPosterior(nn.Module):
     """
 
     tiny: float
-    direct_rows: int
 
     def __init__(self, membership, used: bool = True) -> None:
         super().__init__()
@@ -101,7 +110,6 @@ class CachedGPPosterior(nn.Module):
             for name, value in posterior_factors(membership, used).items():
                 self.register_buffer(name, value.detach().clone())
         self.tiny = float(torch.finfo(self.chol.dtype).tiny)
-        self.direct_rows = _DIRECT_ROWS
         # (l, m, r) projection replacing the solve after low_rank_variance(); r = 0: exact
         self.register_buffer("basis", self.chol.new_zeros(self.chol.shape[0], 0, 0))
 
@@ -115,26 +123,25 @@ class CachedGPPosterior(nn.Module):
         Returns:
             ``(lower, upper)``, each ``(N, l)``, with ``0 <= lower <= upper <= 1``.
         """
-        query = z.unsqueeze(0) * self.inv_lengthscale  # (l, N, n)
-        if z.size(0) <= self.direct_rows:  # few queries: differences directly, fewer operations
-            sq = torch.cdist(
-                self.inputs, query, compute_mode="donot_use_mm_for_euclid_dist"
-            ).square()  # (l, m, N)
-        else:
-            sq = (
-                self.sqnorm
-                + query.square().sum(-1).unsqueeze(-2)
-                - 2.0 * (self.inputs @ query.transpose(-1, -2))
-            ).clamp_min(0.0)  # (l, m, N)
-        k_star = torch.exp(torch.add(self.log_outputscale, sq, alpha=-0.5))
-        mean = prior + (self.weights @ k_star).squeeze(-2).transpose(0, 1)
+        rules, m = self.chol.size(0), self.chol.size(-1)
+        exponent = torch.addmm(self.kernel_bias, torch.cat([z, z * z], -1), self.kernel_map)
+        k_star = exponent.exp().view(z.size(0), rules, m).transpose(0, 1)  # (l, N, m)
+        projected = k_star @ self.projection  # (l, N, 1 + r): [k^T w, k^T B]
+        mean = prior + projected[..., 0].transpose(0, 1)
         if self.basis.size(-1) > 0:
-            variance = self.outputscale - (k_star.transpose(-1, -2) @ self.basis).square().sum(-1)
+            variance = self.outputscale - projected[..., 1:].square().sum(-1)
         else:
-            v = torch.linalg.solve_triangular(self.chol, k_star, upper=False)
+            v = torch.linalg.solve_triangular(self.chol, k_star.transpose(1, 2), upper=False)
             variance = self.outputscale - v.square().sum(-2)  # (l, N)
         half = self.alpha * variance.clamp_min(self.tiny).sqrt().transpose(0, 1)
         return (mean - half).clamp(0.0, 1.0), (mean + half).clamp(0.0, 1.0)
+
+
+def exact_variance(posterior: CachedGPPosterior) -> None:
+    """Undoes :func:`low_rank_variance`: ``posterior`` evaluates the exact solve again."""
+    chol = posterior.chol
+    posterior.basis = chol.new_zeros(chol.shape[0], 0, 0)
+    posterior.projection = posterior.projection[..., :1].contiguous()
 
 
 def low_rank_variance(
@@ -172,11 +179,12 @@ def low_rank_variance(
         u, sigma, _ = torch.linalg.svd(v, full_matrices=False)
         keep = int((sigma > tolerance**0.5).sum(-1).max())
         m = posterior.chol.shape[-1]
+        exact_variance(posterior)
         if keep >= m // 2:  # no faster than the solve
-            posterior.basis = posterior.chol.new_zeros(posterior.chol.shape[0], 0, 0)
             return m
         basis = torch.linalg.solve_triangular(
             posterior.chol.transpose(-1, -2), u[..., :keep], upper=True
-        )
-    posterior.basis = basis.contiguous()
+        ).contiguous()
+    posterior.basis = basis
+    posterior.projection = torch.cat([posterior.projection, basis], -1)
     return keep

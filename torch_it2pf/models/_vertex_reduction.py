@@ -3,8 +3,8 @@
 The extremes of ``f(w) = sum_j w_j y_j / sum_j w_j`` over ``w_lower <= w <= w_upper`` lie at
 vertices of the box (``f`` is monotone in each ``w_j`` with the others fixed). For the few rules of
 a fitted model (``R <= 8``, at most 256 vertices) evaluating ``f`` at all ``2^R`` vertices at once
-is one small matrix product with a constant 0/1 matrix: no sort, no gather, no switch-point
-bookkeeping, so at batch 1 it takes less time than
+is two small matrix products with a constant 0/1 matrix (numerators, denominators): no sort,
+no gather, no switch-point bookkeeping, so at batch 1 it takes less time than
 :func:`~torch_it2pf.type_reduction.reduce_exact` (``benchmarks/streaming.py``, breakdown
 section). Its work grows as ``rows * 2^R`` while the sort-based reducer's grows as
 ``rows * R log R``: measured at float64, p = 3, one thread, the two break even near
@@ -27,11 +27,13 @@ VERTEX_BUDGET = 4096
 
 
 def vertex_matrix(n_rules: int, dtype: torch.dtype) -> Tensor:
-    """``(2^R, R)`` 0/1 matrix whose row ``v`` is the binary expansion of ``v``."""
+    """``(2 R, 2^R)`` 0/1 matrix ``S = [1; V^T]``: rows ``0..R-1`` all ones, row ``R + j`` of
+    column ``v`` bit ``j`` of ``v``, so ``[w_lower, dw] S`` are the weight sums of all vertices."""
     if not 1 <= n_rules <= MAX_VERTEX_RULES:
         raise ValueError(f"vertex enumeration needs 1 <= R <= {MAX_VERTEX_RULES}, got {n_rules}")
     codes = torch.arange(2**n_rules).unsqueeze(-1)
-    return ((codes >> torch.arange(n_rules)) & 1).to(dtype)
+    bits = ((codes >> torch.arange(n_rules)) & 1).to(dtype)  # (2^R, R)
+    return torch.cat([torch.ones_like(bits), bits], -1).transpose(0, 1).contiguous()
 
 
 def reduce_vertices(
@@ -44,16 +46,14 @@ def reduce_vertices(
         w_lower: ``(*batch, R)`` lower firing strengths, broadcastable with ``y``, ``>= 0``.
         w_upper: ``(*batch, R)`` upper firing strengths, broadcastable with ``y``,
             ``>= w_lower``.
-        vertices: ``(2^R, R)`` from :func:`vertex_matrix`.
+        vertices: ``(2 R, 2^R)`` from :func:`vertex_matrix`.
     """
+    # nothing fires: every w_upper, so every w_lower, is 0 and dw = 0; the weights become ones
     fires = (w_upper > 0).any(-1, keepdim=True)
-    w_lower = torch.where(fires, w_lower, 1.0)
-    w_upper = torch.where(fires, w_upper, 1.0)
-    # vertex v weighs w_lower + V_v * dw: its sums are the lower sums plus V_v-selected steps
-    dw = w_upper - w_lower
-    selects = vertices.transpose(0, 1)  # (R, 2^R)
-    numerator = (y * w_lower).sum(-1, keepdim=True) + (y * dw) @ selects  # (*batch, 2^R)
-    denominator = w_lower.sum(-1, keepdim=True) + dw @ selects
+    # vertex v weighs w_lower + V_v dw: its sums are [w_lower, dw] S
+    weights = torch.cat([torch.where(fires, w_lower, 1.0), w_upper - w_lower], -1)
+    numerator = (torch.cat([y, y], -1) * weights) @ vertices  # (*batch, 2^R)
+    denominator = weights @ vertices
     admissible = denominator > 0
     average = numerator / torch.where(admissible, denominator, 1.0)
     # the last vertex (every rule at its upper weight) is admissible whenever a rule fires:

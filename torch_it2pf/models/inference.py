@@ -23,7 +23,7 @@ filter (eq 7); ``started = False`` restarts a stream's filter on its next sample
 import torch
 from torch import Tensor, nn
 
-from torch_it2pf.clustering import fcm_grades
+from torch_it2pf.clustering.grade import fcm_grades_from_exponent
 from torch_it2pf.filtering import DerivativeFilter
 from torch_it2pf.membership.cached_posterior import (
     CachedGPPosterior,
@@ -141,6 +141,7 @@ def inference_tensors(
         "rule_scale": scale.unsqueeze(-1),
         "centers": gp.centers,
         "chi": gp.chi.reshape(()),
+        "fcm_exponent": (-1.0 / (gp.chi - 1.0)).reshape(()),
         "consequents": weights,
         "affine_weights": folded[:-1],
         "affine_bias": folded[-1],
@@ -202,7 +203,7 @@ class FuzzyInference(nn.Module):
         self.block_rows = min(_MAX_BLOCK_ROWS, max(16, _BLOCK_ELEMENTS // max(1, self.n_rules * m)))
         self.vertex_reduction = self.method == "exact" and self.n_rules <= MAX_VERTEX_RULES
         vertices = vertex_matrix(min(self.n_rules, MAX_VERTEX_RULES), self.centers.dtype)
-        self.vertex_rows = VERTEX_BUDGET // vertices.size(0)  # largest block reduced by vertices
+        self.vertex_rows = VERTEX_BUDGET // vertices.size(-1)  # largest block reduced by vertices
         self.register_buffer("vertices", vertices.to(self.centers.device))
         self.affine = self.affine_bias.numel() > 0
         self.derivative_filter = DerivativeFilter(
@@ -235,7 +236,7 @@ class FuzzyInference(nn.Module):
 
     def firing(self, pos: Tensor) -> tuple[Tensor, Tensor]:
         """LMF and UMF ``(N, l)`` at filtered z-scores ``pos (N, n)`` (eq 6, 18-19)."""
-        prior = fcm_grades(pos, self.centers, self.chi)
+        prior = fcm_grades_from_exponent(pos, self.centers, self.fcm_exponent)
         if not self.use_gp:
             return prior, prior
         return self.gp(pos, prior)
