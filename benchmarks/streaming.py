@@ -49,7 +49,8 @@ from _common import (
 )
 from model import bench_model, benchmark_data
 
-from torch_it2pf.clustering import fcm_grades, fcm_membership
+from torch_it2pf.clustering import fcm_membership
+from torch_it2pf.clustering.grade import fcm_grades_from_exponent
 from torch_it2pf.export import build_predictor, export_model
 from torch_it2pf.export.exported_program import compile_package, export_program, load_package
 from torch_it2pf.export.exporter import LOW_RANK_TOLERANCE
@@ -198,12 +199,12 @@ def breakdown_rows(model, module, low_rank, x, repeats, warmup):
     for row in x[:20]:
         _, state = module.step(row.unsqueeze(0), state)
     core = module.core
-    kin = state[0].transpose(1, 2)
-    pos = kin[:, 0]
-    grades = torch.jit.script(fcm_grades)
+    kin = state[0]
+    pos = kin[..., 0]
+    grades = torch.jit.script(fcm_grades_from_exponent)
     vertices = torch.jit.script(reduce_vertices)
     with torch.inference_mode():
-        prior = grades(pos, core.centers, core.chi)
+        prior = grades(pos, core.centers, core.fcm_exponent)
         lower, upper = core.gp(pos, prior)
         rules = core._rules(kin)
     parts = {
@@ -212,7 +213,7 @@ def breakdown_rows(model, module, low_rank, x, repeats, warmup):
         "filter: z-score + derivative filter step (eq 7)": lambda: core.advance(x_t, state),
         "rows: regressor .. output scaling": lambda: core._block(kin),
         "regressor + rule outputs (eq 11)": lambda: core._rules(kin),
-        "membership: FCM grade (eq 6)": lambda: grades(pos, core.centers, core.chi),
+        "membership: FCM grade (eq 6)": lambda: grades(pos, core.centers, core.fcm_exponent),
         "membership: GP bounds (eq 18-19), exact": lambda: core.gp(pos, prior),
         "membership: GP bounds, low-rank variance": lambda: low_rank.core.gp(pos, prior),
         "type reduction by vertices (eq 21-22)": lambda: vertices(

@@ -52,7 +52,7 @@ class StreamingStep(nn.Module):
         first_mean, first_cov = core.derivative_filter.start(z)
         mean = torch.where(started.reshape(-1, 1, 1), stepped_mean, first_mean)
         cov = torch.where(started.reshape(-1, 1, 1, 1), stepped_cov, first_cov)
-        y, y_l, y_r, lower, upper, _ = core._rows(mean.transpose(1, 2))
+        y, y_l, y_r, lower, upper, _ = core._rows(mean)
         return y, y_l, y_r, lower, upper, mean, cov
 
 

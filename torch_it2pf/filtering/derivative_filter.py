@@ -10,6 +10,7 @@ measurement is scalar, so the update needs no matrix inverse.
 from collections.abc import Sequence
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ._checks import check_trailing
@@ -47,6 +48,7 @@ class DerivativeFilter(nn.Module):
     """
 
     gate: float
+    gate_squared: float
 
     transition: Tensor
     process_noise: Tensor
@@ -76,6 +78,7 @@ class DerivativeFilter(nn.Module):
         if not gate > 0:
             raise ValueError(f"gate must be > 0 (inf: no gate), got {gate}")
         self.gate = float(gate)
+        self.gate_squared = self.gate * self.gate
         transition, noise = ca_block(dt, process_noise, dtype)
         self.register_buffer("transition", transition)
         self.register_buffer("process_noise", noise)
@@ -88,7 +91,7 @@ class DerivativeFilter(nn.Module):
         upper = [(i, j) for i in range(3) for j in range(i, 3)]
         columns = torch.kron(transition, transition)[[3 * i + j for i, j in upper]]
         self.register_buffer("transition_t", transition.transpose(0, 1).contiguous())
-        self.register_buffer("cov_map", columns.transpose(0, 1).contiguous())  # (9, 6)
+        self.register_buffer("cov_map", columns)  # (6, 9): F.linear's layout
         # (i, j) of the six entries: the update's g g^T and the initial covariance on them
         first, second = [i for i, _ in upper], [j for _, j in upper]
         self.register_buffer("noise_entries", noise[first, second])
@@ -116,7 +119,8 @@ class DerivativeFilter(nn.Module):
         """
         innovation_var = entries[..., :1] + self.measurement_var  # s, (*batch, n, 1)
         innovation = x.unsqueeze(-1) - mean[..., :1]
-        accept = innovation.abs() <= self.gate * innovation_var.sqrt()  # False for NaN too
+        # |innovation| <= gate sqrt(s) squared: False for NaN too
+        accept = innovation.square() <= self.gate_squared * innovation_var
         gain = torch.where(accept, entries[..., :3] / innovation_var, 0.0)
         mean = torch.addcmul(mean, gain, torch.where(accept, innovation, 0.0))
         outer = gain.index_select(-1, self.pair_rows) * gain.index_select(-1, self.pair_columns)
@@ -171,7 +175,7 @@ class DerivativeFilter(nn.Module):
     ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         """:meth:`step` without the input checks (for ``torch.export``)."""
         mean = mean @ self.transition_t
-        entries = cov.flatten(-2) @ self.cov_map + self.noise_entries  # (*batch, n, 6)
+        entries = F.linear(cov.flatten(-2), self.cov_map, self.noise_entries)  # (*batch, n, 6)
         mean, cov = self._update(x, mean, entries)
         return mean[..., 0], mean[..., 1], mean[..., 2], mean, cov
 

@@ -29,6 +29,7 @@ differentiable in every hyperparameter, so gradient tuning substitutes them into
 """
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 __all__ = [
@@ -65,7 +66,7 @@ def posterior_factors(
 
     Returns:
         ``{name: tensor}`` for :data:`FACTOR_NAMES`: ``inv_lengthscale (l, 1, 1)``, scaled
-        observation inputs ``(l, m, n)``, the kernel exponent's map ``A (2 n, l m)`` and bias
+        observation inputs ``(l, m, n)``, the kernel exponent's map ``A (l m, 2 n)`` and bias
         ``b (l m,)`` (module docstring), the posterior weights as ``projection (l, m, 1)``,
         Cholesky factors ``(l, m, m)``, kernel variances ``(l, 1)``, alpha ``()``.
     """
@@ -79,7 +80,7 @@ def posterior_factors(
     l, n = inv_ell.shape[0], scaled.shape[-1]
     # exponent = log s^2 - |Z*/eta|^2 / 2 + (Z*/eta^2) . z - |z|^2 / (2 eta^2)
     square = (-0.5 * inv_ell.square()).expand(l, m, n)
-    kernel_map = torch.cat([scaled * inv_ell, square], -1).reshape(l * m, 2 * n).transpose(0, 1)
+    kernel_map = torch.cat([scaled * inv_ell, square], -1).reshape(l * m, 2 * n)
     log_outputscale = membership.outputscale.log().reshape(-1, 1)
     return {
         "inv_lengthscale": inv_ell,
@@ -124,7 +125,7 @@ class CachedGPPosterior(nn.Module):
             ``(lower, upper)``, each ``(N, l)``, with ``0 <= lower <= upper <= 1``.
         """
         rules, m = self.chol.size(0), self.chol.size(-1)
-        exponent = torch.addmm(self.kernel_bias, torch.cat([z, z * z], -1), self.kernel_map)
+        exponent = F.linear(torch.cat([z, z * z], -1), self.kernel_map, self.kernel_bias)
         k_star = exponent.exp().view(z.size(0), rules, m).transpose(0, 1)  # (l, N, m)
         projected = k_star @ self.projection  # (l, N, 1 + r): [k^T w, k^T B]
         mean = prior + projected[..., 0].transpose(0, 1)

@@ -21,6 +21,7 @@ filter (eq 7); ``started = False`` restarts a stream's filter on its next sample
 """
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from torch_it2pf.clustering.grade import fcm_grades_from_exponent
@@ -80,7 +81,8 @@ def _regressor_map(
     dtype: torch.dtype,
     device: torch.device,
 ) -> Tensor | None:
-    """``(3 n + 1, D)`` matrix ``A`` with ``Z_i = [pos, vel, acc, 1] A`` where the regressor is
+    """``(3 n + 1, D)`` matrix ``A`` with ``Z_i = [kin, 1] A`` (``kin`` the ``(n, 3)`` kinematics
+    flattened: per input its position, velocity, acceleration) where the regressor is
     affine in the kinematics (the linear TSK regressor, the polynomial one for ``d <= 2``,
     whose block entries are ``alpha_p + z_g`` or 1), else None."""
     if not linear and degree > 2:
@@ -90,12 +92,14 @@ def _regressor_map(
             torch.zeros(1, 3 * n, dtype=dtype, device=device),
             torch.eye(3 * n, dtype=dtype, device=device),
         ]
-    ).reshape(-1, 3, n)
+    ).reshape(-1, n, 3)
     if linear:
-        pos = basis[:, 0]
+        pos = basis[..., 0]
         reg = torch.cat([pos, torch.ones_like(pos[:, :1])], -1) if bias else pos
     else:
-        reg = polynomial_regressor_core(basis[:, 0], basis[:, 1], basis[:, 2], degree, bias, terms)
+        reg = polynomial_regressor_core(
+            basis[..., 0], basis[..., 1], basis[..., 2], degree, bias, terms
+        )
     return torch.cat([reg[1:] - reg[:1], reg[:1]])
 
 
@@ -143,14 +147,15 @@ def inference_tensors(
         "chi": gp.chi.reshape(()),
         "fcm_exponent": (-1.0 / (gp.chi - 1.0)).reshape(()),
         "consequents": weights,
-        "affine_weights": folded[:-1],
+        "affine_weights": folded[:-1].transpose(0, 1),  # (p l, 3 n): F.linear's layout
         "affine_bias": folded[-1],
         "temperature": gp.centers.new_zeros(())
         if temperature is None
         else temperature.to(gp.centers.dtype).reshape(()),
-        "support_lower": model.support_lower,
-        "support_upper": model.support_upper,
-        "support_margin": model.support_margin,
+        # (n, 3): the layout of the kinematics
+        "support_lower": model.support_lower.transpose(0, 1),
+        "support_upper": model.support_upper.transpose(0, 1),
+        "support_margin": model.support_margin.transpose(0, 1),
         "output_lower": model.output_lower,
         "output_upper": model.output_upper,
         "output_margin": model.output_margin,
@@ -217,19 +222,19 @@ class FuzzyInference(nn.Module):
     # ------------------------------------------------------------------ rows
     def rules(self, pos: Tensor, vel: Tensor, acc: Tensor) -> Tensor:
         """Rule outputs ``(N, p, l)`` in normalised output units (eq 11)."""
-        return self._rules(torch.stack([pos, vel, acc], 1))
+        return self._rules(torch.stack([pos, vel, acc], -1))
 
     def _rules(self, kin: Tensor) -> Tensor:
-        """Rule outputs ``(N, p, l)`` from kinematics ``kin (N, 3, n)`` (rows pos, vel, acc)."""
+        """Rule outputs ``(N, p, l)`` from kinematics ``kin (N, n, 3)`` (pos, vel, acc)."""
         if self.saturate_inputs:
             kin = _saturate(kin, self.support_lower, self.support_upper, self.support_margin)
         rows = kin.size(0)
         if self.affine:
             # Z_i is affine in (pos, vel, acc) here: its map is folded into H, one product
-            out = torch.addmm(self.affine_bias, kin.reshape(rows, -1), self.affine_weights)
+            out = F.linear(kin.reshape(rows, -1), self.affine_weights, self.affine_bias)
         else:
             reg = polynomial_regressor_core(
-                kin[:, 0], kin[:, 1], kin[:, 2], self.degree, self.bias, self.terms
+                kin[..., 0], kin[..., 1], kin[..., 2], self.degree, self.bias, self.terms
             )
             out = reg @ self.consequents
         return out.reshape(rows, self.n_outputs, self.n_rules)
@@ -242,9 +247,9 @@ class FuzzyInference(nn.Module):
         return self.gp(pos, prior)
 
     def _block(self, kin: Tensor) -> InferenceOutput:
-        """:meth:`forward` on one block of kinematics ``kin (N, 3, n)``."""
+        """:meth:`forward` on one block of kinematics ``kin (N, n, 3)``."""
         rules = self._rules(kin)
-        lower, upper = self.firing(kin[:, 0])
+        lower, upper = self.firing(kin[..., 0])
         if self.vertex_reduction and kin.size(0) <= self.vertex_rows:
             y_l, y_r = reduce_vertices(
                 rules, lower.unsqueeze(-2), upper.unsqueeze(-2), self.vertices
@@ -278,10 +283,10 @@ class FuzzyInference(nn.Module):
             ``(y, y_l, y_r)`` each ``(N, p)`` in output units (eq 21-23), ``(lower, upper)``
             each ``(N, l)`` (eq 19) and the rule outputs ``(N, p, l)`` in output units.
         """
-        return self._rows(torch.stack([pos, vel, acc], 1))
+        return self._rows(torch.stack([pos, vel, acc], -1))
 
     def _rows(self, kin: Tensor) -> InferenceOutput:
-        """:meth:`forward` on kinematics ``kin (N, 3, n)``, in blocks of ``block_rows``."""
+        """:meth:`forward` on kinematics ``kin (N, n, 3)``, in blocks of ``block_rows``."""
         if kin.size(0) <= self.block_rows:
             return self._block(kin)
         parts: list[InferenceOutput] = []
@@ -330,7 +335,7 @@ class FuzzyInference(nn.Module):
     def step(self, x_t: Tensor, state: StreamTuple) -> tuple[InferenceOutput, StreamTuple]:
         """One streaming step: :meth:`forward` on the advanced filter state of ``x_t (B, n)``."""
         state = self.advance(x_t, state)
-        return self._rows(state[0].transpose(1, 2)), state
+        return self._rows(state[0]), state
 
 
 def low_rank_inference(
