@@ -49,7 +49,7 @@ FACTOR_NAMES = (
     "projection",
     "chol",
     "outputscale",
-    "alpha",
+    "band",
 )
 
 
@@ -68,7 +68,8 @@ def posterior_factors(
         ``{name: tensor}`` for :data:`FACTOR_NAMES`: ``inv_lengthscale (l, 1, 1)``, scaled
         observation inputs ``(l, m, n)``, the kernel exponent's map ``A (l m, 2 n)`` and bias
         ``b (l m,)`` (module docstring), the posterior weights as ``projection (l, m, 1)``,
-        Cholesky factors ``(l, m, m)``, kernel variances ``(l, 1)``, alpha ``()``.
+        Cholesky factors ``(l, m, m)``, kernel variances ``(l, 1)``, ``band = alpha [-1, 1]``
+        ``(2, 1, 1)``.
     """
     m = membership.chol.shape[-1] if used else 0
     if refactorize and used:
@@ -90,7 +91,8 @@ def posterior_factors(
         "projection": weights.unsqueeze(-1),
         "chol": chol,
         "outputscale": membership.outputscale.reshape(-1, 1),
-        "alpha": membership.alpha.reshape(()),
+        "band": membership.alpha
+        * torch.tensor([-1.0, 1.0], dtype=inv_ell.dtype, device=inv_ell.device).reshape(2, 1, 1),
     }
 
 
@@ -134,8 +136,11 @@ class CachedGPPosterior(nn.Module):
         else:
             v = torch.linalg.solve_triangular(self.chol, k_star.transpose(1, 2), upper=False)
             variance = self.outputscale - v.square().sum(-2)  # (l, N)
-        half = self.alpha * variance.clamp_min(self.tiny).sqrt().transpose(0, 1)
-        return (mean - half).clamp(0.0, 1.0), (mean + half).clamp(0.0, 1.0)
+        std = variance.clamp_min(self.tiny).sqrt().transpose(0, 1)
+        lower, upper = (
+            torch.addcmul(mean, std, self.band).clamp(0.0, 1.0).unbind(0)
+        )  # mean -/+ alpha std
+        return lower, upper
 
 
 def exact_variance(posterior: CachedGPPosterior) -> None:
