@@ -88,22 +88,29 @@ def _fit(config_data: dict, out: Path):
     return train(build_config(TrainConfig, data), log=lambda line: None).model
 
 
-def _drivers(task: str, config: dict, work: Path, dagger: Path | None, baselines: bool):
-    """``(label, model or None, tracker)`` of every driver of ``task``.
+def _drivers(
+    task: str,
+    config: dict,
+    work: Path,
+    dagger: Path | None,
+    baselines: bool,
+    skip: tuple[str, ...] = (),
+):
+    """``(label, model or None, tracker)`` of every driver of ``task`` not in ``skip``.
 
-    The config's own model drives the ``leader only``, ``frame/context`` and tracker rows; with
-    ``baselines`` the other models of :data:`MODELS` run under the same settings, labelled by
-    name."""
+    The config's own model drives the ``leader only`` (its ``action`` inputs alone, without
+    context and frames), ``frame/context`` and tracker rows; with ``baselines`` the other models
+    of :data:`MODELS` run under the same settings, labelled by name."""
     from torch_it2pf.registry import load_model
 
     own = config.get("model", {}).get("name", "gp_it2pfl")
     plain = {k: v for k, v in config.items() if k not in ("context", "frames")}
+    plain["input"] = [s for s in config["input"] if s.startswith("action[")]
     framed = _fit(config, work / "frame")
-    out = [
-        ("reference", None, None),
-        (f"leader only, {own}", _fit(plain, work / "leader_only"), None),
-        (f"frame/context, {own}", framed, None),
-    ]
+    out = [] if "reference" in skip else [("reference", None, None)]
+    if "leader only" not in skip:
+        out.append((f"leader only, {own}", _fit(plain, work / "leader_only"), None))
+    out.append((f"frame/context, {own}", framed, None))
     if baselines:
         for name in (m for m in MODELS if m != own):
             out.append(
@@ -113,7 +120,8 @@ def _drivers(task: str, config: dict, work: Path, dagger: Path | None, baselines
                     None,
                 )
             )
-    out.append((f"frame/context, {own}, tracker 2 mm / 20 ms", framed, NOISY))
+    if "tracker" not in skip:
+        out.append((f"frame/context, {own}, tracker 2 mm / 20 ms", framed, NOISY))
     final = None if dagger is None else dagger / task / "final" / "checkpoint"
     if final is not None and final.is_dir():
         out.append((f"frame/context + aggregation, {own}", load_model(final), None))
@@ -160,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
         "--skip",
         nargs="*",
         default=[],
-        choices=("reference", "leader only"),
+        choices=("reference", "leader only", "tracker"),
         help="drivers not to run (e.g. measured before on these seeds)",
     )
     parser.add_argument("--work_dir", type=Path, default=Path("outputs/frames_study"))
@@ -180,10 +188,8 @@ def main(argv: list[str] | None = None) -> int:
         config = load_config_file(args.configs / f"{task}.train.json")
         rows = {}
         for label, model, tracking in _drivers(
-            task, config, args.work_dir / task, args.dagger, args.baselines
+            task, config, args.work_dir / task, args.dagger, args.baselines, tuple(args.skip)
         ):
-            if label.split(",")[0] in args.skip:
-                continue
             rows[label] = closed_loop(
                 task,
                 model,
