@@ -107,7 +107,9 @@ def _drivers(
     plain = {k: v for k, v in config.items() if k not in ("context", "frames")}
     plain["input"] = [s for s in config["input"] if s.startswith("action[")]
     framed = _fit(config, work / "frame")
-    out = [] if "reference" in skip else [("reference", None, None)]
+    out: list[tuple[str, object, TrackerConfig | None]] = []
+    if "reference" not in skip:
+        out.append(("reference", None, None))
     if "leader only" not in skip:
         out.append((f"leader only, {own}", _fit(plain, work / "leader_only"), None))
     out.append((f"frame/context, {own}", framed, None))
