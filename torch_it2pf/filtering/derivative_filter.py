@@ -59,8 +59,6 @@ class DerivativeFilter(nn.Module):
     noise_entries: Tensor
     symmetric_index: Tensor
     initial_entries: Tensor
-    pair_rows: Tensor
-    pair_columns: Tensor
 
     def __init__(
         self,
@@ -92,12 +90,9 @@ class DerivativeFilter(nn.Module):
         columns = torch.kron(transition, transition)[[3 * i + j for i, j in upper]]
         self.register_buffer("transition_t", transition.transpose(0, 1).contiguous())
         self.register_buffer("cov_map", columns)  # (6, 9): F.linear's layout
-        # (i, j) of the six entries: the update's g g^T and the initial covariance on them
         first, second = [i for i, _ in upper], [j for _, j in upper]
         self.register_buffer("noise_entries", noise[first, second])
         self.register_buffer("initial_entries", self.initial_cov[first, second])
-        self.register_buffer("pair_rows", torch.tensor(first))
-        self.register_buffer("pair_columns", torch.tensor(second))
         position = {pair: k for k, pair in enumerate(upper)}
         self.register_buffer(
             "symmetric_index",
@@ -114,18 +109,22 @@ class DerivativeFilter(nn.Module):
 
         Returns:
             The updated ``mean (*batch, n, 3)`` and ``cov (*batch, n, 3, 3)``:
-            ``P - g g^T s`` with gain ``g = P[0] / s`` on the six entries, then gathered to
-            3 x 3, so exactly symmetric.
+            ``P - g g^T s`` with gain ``g = P[0] / s``, on rows ``(*batch n, .)`` (two-dimensional
+            products are the cheapest); ``P`` gathered from its six entries and ``g_i g_j`` a
+            product of two numbers, so exactly symmetric.
         """
-        innovation_var = entries[..., :1] + self.measurement_var  # s, (*batch, n, 1)
-        innovation = x.unsqueeze(-1) - mean[..., :1]
+        flat_mean, entries = mean.reshape(-1, 3), entries.reshape(-1, 6)
+        innovation_var = entries[:, :1] + self.measurement_var  # s, (*batch n, 1)
+        innovation = x.reshape(-1, 1) - flat_mean[:, :1]
         # |innovation| <= gate sqrt(s) squared: False for NaN too
         accept = innovation.square() <= self.gate_squared * innovation_var
-        gain = torch.where(accept, entries[..., :3] / innovation_var, 0.0)
-        mean = torch.addcmul(mean, gain, torch.where(accept, innovation, 0.0))
-        outer = gain.index_select(-1, self.pair_rows) * gain.index_select(-1, self.pair_columns)
-        entries = torch.addcmul(entries, outer, innovation_var, value=-1.0)
-        return mean, entries.index_select(-1, self.symmetric_index).unflatten(-1, (3, 3))
+        gain = torch.where(accept, entries[:, :3] / innovation_var, 0.0)
+        flat_mean = torch.addcmul(flat_mean, gain, torch.where(accept, innovation, 0.0))
+        outer = (gain.unsqueeze(-1) * gain.unsqueeze(-2)).view(-1, 9)
+        cov = torch.addcmul(
+            entries.index_select(-1, self.symmetric_index), outer, innovation_var, value=-1.0
+        )
+        return flat_mean.view(mean.shape), cov.view(mean.shape + (3,))
 
     @torch.jit.export
     def init_state(self, x0: Tensor) -> tuple[Tensor, Tensor]:
@@ -174,9 +173,9 @@ class DerivativeFilter(nn.Module):
         self, x: Tensor, mean: Tensor, cov: Tensor
     ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         """:meth:`step` without the input checks (for ``torch.export``)."""
-        mean = mean @ self.transition_t
-        entries = F.linear(cov.flatten(-2), self.cov_map, self.noise_entries)  # (*batch, n, 6)
-        mean, cov = self._update(x, mean, entries)
+        predicted = (mean.reshape(-1, 3) @ self.transition_t).view(mean.shape)
+        entries = F.linear(cov.reshape(-1, 9), self.cov_map, self.noise_entries)  # (*batch n, 6)
+        mean, cov = self._update(x, predicted, entries)
         return mean[..., 0], mean[..., 1], mean[..., 2], mean, cov
 
     def forward(
