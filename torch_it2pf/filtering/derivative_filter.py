@@ -8,6 +8,7 @@ measurement is scalar, so the update needs no matrix inverse.
 """
 
 from collections.abc import Sequence
+from typing import Final
 
 import torch
 import torch.nn.functional as F
@@ -47,8 +48,8 @@ class DerivativeFilter(nn.Module):
         dtype: dtype of the model buffers (inputs must match it).
     """
 
-    gate: float
-    gate_squared: float
+    gate: Final[float]  # constants of the scripted module
+    gate_squared: Final[float]
 
     transition: Tensor
     process_noise: Tensor

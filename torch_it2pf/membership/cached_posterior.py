@@ -28,6 +28,8 @@ differentiable in every hyperparameter, so gradient tuning substitutes them into
 (``torch.func.functional_call``) instead of evaluating a second copy of the posterior.
 """
 
+from typing import Final
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -105,7 +107,7 @@ class CachedGPPosterior(nn.Module):
             zero-size factors and is never called.
     """
 
-    tiny: float
+    tiny: Final[float]  # a constant of the scripted module
 
     def __init__(self, membership, used: bool = True) -> None:
         super().__init__()

@@ -20,6 +20,8 @@ Streaming state: ``(mean (B, n, 3), cov (B, n, 3, 3), started (B,) bool)`` of th
 filter (eq 7); ``started = False`` restarts a stream's filter on its next sample.
 """
 
+from typing import Final
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -130,8 +132,9 @@ def inference_tensors(
         weights.dtype,
         weights.device,
     )
-    # Z_i H = [kin, 1] A H where Z_i is affine in kin = (pos, vel, acc): A H split into its
-    # (3 n, p l) kinematics rows and its constant row (p l,); empty if not affine
+    # Z_i H = [kin, 1] A H where Z_i is affine in kin (n, 3) flattened: A H split into its
+    # (3 n, p l) kinematics rows (stored transposed) and its constant row (p l,); empty if not
+    # affine
     folded = weights.new_zeros(1, 0) if regressor_map is None else regressor_map @ weights
     scale, shift = model.output_std, model.output_mean
     tensors = {
@@ -172,21 +175,23 @@ class FuzzyInference(nn.Module):
         model: a fitted :class:`~torch_it2pf.models.GPIT2PFL`.
     """
 
-    n_inputs: int
-    n_outputs: int
-    n_rules: int
-    use_gp: bool
-    linear: bool
-    method: str
+    # Final: TorchScript compiles these as constants, so the branches on them are resolved when
+    # the module is scripted (no attribute reads or branches left in the step)
+    n_inputs: Final[int]
+    n_outputs: Final[int]
+    n_rules: Final[int]
+    use_gp: Final[bool]
+    linear: Final[bool]
+    method: Final[str]
     terms: list[str]
-    degree: int
-    bias: bool
-    saturate_inputs: bool
-    guard_outputs: bool
-    block_rows: int
-    vertex_reduction: bool
-    vertex_rows: int
-    affine: bool
+    degree: Final[int]
+    bias: Final[bool]
+    saturate_inputs: Final[bool]
+    guard_outputs: Final[bool]
+    block_rows: Final[int]
+    vertex_reduction: Final[bool]
+    vertex_rows: Final[int]
+    affine: Final[bool]
 
     def __init__(self, model) -> None:
         super().__init__()
