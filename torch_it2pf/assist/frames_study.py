@@ -23,11 +23,11 @@ recorded episodes and aggregation seeds, README)::
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from torch_it2pf._validation import check_at_least, check_choice
 from torch_it2pf.assist.assistant import Assistant
 from torch_it2pf.assist.data import training_inputs
 from torch_it2pf.assist.metrics import EpisodeMetrics, summarise
@@ -157,40 +157,70 @@ def _markdown(result: dict) -> str:
     return "\n".join(lines)
 
 
+#: Drivers ``--skip`` may leave out.
+SKIPPABLE = ("reference", "leader only", "tracker")
+
+
+@dataclass
+class FramesStudyOptions:
+    """Options of ``python -m torch_it2pf.assist.frames_study``.
+
+    Attributes:
+        tasks: the tasks to run (each with its trainers/assist/TASK.train.json).
+        seed: first closed-loop seed (the evaluation seeds start at 2000).
+        count: closed-loop seeds per driver (>= 1).
+        configs: directory of the per-task train configs.
+        dagger: directory of DAgger runs (TASK/final), also run as drivers.
+        baselines: also run the other models under the same settings.
+        skip: drivers not to run (reference, leader only, tracker), e.g. measured before.
+        work_dir: where the fitted checkpoints go.
+        out: path stem of the tables written.
+    """
+
+    tasks: list[str] = field(default_factory=list)
+    seed: int = 2000
+    count: int = 20
+    configs: str = "trainers/assist"
+    dagger: str | None = None
+    baselines: bool = False
+    skip: list[str] = field(default_factory=list)
+    work_dir: str = "outputs/frames_study"
+    out: str = "trainers/assist/frames_results"
+
+    def __post_init__(self) -> None:
+        if not self.tasks:
+            raise ValueError("give --tasks TASK [TASK ...]")
+        for task in self.tasks:
+            check_choice("--tasks", task, TASKS)
+        for driver in self.skip:
+            check_choice("--skip", driver, SKIPPABLE)
+        check_at_least("--count", self.count, 1)
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m torch_it2pf.assist.frames_study --tasks T ... [options]`` (module doc)."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--tasks", nargs="+", required=True, choices=TASKS)
-    parser.add_argument("--seed", type=int, default=2000)
-    parser.add_argument("--count", type=int, default=20)
-    parser.add_argument("--configs", type=Path, default=Path("trainers/assist"))
-    parser.add_argument("--dagger", type=Path, default=None, help="DAgger runs (<task>/final)")
-    parser.add_argument("--baselines", action="store_true", help="also the other models")
-    parser.add_argument(
-        "--skip",
-        nargs="*",
-        default=[],
-        choices=("reference", "leader only", "tracker"),
-        help="drivers not to run (e.g. measured before on these seeds)",
-    )
-    parser.add_argument("--work_dir", type=Path, default=Path("outputs/frames_study"))
-    parser.add_argument("--out", default="trainers/assist/frames_results")
-    args = parser.parse_args(argv)
+    from torch_it2pf.training.command_line import run_options_cli
+
+    prog, about = "python -m torch_it2pf.assist.frames_study", __doc__.split("\n")[0]
+    return run_options_cli(FramesStudyOptions, argv, prog, about, _study)
+
+
+def _study(args: FramesStudyOptions, argv: list[str]) -> None:
     from torch_it2pf.training.overrides import load_config_file
 
     seeds = list(range(args.seed, args.seed + args.count))
     result = {
-        "command": "python -m torch_it2pf.assist.frames_study "
-        + " ".join(sys.argv[1:] if argv is None else argv),
+        "command": "python -m torch_it2pf.assist.frames_study " + " ".join(argv),
         "seeds": seeds,
         "tasks": {},
     }
-    stem = Path(args.out)
+    stem, work_dir = Path(args.out), Path(args.work_dir)
+    dagger = None if args.dagger is None else Path(args.dagger)
     for task in args.tasks:
-        config = load_config_file(args.configs / f"{task}.train.json")
+        config = load_config_file(Path(args.configs) / f"{task}.train.json")
         rows = {}
         for label, model, tracking in _drivers(
-            task, config, args.work_dir / task, args.dagger, args.baselines, tuple(args.skip)
+            task, config, work_dir / task, dagger, args.baselines, tuple(args.skip)
         ):
             rows[label] = closed_loop(
                 task,
@@ -204,7 +234,6 @@ def main(argv: list[str] | None = None) -> int:
         stem.with_suffix(".json").write_text(json.dumps(result, indent=1, default=float))
         stem.with_suffix(".md").write_text(_markdown(result))
     print(f"wrote {stem.with_suffix('.md')}")
-    return 0
 
 
 if __name__ == "__main__":
