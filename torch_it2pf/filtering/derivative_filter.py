@@ -115,11 +115,11 @@ class DerivativeFilter(nn.Module):
             product of two numbers, so exactly symmetric.
         """
         flat_mean, entries = mean.reshape(-1, 3), entries.reshape(-1, 6)
-        innovation_var = entries[:, :1] + self.measurement_var  # s, (*batch n, 1)
-        innovation = x.reshape(-1, 1) - flat_mean[:, :1]
+        innovation_var = entries[..., :1] + self.measurement_var  # s, (*batch n, 1)
+        innovation = x.reshape(-1, 1) - flat_mean[..., :1]
         # |innovation| <= gate sqrt(s) squared: False for NaN too
         accept = innovation.square() <= self.gate_squared * innovation_var
-        gain = torch.where(accept, entries[:, :3] / innovation_var, 0.0)
+        gain = torch.where(accept, entries[..., :3] / innovation_var, 0.0)
         flat_mean = torch.addcmul(flat_mean, gain, torch.where(accept, innovation, 0.0))
         outer = (gain.unsqueeze(-1) * gain.unsqueeze(-2)).view(-1, 9)
         cov = torch.addcmul(
