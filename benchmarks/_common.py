@@ -96,6 +96,17 @@ def print_table(rows: Sequence[dict[str, object]], columns: Sequence[tuple[str, 
             print("  ".join("-" * width for width in widths))
 
 
+def save_results(args: argparse.Namespace, name: str, payload: dict[str, object]) -> Path | None:
+    """Writes ``payload`` (after ``quick``) with :func:`write_json` to ``--output``, else to
+    ``results/NAME.json`` unless ``--quick``; prints where and returns the path (None: none)."""
+    output = args.output or (None if args.quick else RESULTS_DIR / f"{name}.json")
+    if output is None:
+        return None
+    path = write_json(output, {"quick": args.quick, **payload})
+    print(f"\nwrote {path}")
+    return path
+
+
 def write_json(path: str | Path, payload: dict[str, object]) -> Path:
     """Writes ``payload`` plus an ``environment`` entry as indented JSON; returns the path."""
     path = Path(path)

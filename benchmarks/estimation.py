@@ -23,13 +23,12 @@ from functools import partial
 
 import torch
 from _common import (
-    RESULTS_DIR,
     base_parser,
     load_average_since,
     parse_args,
     print_table,
+    save_results,
     time_call,
-    write_json,
 )
 
 from torch_it2pf.clustering import fcm_membership
@@ -265,19 +264,16 @@ def main() -> None:
 
     load_average_since(load_start, ": timings on a busy machine are slower")
 
-    output = args.output or (None if args.quick else RESULTS_DIR / "estimation.json")
-    if output is not None:
-        path = write_json(
-            output,
-            {
-                "quick": args.quick,
-                "rls_dff": rls,
-                "rls_dff_grad": grad,
-                "ukf": ukf,
-                "derivative_filter": filt,
-            },
-        )
-        print(f"\nwrote {path}")
+    save_results(
+        args,
+        "estimation",
+        {
+            "rls_dff": rls,
+            "rls_dff_grad": grad,
+            "ukf": ukf,
+            "derivative_filter": filt,
+        },
+    )
 
 
 if __name__ == "__main__":

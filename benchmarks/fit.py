@@ -33,7 +33,7 @@ from _common import (
     load_average_since,
     parse_args,
     print_table,
-    write_json,
+    save_results,
 )
 from model import loglog_slope
 
@@ -218,22 +218,19 @@ def main() -> None:
         ],
     )
     load = load_average_since(load_start)
-    output = args.output or (None if args.quick else RESULTS_DIR / "fit.json")
-    if output is not None:
-        path = write_json(
-            output,
-            {
-                "quick": args.quick,
-                "fit_time": fits,
-                "loglog_slope": slope,
-                "membership_fit": membership,
-                "load_average": load,
-            },
-        )
-        print(f"\nwrote {path}")
-        if not args.quick:
-            plot(fits, RESULTS_DIR / "fit_time.png")
-            print(f"wrote {RESULTS_DIR / 'fit_time.png'}")
+    save_results(
+        args,
+        "fit",
+        {
+            "fit_time": fits,
+            "loglog_slope": slope,
+            "membership_fit": membership,
+            "load_average": load,
+        },
+    )
+    if not args.quick:
+        plot(fits, RESULTS_DIR / "fit_time.png")
+        print(f"wrote {RESULTS_DIR / 'fit_time.png'}")
 
 
 if __name__ == "__main__":

@@ -21,12 +21,11 @@ import time
 
 import numpy as np
 from _common import (
-    RESULTS_DIR,
     base_parser,
     load_average_since,
     parse_args,
     print_table,
-    write_json,
+    save_results,
 )
 from model import benchmark_data
 
@@ -98,10 +97,7 @@ def main() -> None:
         ],
     )
     load = load_average_since(load_start)
-    output = args.output or (None if args.quick else RESULTS_DIR / "gp_baseline.json")
-    if output is not None:
-        path = write_json(output, {"quick": args.quick, "rows": rows, "load_average": load})
-        print(f"\nwrote {path}")
+    save_results(args, "gp_baseline", {"rows": rows, "load_average": load})
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from _common import RESULTS_DIR, base_parser, parse_args, print_table, write_json
+from _common import base_parser, parse_args, print_table, save_results
 
 from torch_it2pf.registry import MODEL_NAMES
 
@@ -170,10 +170,7 @@ def main() -> None:
         tune_rows,
         [("unrolled_samples", "unrolled samples", "d"), ("peak_increase_mb", "peak +MB", ".0f")],
     )
-    output = args.output or (None if args.quick else RESULTS_DIR / "memory.json")
-    if output is not None:
-        path = write_json(output, {"quick": args.quick, "fit": fit_rows, "tuning": tune_rows})
-        print(f"\nwrote {path}")
+    save_results(args, "memory", {"fit": fit_rows, "tuning": tune_rows})
 
 
 if __name__ == "__main__":

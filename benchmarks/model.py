@@ -28,13 +28,12 @@ import time
 
 import torch
 from _common import (
-    RESULTS_DIR,
     base_parser,
     load_average_since,
     parse_args,
     print_table,
+    save_results,
     time_call,
-    write_json,
 )
 
 from torch_it2pf.registry import MODEL_NAMES, make_model
@@ -174,21 +173,18 @@ def main() -> None:
         ],
     )
     load = load_average_since(load_start)
-    output = args.output or (None if args.quick else RESULTS_DIR / "model.json")
-    if output is not None:
-        configs = QUICK_CONFIGS if args.quick else BENCH_CONFIGS
-        path = write_json(
-            output,
-            {
-                "quick": args.quick,
-                "sizes": sizes,
-                "configs": configs,
-                "load_average": load,
-                "fit": fits,
-                "speed": speed,
-            },
-        )
-        print(f"\nwrote {path}")
+    configs = QUICK_CONFIGS if args.quick else BENCH_CONFIGS
+    save_results(
+        args,
+        "model",
+        {
+            "sizes": sizes,
+            "configs": configs,
+            "load_average": load,
+            "fit": fits,
+            "speed": speed,
+        },
+    )
 
 
 if __name__ == "__main__":

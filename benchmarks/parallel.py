@@ -23,12 +23,11 @@ import time
 from pathlib import Path
 
 from _common import (
-    RESULTS_DIR,
     base_parser,
     load_average_since,
     parse_args,
     print_table,
-    write_json,
+    save_results,
 )
 
 from torch_it2pf.assist.experiment import closed_loop
@@ -145,13 +144,7 @@ def main() -> None:
         ray_module.shutdown()
     except ImportError:
         pass
-    output = args.output or (None if args.quick else RESULTS_DIR / "parallel.json")
-    if output is not None:
-        path = write_json(
-            output,
-            {"quick": args.quick, "ray_start_s": start_s, "rows": rows, "load_average": load},
-        )
-        print(f"\nwrote {path}")
+    save_results(args, "parallel", {"ray_start_s": start_s, "rows": rows, "load_average": load})
 
 
 if __name__ == "__main__":

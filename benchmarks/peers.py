@@ -35,13 +35,12 @@ import gpytorch
 import numpy as np
 import torch
 from _common import (
-    RESULTS_DIR,
     base_parser,
     load_average_since,
     parse_args,
     print_table,
+    save_results,
     time_call,
-    write_json,
 )
 from model import benchmark_data
 from pyit2fls.pyit2fls import (
@@ -408,23 +407,20 @@ def main() -> None:
         ],
     )
     load = load_average_since(load_start)
-    output = args.output or (None if args.quick else RESULTS_DIR / "peers.json")
-    if output is not None:
-        path = write_json(
-            output,
-            {
-                "quick": args.quick,
-                "n_train": n_train,
-                "config": config,
-                "pyit2fls_subset": subset,
-                "load_average": load,
-                "it2_tsk": tsk,
-                "agreement": agreement,
-                "type_reduction": reduction,
-                "gp_posterior": gp,
-            },
-        )
-        print(f"\nwrote {path}")
+    save_results(
+        args,
+        "peers",
+        {
+            "n_train": n_train,
+            "config": config,
+            "pyit2fls_subset": subset,
+            "load_average": load,
+            "it2_tsk": tsk,
+            "agreement": agreement,
+            "type_reduction": reduction,
+            "gp_posterior": gp,
+        },
+    )
 
 
 if __name__ == "__main__":

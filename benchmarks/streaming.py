@@ -39,13 +39,12 @@ from pathlib import Path
 
 import torch
 from _common import (
-    RESULTS_DIR,
     base_parser,
     load_average_since,
     parse_args,
     print_table,
+    save_results,
     time_call,
-    write_json,
 )
 from model import bench_model, benchmark_data
 
@@ -420,23 +419,20 @@ def main() -> None:
         ],
     )
     load = load_average_since(load_start)
-    output = args.output or (None if args.quick else RESULTS_DIR / "streaming.json")
-    if output is not None:
-        path = write_json(
-            output,
-            {
-                "quick": args.quick,
-                "n_train": n_train,
-                "load_average": load,
-                "side_by_side": side,
-                "low_rank": accuracy,
-                "latency": latency,
-                "gp_it2pfl_breakdown": breakdown,
-                "threads": threads,
-                "throughput": throughput,
-            },
-        )
-        print(f"\nwrote {path}")
+    save_results(
+        args,
+        "streaming",
+        {
+            "n_train": n_train,
+            "load_average": load,
+            "side_by_side": side,
+            "low_rank": accuracy,
+            "latency": latency,
+            "gp_it2pfl_breakdown": breakdown,
+            "threads": threads,
+            "throughput": throughput,
+        },
+    )
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from functools import partial
 
 import numpy as np
 import torch
-from _common import RESULTS_DIR, base_parser, parse_args, print_table, time_call, write_json
+from _common import base_parser, parse_args, print_table, save_results, time_call
 from pyit2fls.pyit2fls import EKM_algorithm, KM_algorithm
 
 from torch_it2pf.type_reduction import TypeReducer, karnik_mendel, type_reduce
@@ -216,25 +216,22 @@ def main() -> None:
             ("p99_us", "p99 us", ".1f"),
         ],
     )
-    output = args.output or (None if args.quick else RESULTS_DIR / "type_reduction.json")
-    if output is not None:
-        path = write_json(
-            output,
-            {
-                "benchmark": "type_reduction",
-                "quick": args.quick,
-                "soft_temperature": TEMPERATURE,
-                "pyit2fls_note": (
-                    "PyIT2FLS times a Python loop over the first min(N, subset) samples "
-                    "of the float64 batch; its rate is per sample and is shared by the "
-                    "float32 rows of the same (R, N)"
-                ),
-                "throughput": rows,
-                "blocking": blocking,
-                "latency": latency,
-            },
-        )
-        print(f"\nwrote {path}")
+    save_results(
+        args,
+        "type_reduction",
+        {
+            "benchmark": "type_reduction",
+            "soft_temperature": TEMPERATURE,
+            "pyit2fls_note": (
+                "PyIT2FLS times a Python loop over the first min(N, subset) samples "
+                "of the float64 batch; its rate is per sample and is shared by the "
+                "float32 rows of the same (R, N)"
+            ),
+            "throughput": rows,
+            "blocking": blocking,
+            "latency": latency,
+        },
+    )
 
 
 if __name__ == "__main__":
