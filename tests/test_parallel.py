@@ -143,8 +143,8 @@ def test_recording_episodes_on_ray_equal_serial_and_their_own_seeds(local_ray, t
     from _parquet import parquet_columns
 
     from torch_it2pf.cli.record import main as record
-    from torch_it2pf.cli.record import record_seeded_episode
     from torch_it2pf.data.recording import episode_frames
+    from torch_it2pf.sim.episode import record_seeded_episode
 
     args = ["--task", "ball", "--episodes", "2", "--seed", "50", "--max-frames", "40"]
     ray_args = ["--ray.num_cpus", str(local_ray.num_cpus)]

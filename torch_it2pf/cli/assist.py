@@ -180,10 +180,10 @@ def main(argv: list[str] | None = None) -> int:
     from torch_it2pf.sim import make_env, make_operator
 
     metrics = []
+    frames = None if args.frames is None else Path(args.frames)
     for i in range(args.episodes):
         seed = args.seed + i
         env = make_env(args.task, seed)
-        frames = None if args.frames is None else Path(args.frames)
         recorder = FrameRecorder() if frames is not None else None
         try:
             episode = run_episode(
@@ -212,8 +212,9 @@ def main(argv: list[str] | None = None) -> int:
     summary = summarise(metrics)
     print(f"it2pf-assist {args.task} ({describe}): {_summary_line(summary)}")
     if args.json is not None:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(
+        report = Path(args.json)
+        report.parent.mkdir(parents=True, exist_ok=True)
+        report.write_text(
             json.dumps(
                 {
                     "task": args.task,

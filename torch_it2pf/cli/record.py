@@ -34,11 +34,11 @@ from torch_it2pf.cli._errors import fail
 from torch_it2pf.data.recording import EpisodeStats, create_dataset, write_card
 from torch_it2pf.parallel import RayConfig, parallel_map
 from torch_it2pf.sim.env import CONTROL_DT, TASKS, TeleopEnv, make_env
-from torch_it2pf.sim.episode import Episode, record_episode
+from torch_it2pf.sim.episode import Episode, record_episode, record_seeded_episode
 from torch_it2pf.sim.operators.profiles import PROFILES
 from torch_it2pf.training.command_line import parse_args
 
-__all__ = ["RecordConfig", "main", "record_seeded_episode"]
+__all__ = ["RecordConfig", "main"]
 
 
 @dataclass
@@ -117,18 +117,6 @@ def _quiet_third_party() -> None:
 
     logging.getLogger("lerobot.utils.import_utils").addFilter(_DropTorchcodecNotice())
     datasets.disable_progress_bars()  # "Map: 100%" per saved episode
-
-
-def record_seeded_episode(task: str, seed: int, profile: str, max_frames: int | None) -> Episode:
-    """One scripted episode of a fresh environment and operator both seeded ``seed`` (a task
-    of ``--episode-seeds``: it depends on nothing but its arguments)."""
-    from torch_it2pf.sim.operators import make_operator
-
-    env = make_env(task, seed)
-    try:
-        return record_episode(env, make_operator(env, seed, profile), max_frames=max_frames)
-    finally:
-        env.close()
 
 
 def _episodes(args: RecordConfig, env: TeleopEnv) -> Iterator[Episode]:

@@ -6,10 +6,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from torch_it2pf.sim.env import TeleopEnv
-from torch_it2pf.sim.operators.scripted import ScriptedOperator
+from torch_it2pf.sim.env import TeleopEnv, make_env
+from torch_it2pf.sim.operators.scripted import ScriptedOperator, make_operator
 
-__all__ = ["Episode", "record_episode"]
+__all__ = ["Episode", "record_episode", "record_seeded_episode"]
 
 
 @dataclass
@@ -123,3 +123,14 @@ def record_episode(
     return Episode(
         task=env.task_name, state_names=env.state_names, target_names=env.target_names, **arrays
     )
+
+
+def record_seeded_episode(task: str, seed: int, profile: str, max_frames: int | None) -> Episode:
+    """One scripted episode of a fresh environment and operator both seeded ``seed``: it depends
+    on nothing but its arguments, so independent episodes can run as parallel tasks
+    (``it2pf-record --episode-seeds``)."""
+    env = make_env(task, seed)
+    try:
+        return record_episode(env, make_operator(env, seed, profile), max_frames=max_frames)
+    finally:
+        env.close()

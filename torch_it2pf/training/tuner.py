@@ -20,7 +20,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any
 
 import torch
 from tqdm.auto import tqdm
@@ -123,15 +122,22 @@ def optimize(
 
 
 def _restart(
-    model: GPIT2PFL, data: list[TuningData], seed: int, **options: Any
+    model: GPIT2PFL,
+    data: list[TuningData],
+    seed: int,
+    *,
+    first: int,
+    names: list[str] | None,
+    steps: int,
+    lr: float,
+    progress: bool,
+    fold_mean: str,
 ) -> tuple[dict, dict[str, torch.Tensor]]:
     """:func:`optimize` on a copy of ``model``, its raw hyperparameters first perturbed by
     ``0.25 max(1, |raw|) N(0, 1)`` (the scale Adam moves them by; seeded by ``seed``) unless
-    ``seed`` is the first restart's; returns the run's record and the best raw values."""
+    ``seed`` is the ``first`` restart's; returns the run's record and the best raw values."""
     model = copy.deepcopy(model)
-    names = options.pop("names")
     params = tunable_parameters(model, names)
-    first = options.pop("first")
     if seed != first:
         gen = torch.Generator().manual_seed(seed)
         with torch.no_grad():
@@ -140,7 +146,7 @@ def _restart(
                 scale = parameter.detach().abs().clamp_min(1.0)
                 finite = torch.isfinite(parameter)
                 parameter.add_(torch.where(finite, 0.25 * scale * noise, 0.0))
-    result = optimize(model, data, names, **options)
+    result = optimize(model, data, names, steps, lr, progress, fold_mean)
     return result, {n: p.detach().clone() for n, p in params.items()}
 
 
