@@ -48,6 +48,25 @@ def test_mujoco_split_is_the_recorded_profiles(tmp_path):
     row = result["splits"]["ball brisk -> nominal"]
     assert row["n_train"] == len(train[0]) and row["n_test"] == len(test[0])
     assert set(row["rmse"]) == {"training mean", "Neural network", "GP-IT2PFL"}
+    mean_loses = row["rmse"]["GP-IT2PFL"] > row["rmse"]["training mean"]
+    assert result["summary"]["worse_than_mean_by_model"]["GP-IT2PFL"] == int(mean_loses)
+
+    # an ablation recipe that scores the same splits, named by file, with other models
+    gp = recipe["models"]["GP-IT2PFL"]
+    ablation = {
+        "experiment": "tiny ablation",
+        "output_dir": str(tmp_path / "ablation"),
+        "splits": str(path),
+        "models": {"GP-IT2PFL": gp, "fallback": {**gp, "fallback_quantile": 0.95}},
+    }
+    ablation_path = tmp_path / "ablation.json"
+    ablation_path.write_text(json.dumps(ablation))
+    again = run_cross_operator(ablation_path, log=lambda _: None)
+    scores = again["splits"]["ball brisk -> nominal"]["rmse"]
+    assert scores["GP-IT2PFL"] == row["rmse"]["GP-IT2PFL"]
+    assert set(again["summary"]["worse_than_mean_by_model"]) == {"GP-IT2PFL", "fallback"}
+    assert "geomean_ratio_vs_nn" not in again["summary"]
+    assert str(ablation_path) in (tmp_path / "ablation" / "results.md").read_text()
 
 
 def test_mujoco_split_refuses_failed_episodes(monkeypatch):

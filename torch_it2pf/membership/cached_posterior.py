@@ -128,6 +128,13 @@ class CachedGPPosterior(nn.Module):
         Returns:
             ``(lower, upper)``, each ``(N, l)``, with ``0 <= lower <= upper <= 1``.
         """
+        lower, upper, _ = self.interval(z, prior)
+        return lower, upper
+
+    @torch.jit.export
+    def interval(self, z: Tensor, prior: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """:meth:`forward` and the posterior variance ``var_j(z)`` as ``(l, N)`` (floored at the
+        dtype's tiny)."""
         rules, m = self.chol.size(0), self.chol.size(-1)
         exponent = F.linear(torch.cat([z, z * z], -1), self.kernel_map, self.kernel_bias)
         k_star = exponent.exp().view(z.size(0), rules, m).transpose(0, 1)  # (l, N, m)
@@ -138,11 +145,12 @@ class CachedGPPosterior(nn.Module):
         else:
             v = torch.linalg.solve_triangular(self.chol, k_star.transpose(1, 2), upper=False)
             variance = self.outputscale - v.square().sum(-2)  # (l, N)
-        std = variance.clamp_min(self.tiny).sqrt().transpose(0, 1)
+        variance = variance.clamp_min(self.tiny)
+        std = variance.sqrt().transpose(0, 1)
         lower, upper = (
             torch.addcmul(mean, std, self.band).clamp(0.0, 1.0).unbind(0)
         )  # mean -/+ alpha std
-        return lower, upper
+        return lower, upper, variance
 
 
 def exact_variance(posterior: CachedGPPosterior) -> None:

@@ -67,6 +67,10 @@ class GPIT2PFLConfig:
             consequents anywhere (the paper).
         output_margin: the type-reduced interval saturates smoothly beyond the training
             output range widened by this fraction of its span; ``None``: unbounded (paper).
+        fallback_quantile: the footprint of uncertainty moves the prediction: where the GP
+            posterior variance of the firing rules exceeds its level on this quantile of the
+            training frames, the interval (and so the crisp output) blends towards the rules'
+            training means (:mod:`torch_it2pf.models.fallback`); ``None``: off (the paper).
         seed: seed of FCM initialisation and GP observation sampling.
         dtype: ``float64`` or ``float32``.
         progress: show progress bars while fitting.
@@ -103,6 +107,7 @@ class GPIT2PFLConfig:
     scale_outputs: bool = True
     input_margin: float | None = 0.25
     output_margin: float | None = 0.1
+    fallback_quantile: float | None = None
     seed: int = 0
     dtype: str = "float64"
     progress: bool = False
@@ -148,6 +153,16 @@ class GPIT2PFLConfig:
             value = getattr(self, name)
             if value is not None and not value > 0.0:
                 raise ValueError(f"{name} must be > 0 or None, got {value}")
+        if self.fallback_quantile is not None:
+            if not 0.0 < self.fallback_quantile < 1.0:
+                raise ValueError(
+                    f"fallback_quantile must be in (0, 1) or None, got {self.fallback_quantile}"
+                )
+            if self.membership != "gp":
+                raise ValueError(
+                    "fallback_quantile needs the GP membership (its posterior variance drives "
+                    f"the fallback); membership is {self.membership!r}"
+                )
         if self.type_reducer == "soft" and (self.temperature is None or self.temperature <= 0):
             raise ValueError(f"type_reducer='soft' needs a temperature > 0, got {self.temperature}")
         for name in ("gp_observations", "fcm_max_iter"):

@@ -44,6 +44,7 @@ from torch_it2pf.clustering import ZScore, fuzzy_c_means, subtractive_clustering
 from torch_it2pf.membership import GPMembership
 from torch_it2pf.models.bounds import support_bounds
 from torch_it2pf.models.config import GPIT2PFLConfig
+from torch_it2pf.models.fallback import fallback_statistics, training_rows, uncertainty
 from torch_it2pf.models.inference import FuzzyInference, inference_tensors
 from torch_it2pf.models.kinematics import Kinematics, kinematics
 from torch_it2pf.optim import RLSDFF, RLSDFFOptimizer, RLSState, global_regressor, split_global
@@ -113,6 +114,9 @@ class GPIT2PFL(nn.Module):
         self.register_buffer("output_lower", torch.zeros(p, dtype=dtype))
         self.register_buffer("output_upper", torch.zeros(p, dtype=dtype))
         self.register_buffer("output_margin", torch.ones(p, dtype=dtype))
+        if cfg.fallback_quantile is not None:  # models/fallback.py: c_j and u_q
+            self.register_buffer("fallback_means", torch.zeros(l, p, dtype=dtype))
+            self.register_buffer("fallback_reference", torch.zeros((), dtype=dtype))
         self.membership = GPMembership(
             torch.zeros(l, n, dtype=dtype),
             cfg.chi,
@@ -221,6 +225,7 @@ class GPIT2PFL(nn.Module):
             weights = self.membership.prior(kin.position)
             bar.update()
             self.rls.store_state(self._fit_consequents(regressors, targets, weights, bar))
+            self._fit_fallback(kin.position, targets, weights)
             bar.update()
         return self
 
@@ -265,6 +270,18 @@ class GPIT2PFL(nn.Module):
         self.output_lower.copy_(lower)
         self.output_upper.copy_(upper)
         self.output_margin.copy_(width)
+
+    def _fit_fallback(self, z: Tensor, targets: Tensor, prior: Tensor) -> None:
+        """The fallback's rule means and reference uncertainty (models/fallback.py)."""
+        quantile = self.config.fallback_quantile
+        if quantile is None:
+            return
+        rows = training_rows(z.shape[0])
+        _, std = self.membership.posterior(z[rows])
+        level = uncertainty(prior[rows], std.square() / self.membership.outputscale)
+        means, reference = fallback_statistics(prior, targets, level.squeeze(-1), quantile)
+        self.fallback_means.copy_(means)
+        self.fallback_reference.copy_(reference)
 
     def _fit_membership(self, z_filtered: Tensor, z_measured: Tensor) -> None:
         cfg = self.config

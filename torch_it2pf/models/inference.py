@@ -13,8 +13,10 @@ Per block of rows (chosen so that the ``(l, m, rows)`` GP kernel stays in cache)
    ``Z_i H`` as one product with ``H`` laid out ``(D, p l)``;
 2. firing interval: FCM grade (eq 6) and the GP posterior band (eq 18-19) from cached factors;
 3. type reduction (eq 21-22): vertex enumeration for small blocks of at most 8 rules (the
-   streaming step), the library reducer otherwise; the interval is saturated at the training
-   output range when ``output_margin`` is set; crisp output (eq 23) and the output scaling undone.
+   streaming step), the library reducer otherwise; with ``fallback_quantile`` the interval moves
+   towards the rules' training means where the GP variance exceeds its training level
+   (:mod:`torch_it2pf.models.fallback`); it is saturated at the training output range when
+   ``output_margin`` is set; crisp output (eq 23) and the output scaling undone.
 
 Streaming state: ``(mean (B, n, 3), cov (B, n, 3, 3), started (B,) bool)`` of the derivative
 filter (eq 7); ``started = False`` restarts a stream's filter on its next sample.
@@ -39,6 +41,7 @@ from torch_it2pf.models._vertex_reduction import (
     reduce_vertices,
     vertex_matrix,
 )
+from torch_it2pf.models.fallback import blend_towards_estimate
 from torch_it2pf.polynomial import polynomial_regressor_core
 from torch_it2pf.type_reduction import type_reduce
 
@@ -163,6 +166,10 @@ def inference_tensors(
         "output_upper": model.output_upper,
         "output_margin": model.output_margin,
     }
+    # the fallback's rule means (l, p) and reference level (models/fallback.py); empty when off
+    fallback = cfg.fallback_quantile is not None
+    tensors["fallback_means"] = model.fallback_means if fallback else shift.new_zeros(0, 0)
+    tensors["fallback_reference"] = model.fallback_reference if fallback else shift.new_zeros(())
     factors = posterior_factors(gp, used=cfg.membership == "gp", refactorize=refactorize)
     tensors.update({f"gp.{name}": value for name, value in factors.items()})
     return tensors
@@ -188,6 +195,7 @@ class FuzzyInference(nn.Module):
     bias: Final[bool]
     saturate_inputs: Final[bool]
     guard_outputs: Final[bool]
+    fallback: Final[bool]
     block_rows: Final[int]
     vertex_reduction: Final[bool]
     vertex_rows: Final[int]
@@ -203,6 +211,7 @@ class FuzzyInference(nn.Module):
         self.terms, self.degree, self.bias = list(cfg.terms), int(cfg.degree), bool(cfg.bias)
         self.saturate_inputs = cfg.input_margin is not None
         self.guard_outputs = cfg.output_margin is not None
+        self.fallback = cfg.fallback_quantile is not None
         with torch.no_grad():
             tensors = inference_tensors(model)
         self.gp = CachedGPPosterior(model.membership, used=self.use_gp)
@@ -246,15 +255,22 @@ class FuzzyInference(nn.Module):
 
     def firing(self, pos: Tensor) -> tuple[Tensor, Tensor]:
         """LMF and UMF ``(N, l)`` at filtered z-scores ``pos (N, n)`` (eq 6, 18-19)."""
+        _, lower, upper, _ = self._grades(pos)
+        return lower, upper
+
+    def _grades(self, pos: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """FCM grades, LMF and UMF, each ``(N, l)``, and the GP variance ``(l, N)`` (type-1:
+        the grades four times)."""
         prior = fcm_grades_from_exponent(pos, self.centers, self.fcm_exponent)
         if not self.use_gp:
-            return prior, prior
-        return self.gp(pos, prior)
+            return prior, prior, prior, prior
+        lower, upper, variance = self.gp.interval(pos, prior)
+        return prior, lower, upper, variance
 
     def _block(self, kin: Tensor) -> InferenceOutput:
         """:meth:`forward` on one block of kinematics ``kin (N, n, 3)``."""
         rules = self._rules(kin)
-        lower, upper = self.firing(kin[..., 0])
+        prior, lower, upper, variance = self._grades(kin[..., 0])
         if self.vertex_reduction and kin.size(0) <= self.vertex_rows:
             y_l, y_r = reduce_vertices(
                 rules, lower.unsqueeze(-2), upper.unsqueeze(-2), self.vertices
@@ -267,6 +283,11 @@ class FuzzyInference(nn.Module):
                 self.method, rules, lower.unsqueeze(-2), upper.unsqueeze(-2), temperature
             )
         interval = torch.stack([y_l, y_r], 1)  # (N, 2, p)
+        if self.fallback:
+            ratio = (variance / self.gp.outputscale).transpose(0, 1)
+            interval = blend_towards_estimate(
+                interval, prior, ratio, self.fallback_means, self.fallback_reference
+            )
         if self.guard_outputs:
             interval = _saturate(interval, self.output_lower, self.output_upper, self.output_margin)
         # crisp output (eq 23) beside the interval, all three rescaled by one addcmul

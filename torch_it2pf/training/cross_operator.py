@@ -21,10 +21,12 @@ to the training-mean predictor. ``results.json`` holds, per split, every score a
 model's predictions leave the training output range (``output_excess``, the largest excess in
 fractions of the range's span, negative when they stay inside), and a
 ``summary``: ``geomean_ratio_vs_nn`` (GP-IT2PFL / network RMSE, geometric mean over splits),
-``worse_than_mean`` (splits where GP-IT2PFL loses to the training mean), ``max_output_excess``
-and ``geomean_ratio_it2_vs_type1``. Splits run as Ray tasks from the command line
-(:mod:`torch_it2pf.parallel`: a local Ray by default, ``--ray.address`` or ``RAY_ADDRESS`` for a
-cluster, ``--ray.off`` serial).
+``worse_than_mean`` (splits where GP-IT2PFL loses to the training mean), ``max_output_excess``,
+``geomean_ratio_it2_vs_type1`` (each where its models are in the recipe) and
+``worse_than_mean_by_model``. ``"splits"`` may name another recipe file instead, whose splits
+are then scored with this recipe's models (an ablation beside the main table). Splits run as
+Ray tasks from the command line (:mod:`torch_it2pf.parallel`: a local Ray by default,
+``--ray.address`` or ``RAY_ADDRESS`` for a cluster, ``--ray.off`` serial).
 """
 
 import json
@@ -148,30 +150,36 @@ def summarise(
 ) -> dict:
     """The recipe's ``summary`` from its per-split results (see the module docstring)."""
     rows = list(splits.values())
-    summary = {
-        "geomean_ratio_vs_nn": _geomean([r["rmse"][gp] / r["rmse"][nn] for r in rows]),
-        "worse_than_mean": sum(r["rmse"][gp] > r["rmse"]["training mean"] for r in rows),
-        "max_output_excess": max(r["output_excess"][gp] for r in rows),
-        "splits": len(rows),
+    labels = [label for label in rows[0]["rmse"] if label != "training mean"]
+    summary: dict = {}
+    if gp in labels:
+        if nn in labels:
+            summary["geomean_ratio_vs_nn"] = _geomean([r["rmse"][gp] / r["rmse"][nn] for r in rows])
+        summary["worse_than_mean"] = sum(r["rmse"][gp] > r["rmse"]["training mean"] for r in rows)
+        summary["max_output_excess"] = max(r["output_excess"][gp] for r in rows)
+        if type1 in labels:
+            summary["geomean_ratio_it2_vs_type1"] = _geomean(
+                [r["rmse"][gp] / r["rmse"][type1] for r in rows]
+            )
+    summary["splits"] = len(rows)
+    summary["worse_than_mean_by_model"] = {
+        label: sum(r["rmse"][label] > r["rmse"]["training mean"] for r in rows) for label in labels
     }
-    if all(type1 in r["rmse"] for r in rows):
-        summary["geomean_ratio_it2_vs_type1"] = _geomean(
-            [r["rmse"][gp] / r["rmse"][type1] for r in rows]
-        )
     return summary
 
 
-def _markdown(recipe: dict, splits: dict[str, dict], summary: dict) -> str:
+def _markdown(recipe: dict, path: str | Path, splits: dict[str, dict], summary: dict) -> str:
     labels = ["training mean", *recipe["models"]]
+    excess = "GP-IT2PFL" if "GP-IT2PFL" in recipe["models"] else labels[-1]
     lines = [
         f"# {recipe['experiment']}",
         "",
         recipe.get("description", ""),
         "",
         "Mean of the per-axis RMSEs on the test operator (output units); regenerate with "
-        "`python -m torch_it2pf.training.cross_operator trainers/cross_operator.json`.",
+        f"`python -m torch_it2pf.training.cross_operator {path}`.",
         "",
-        "| split | " + " | ".join(labels) + " | GP-IT2PFL output excess |",
+        "| split | " + " | ".join(labels) + f" | {excess} output excess |",
         "|---" * (len(labels) + 2) + "|",
     ]
     for name, row in splits.items():
@@ -183,7 +191,7 @@ def _markdown(recipe: dict, splits: dict[str, dict], summary: dict) -> str:
             for label in labels
         ]
         lines.append(
-            f"| {name} | " + " | ".join(cells) + f" | {row['output_excess']['GP-IT2PFL']:.2f} |"
+            f"| {name} | " + " | ".join(cells) + f" | {row['output_excess'][excess]:.2f} |"
         )
     lines += [
         "",
@@ -191,7 +199,11 @@ def _markdown(recipe: dict, splits: dict[str, dict], summary: dict) -> str:
         + ", ".join(
             f"`{k}` = {v:.3f}" if isinstance(v, float) else f"`{k}` = {v}"
             for k, v in summary.items()
+            if not isinstance(v, dict)
         ),
+        "",
+        "Splits where a model loses to the training mean: "
+        + ", ".join(f"{k} {v}" for k, v in summary["worse_than_mean_by_model"].items()),
         "",
     ]
     return "\n".join(lines)
@@ -206,6 +218,8 @@ def run_cross_operator(
     serial); the scores do not depend on where they ran (``seconds`` does).
     """
     recipe = json.loads(Path(path).read_text())
+    if isinstance(recipe["splits"], str):  # another recipe's splits, scored with these models
+        recipe["splits"] = json.loads(Path(recipe["splits"]).read_text())["splits"]
     out = Path(output_dir or recipe["output_dir"])
     out.mkdir(parents=True, exist_ok=True)
     names = list(recipe["splits"])
@@ -225,7 +239,7 @@ def run_cross_operator(
         "torch_threads": torch.get_num_threads(),
     }
     (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
-    (out / "results.md").write_text(_markdown(recipe, splits, summary))
+    (out / "results.md").write_text(_markdown(recipe, path, splits, summary))
     log(f"summary: {summary}\nwrote {out / 'results.json'} and {out / 'results.md'}")
     return results
 
