@@ -36,9 +36,9 @@ def dtype_name(dtype: torch.dtype) -> str:
 
 
 def check_finite(name: str, x: Tensor) -> None:
-    """Raises if ``x`` holds NaN or inf (``x - x`` is 0 exactly where ``x`` is finite: three
-    operations, where ``isfinite`` takes five)."""
-    if not bool((x - x).eq(0.0).all()):
+    """Raises if ``x`` (not empty) holds NaN or inf: ``max |x|`` is NaN or inf exactly then (two
+    tensor operations; ``isfinite(x).all()`` takes five in TorchScript, ``(x - x) == 0`` three)."""
+    if not float(x.abs().max()) < float("inf"):
         raise ValueError(f"{name} contains NaN or inf")
 
 

@@ -11,7 +11,6 @@ from collections.abc import Sequence
 from typing import Final
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ._checks import check_trailing
@@ -24,6 +23,8 @@ from .derivatives import (
 )
 
 __all__ = ["DerivativeFilter"]
+
+_PREDICTED = 11  # columns of the predicted rows (DerivativeFilter._update)
 
 
 class DerivativeFilter(nn.Module):
@@ -55,11 +56,12 @@ class DerivativeFilter(nn.Module):
     process_noise: Tensor
     initial_cov: Tensor
     measurement_var: Tensor
-    transition_t: Tensor
-    cov_map: Tensor
-    noise_entries: Tensor
-    symmetric_index: Tensor
-    initial_entries: Tensor
+    step_weight: Tensor
+    start_weight: Tensor
+    cov_index: Tensor
+    gate_bound: Tensor
+    zero: Tensor
+    one: Tensor
 
     def __init__(
         self,
@@ -85,47 +87,63 @@ class DerivativeFilter(nn.Module):
             "initial_cov", initial_covariance(measurement_noise, initial_std, dtype)
         )
         self.register_buffer("measurement_var", torch.tensor(measurement_noise**2, dtype=dtype))
-        # prediction F P F^T + Q as one product on vec(P): (F kron F) restricted to the six
-        # entries i <= j, then gathered back to 3 x 3 (symmetric by construction)
+        # one row per dimension: [m (3), vec P (9), x, 1] -> the 11 predicted columns
+        # [F m (3), s, nu, the six entries i <= j of F P F^T + Q (row 0 first)], where
+        # s = P_00 + sigma_r^2 and nu = x - (F m)_0 (the last input row is the bias)
         upper = [(i, j) for i in range(3) for j in range(i, 3)]
-        columns = torch.kron(transition, transition)[[3 * i + j for i, j in upper]]
-        self.register_buffer("transition_t", transition.transpose(0, 1).contiguous())
-        self.register_buffer("cov_map", columns)  # (6, 9): F.linear's layout
         first, second = [i for i, _ in upper], [j for _, j in upper]
-        self.register_buffer("noise_entries", noise[first, second])
-        self.register_buffer("initial_entries", self.initial_cov[first, second])
-        position = {pair: k for k, pair in enumerate(upper)}
+        cov_map = torch.kron(transition, transition)[[3 * i + j for i, j in upper]]  # (6, 9)
+        weight = torch.zeros(14, _PREDICTED, dtype=dtype)
+        weight[:3, :3] = transition.transpose(0, 1)
+        weight[3:12, 3] = cov_map[0]
+        weight[:3, 4], weight[12, 4] = -transition[0], 1.0
+        weight[3:12, 5:] = cov_map.transpose(0, 1)
+        weight[13, 3] = noise[0, 0] + self.measurement_var
+        weight[13, 5:] = noise[first, second]
+        self.register_buffer("step_weight", weight)
+        # the first sample: the prior [x0, 0, 0] with initial_cov, no prediction (nu = 0)
+        initial = self.initial_cov[first, second]
+        start = torch.zeros(2, _PREDICTED, dtype=dtype)
+        start[0, 0], start[1, 3], start[1, 5:] = 1.0, initial[0] + self.measurement_var, initial
+        self.register_buffer("start_weight", start)
+        position = {pair: 5 + k for k, pair in enumerate(upper)}
         self.register_buffer(
-            "symmetric_index",
+            "cov_index",
             torch.tensor([position[(min(i, j), max(i, j))] for i in range(3) for j in range(3)]),
         )
+        # the gate as 0-d tensors (comparing with a tensor is cheaper than with a float)
+        self.register_buffer("gate_bound", torch.tensor(self.gate_squared, dtype=dtype))
+        self.register_buffer("zero", torch.zeros((), dtype=dtype))
+        self.register_buffer("one", torch.ones(1, 1, dtype=dtype))
 
-    def _update(self, x: Tensor, mean: Tensor, entries: Tensor) -> tuple[Tensor, Tensor]:
+    def _update(self, predicted: Tensor, shape: list[int]) -> tuple[Tensor, Tensor]:
         """Kalman update with each dimension's scalar measurement, gated (class docstring).
 
         Args:
-            x: ``(*batch, n)`` samples.
-            mean: ``(*batch, n, 3)`` predicted mean.
-            entries: ``(*batch, n, 6)`` predicted covariance entries ``i <= j`` (row 0 first).
+            predicted: ``(*batch n, 11)``, per dimension ``[F m (3), s, nu, entries (6)]``:
+                the predicted mean, the innovation variance ``s``, the innovation ``nu`` and
+                the predicted covariance entries ``i <= j`` (row 0 first); rows of 2-D
+                products are the cheapest.
+            shape: ``(*batch, n)``.
 
         Returns:
-            The updated ``mean (*batch, n, 3)`` and ``cov (*batch, n, 3, 3)``:
-            ``P - g g^T s`` with gain ``g = P[0] / s``, on rows ``(*batch n, .)`` (two-dimensional
-            products are the cheapest); ``P`` gathered from its six entries and ``g_i g_j`` a
-            product of two numbers, so exactly symmetric.
+            ``mean (*batch, n, 3)``: ``F m + P[0] nu / s``, and ``cov (*batch, n, 3, 3)``:
+            ``P - g g^T s`` with gain ``g = P[0] / s``, ``P`` gathered from its six entries and
+            ``g_i g_j`` a product of two numbers, so exactly symmetric.
         """
-        flat_mean, entries = mean.reshape(-1, 3), entries.reshape(-1, 6)
-        innovation_var = entries[..., :1] + self.measurement_var  # s, (*batch n, 1)
-        innovation = x.reshape(-1, 1) - flat_mean[..., :1]
-        # |innovation| <= gate sqrt(s) squared: False for NaN too
-        accept = innovation.square() <= self.gate_squared * innovation_var
-        gain = torch.where(accept, entries[..., :3] / innovation_var, 0.0)
-        flat_mean = torch.addcmul(flat_mean, gain, torch.where(accept, innovation, 0.0))
-        outer = (gain.unsqueeze(-1) * gain.unsqueeze(-2)).view(-1, 9)
-        cov = torch.addcmul(
-            entries.index_select(-1, self.symmetric_index), outer, innovation_var, value=-1.0
+        s = predicted.narrow(-1, 3, 1)
+        block = predicted.narrow(-1, 4, 4)  # [nu, P[0]]
+        ratios = block / s  # [nu / s, g]
+        # nu^2 / s <= gate^2, i.e. |nu| <= gate sqrt(s): False for NaN too
+        accept = (ratios * block).narrow(-1, 0, 1) <= self.gate_bound
+        ratios = torch.where(accept, ratios, self.zero)
+        mean = torch.addcmul(
+            predicted.narrow(-1, 0, 3), block.narrow(-1, 1, 3), ratios.narrow(-1, 0, 1)
         )
-        return flat_mean.view(mean.shape), cov.view(mean.shape + (3,))
+        gain = ratios.narrow(-1, 1, 3)
+        outer = (gain.unsqueeze(-1) * gain.unsqueeze(-2)).view(-1, 9)
+        cov = torch.addcmul(predicted.index_select(-1, self.cov_index), outer, s, value=-1.0)
+        return mean.view(shape + [3]), cov.view(shape + [3, 3])
 
     @torch.jit.export
     def init_state(self, x0: Tensor) -> tuple[Tensor, Tensor]:
@@ -147,9 +165,9 @@ class DerivativeFilter(nn.Module):
 
     def start(self, x0: Tensor) -> tuple[Tensor, Tensor]:
         """:meth:`init_state` without the input checks (for ``torch.export``)."""
-        zero = torch.zeros_like(x0)
-        mean = torch.stack([x0, zero, zero], dim=-1)
-        return self._update(x0, mean, self.initial_entries.expand(x0.shape + (6,)))
+        column = x0.reshape(-1, 1)
+        rows = torch.cat([column, self.one.expand_as(column)], -1)
+        return self._update(rows.mm(self.start_weight), list(x0.shape))
 
     @torch.jit.export
     def step(
@@ -174,9 +192,10 @@ class DerivativeFilter(nn.Module):
         self, x: Tensor, mean: Tensor, cov: Tensor
     ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         """:meth:`step` without the input checks (for ``torch.export``)."""
-        predicted = (mean.reshape(-1, 3) @ self.transition_t).view(mean.shape)
-        entries = F.linear(cov.reshape(-1, 9), self.cov_map, self.noise_entries)  # (*batch n, 6)
-        mean, cov = self._update(x, predicted, entries)
+        column = x.reshape(-1, 1)
+        # the bias as a column of ones: TorchScript splits addmm into mm + add (other roundings)
+        rows = [mean.reshape(-1, 3), cov.reshape(-1, 9), column, self.one.expand_as(column)]
+        mean, cov = self._update(torch.cat(rows, -1).mm(self.step_weight), list(x.shape))
         return mean[..., 0], mean[..., 1], mean[..., 2], mean, cov
 
     def forward(
