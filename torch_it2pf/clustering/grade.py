@@ -36,11 +36,11 @@ def fcm_grades(z: Tensor, centers: Tensor, chi: Tensor) -> Tensor:
 
 def fcm_grades_from_exponent(z: Tensor, centers: Tensor, exponent: Tensor) -> Tensor:
     """:func:`fcm_grades` with the 0-d ``exponent = -1 / (chi - 1)`` precomputed (eq 6):
-    ``softmax_j(exponent log d_j)``. ``(*batch, n), (l, n) -> (*batch, l)``."""
+    ``softmax_j(exponent log d_j)``, the product and logarithm as one ``xlogy`` (the same
+    roundings). ``(*batch, n), (l, n) -> (*batch, l)``."""
     sq_dist = (z.unsqueeze(-2) - centers).square().sum(-1)
-    return torch.softmax(
-        torch.log(sq_dist.clamp_min(_smallest_normal(sq_dist.dtype))) * exponent, -1
-    )
+    floored = sq_dist.clamp_min(_smallest_normal(sq_dist.dtype))
+    return torch.softmax(torch.xlogy(exponent, floored), -1)
 
 
 def fcm_membership(z: Tensor, centers: Tensor, chi: float = 2.0) -> Tensor:
