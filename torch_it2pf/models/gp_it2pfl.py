@@ -280,8 +280,8 @@ class GPIT2PFL(nn.Module):
         _, std = self.membership.posterior(z[rows])
         level = uncertainty(prior[rows], std.square() / self.membership.outputscale)
         means, reference = fallback_statistics(prior, targets, level.squeeze(-1), quantile)
-        self.fallback_means.copy_(means)
-        self.fallback_reference.copy_(reference)
+        self.get_buffer("fallback_means").copy_(means)
+        self.get_buffer("fallback_reference").copy_(reference)
 
     def _fit_membership(self, z_filtered: Tensor, z_measured: Tensor) -> None:
         cfg = self.config
