@@ -192,7 +192,8 @@ def breakdown_rows(model, module, low_rank, x, repeats, warmup):
     Stages are the inference core's scripted methods timed alone on the state of a running
     stream: filter (eq 7), regressor and rule outputs (eq 11), membership (FCM eq 6, GP bounds
     eq 18-19), type reduction (eq 21-22); "rows" is everything after the filter (the three
-    middle stages, the output saturation and scaling)."""
+    middle stages, the output saturation and scaling; called alone it also rescales the
+    interval ends and the rule outputs, which the scripted ``step`` drops)."""
     x_t = x[:1]
     state = module.init_state(1)
     for row in x[:20]:
@@ -210,7 +211,7 @@ def breakdown_rows(model, module, low_rank, x, repeats, warmup):
         "step (all), exact": lambda: module.step(x_t, state),
         "input checks": lambda: module._check_step(x_t, state),
         "filter: z-score + derivative filter step (eq 7)": lambda: core.advance(x_t, state),
-        "rows: regressor .. output scaling": lambda: core._block(kin),
+        "rows: regressor .. output scaling": lambda: core._rows(kin),
         "regressor + rule outputs (eq 11)": lambda: core._rules(kin),
         "membership: FCM grade (eq 6)": lambda: grades(pos, core.centers, core.fcm_exponent),
         "membership: GP bounds (eq 18-19), exact": lambda: core.gp(pos, prior),
@@ -219,7 +220,7 @@ def breakdown_rows(model, module, low_rank, x, repeats, warmup):
             rules, lower.unsqueeze(-2), upper.unsqueeze(-2), core.vertices
         ),
         "step (all), low-rank variance (the default export)": lambda: low_rank.step(x_t, state),
-        "rows, low-rank variance": lambda: low_rank.core._block(kin),
+        "rows, low-rank variance": lambda: low_rank.core._rows(kin),
     }
     gp = model.membership
     eager_way = torch.jit.script(_eager_way_firing)

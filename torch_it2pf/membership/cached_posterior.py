@@ -5,16 +5,18 @@
     k_j = sigma_j^2 exp(-||z - Z*||^2 / (2 eta_j^2)),   mean = mu_j(z) + k_j^T w_j,
     var = sigma_j^2 - ||L_j^-1 k_j||^2,                  [LMF, UMF] = clamp(mean -/+ alpha std),
 
-rescaling the observation inputs by the length scale on every call. Here the exponent
+rescaling the observation inputs by the length scale on every call. The rules share the
+observation inputs ``Z*`` and each has one length scale, so here the exponent
 ``log sigma_j^2 - ||z - Z*_i||^2 / (2 eta_j^2)`` is expanded into
-``b_ji + A_ji . [z, z^2]`` with ``A``, ``b`` precomputed, so the whole kernel of every rule is one
-matrix product and one exponential; the correction ``k^T w`` and (after
-:func:`low_rank_variance`) the rank-``r`` variance projection are one batched product with the
-``(l, m, 1 + r)`` matrix ``projection = [w, B]``, else ``L^-1 k`` is a triangular solve with the
-cached Cholesky factor. (Storing ``L^-1`` instead, to fold the correction and the solve into
-one product, was slower at every batch size: the dense inverse reads twice the memory of the
-triangular solve.) The same numbers as the membership module up to rounding (the expanded
-square costs about ``1e-16 (|log sigma^2| + (|z|^2 + |Z*|^2) / eta^2)`` in the exponent).
+``b_ji + eta_j^-2 q_i`` with ``q_i = z . Z*_i - |z|^2 / 2 = [z, z^2] A_i`` one small product
+for all rules (``A (2 n, m)``, ``b (l, 1, m)`` precomputed) and one ``addcmul`` that lays the
+kernel out as ``(l, N, m)``; the correction ``k^T w`` and (after :func:`low_rank_variance`) the
+rank-``r`` variance projection are one batched product with the ``(l, m, 1 + r)`` matrix
+``projection = [w, B]``, else ``L^-1 k`` is a triangular solve with the cached Cholesky factor.
+(Storing ``L^-1`` instead, to fold the correction and the solve into one product, was slower at
+every batch size: the dense inverse reads twice the memory of the triangular solve.) The same
+numbers as the membership module up to rounding (the expanded square costs about
+``1e-16 (|log sigma^2| + (|z|^2 + |Z*|^2) / eta^2)`` in the exponent).
 
 The solve reads ``l m^2 / 2`` numbers per call (2 MiB for 8 rules, m = 256: more than a core's
 L2 cache), about 90 us of a 1 kHz streaming step. :func:`low_rank_variance` is the
@@ -31,7 +33,6 @@ differentiable in every hyperparameter, so gradient tuning substitutes them into
 from typing import Final
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
 __all__ = [
@@ -47,6 +48,7 @@ FACTOR_NAMES = (
     "inv_lengthscale",
     "inputs",
     "kernel_map",
+    "kernel_scale",
     "kernel_bias",
     "projection",
     "chol",
@@ -68,10 +70,10 @@ def posterior_factors(
 
     Returns:
         ``{name: tensor}`` for :data:`FACTOR_NAMES`: ``inv_lengthscale (l, 1, 1)``, scaled
-        observation inputs ``(l, m, n)``, the kernel exponent's map ``A (l m, 2 n)`` and bias
-        ``b (l m,)`` (module docstring), the posterior weights as ``projection (l, m, 1)``,
-        Cholesky factors ``(l, m, m)``, kernel variances ``(l, 1)``, ``band = alpha [-1, 1]``
-        ``(2, 1, 1)``.
+        observation inputs ``(l, m, n)``, the kernel exponent's map ``A (2 n, m)``, scale
+        ``eta^-2 (l, 1, 1)`` and bias ``b (l, 1, m)`` (module docstring), the posterior
+        weights as ``projection (l, m, 1)``, Cholesky factors ``(l, m, m)``, kernel variances
+        ``(l,)``, ``band = alpha [-1, 1]`` ``(2, 1, 1)``.
     """
     m = membership.chol.shape[-1] if used else 0
     if refactorize and used:
@@ -79,20 +81,20 @@ def posterior_factors(
     else:
         chol, weights = membership.chol[:, :m, :m], membership.weights[:, :m]
     inv_ell = (1.0 / membership.lengthscale).reshape(-1, 1, 1)
-    scaled = membership.train_x[:m].unsqueeze(0) * inv_ell  # (l, m, n)
-    l, n = inv_ell.shape[0], scaled.shape[-1]
-    # exponent = log s^2 - |Z*/eta|^2 / 2 + (Z*/eta^2) . z - |z|^2 / (2 eta^2)
-    square = (-0.5 * inv_ell.square()).expand(l, m, n)
-    kernel_map = torch.cat([scaled * inv_ell, square], -1).reshape(l * m, 2 * n)
+    observed = membership.train_x[:m]  # (m, n), shared by the rules
+    scaled = observed.unsqueeze(0) * inv_ell  # (l, m, n)
+    # exponent = log s^2 - |Z*/eta|^2 / 2 + (z . Z* - |z|^2 / 2) / eta^2
+    kernel_map = torch.cat([observed, torch.full_like(observed, -0.5)], -1).T.contiguous()
     log_outputscale = membership.outputscale.log().reshape(-1, 1)
     return {
         "inv_lengthscale": inv_ell,
         "inputs": scaled,
         "kernel_map": kernel_map,
-        "kernel_bias": (log_outputscale - 0.5 * scaled.square().sum(-1)).reshape(l * m),
+        "kernel_scale": inv_ell.square(),
+        "kernel_bias": (log_outputscale - 0.5 * scaled.square().sum(-1)).unsqueeze(1),
         "projection": weights.unsqueeze(-1),
         "chol": chol,
-        "outputscale": membership.outputscale.reshape(-1, 1),
+        "outputscale": membership.outputscale.reshape(-1),
         "band": membership.alpha
         * torch.tensor([-1.0, 1.0], dtype=inv_ell.dtype, device=inv_ell.device).reshape(2, 1, 1),
     }
@@ -128,29 +130,27 @@ class CachedGPPosterior(nn.Module):
         Returns:
             ``(lower, upper)``, each ``(N, l)``, with ``0 <= lower <= upper <= 1``.
         """
-        lower, upper, _ = self.interval(z, prior)
+        lower, upper = self.interval(z, prior)[0].unbind(0)
         return lower, upper
 
     @torch.jit.export
-    def interval(self, z: Tensor, prior: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """:meth:`forward` and the posterior variance ``var_j(z)`` as ``(l, N)`` (floored at the
-        dtype's tiny)."""
-        rules, m = self.chol.size(0), self.chol.size(-1)
-        exponent = F.linear(torch.cat([z, z * z], -1), self.kernel_map, self.kernel_bias)
-        k_star = exponent.exp().view(z.size(0), rules, m).transpose(0, 1)  # (l, N, m)
-        projected = k_star @ self.projection  # (l, N, 1 + r): [k^T w, k^T B]
-        mean = prior + projected[..., 0].transpose(0, 1)
-        if self.basis.size(-1) > 0:
-            variance = self.outputscale - projected[..., 1:].square().sum(-1)
+    def interval(self, z: Tensor, prior: Tensor) -> tuple[Tensor, Tensor]:
+        """:meth:`forward` as one ``(2, N, l)`` tensor ``[lower; upper]`` and the posterior
+        variance ``var_j(z)`` as ``(N, l)`` (floored at the dtype's tiny)."""
+        offset = torch.cat([z, z * z], -1).mm(self.kernel_map)  # (N, m): z . Z* - |z|^2 / 2
+        k_star = torch.addcmul(self.kernel_bias, self.kernel_scale, offset).exp()  # (l, N, m)
+        # (N, l, 1 + r): [k^T w, k^T B]
+        projected = torch.bmm(k_star, self.projection).transpose(0, 1)
+        mean = prior + projected.select(-1, 0)
+        rank = self.basis.size(-1)
+        if rank > 0:
+            variance = self.outputscale - projected.narrow(-1, 1, rank).square().sum(-1)
         else:
             v = torch.linalg.solve_triangular(self.chol, k_star.transpose(1, 2), upper=False)
-            variance = self.outputscale - v.square().sum(-2)  # (l, N)
-        variance = variance.clamp_min(self.tiny)
-        std = variance.sqrt().transpose(0, 1)
-        lower, upper = (
-            torch.addcmul(mean, std, self.band).clamp(0.0, 1.0).unbind(0)
-        )  # mean -/+ alpha std
-        return lower, upper, variance
+            variance = self.outputscale - v.square().sum(-2).transpose(0, 1)
+        variance = variance.clamp_min(self.tiny)  # (N, l)
+        # mean -/+ alpha std
+        return torch.addcmul(mean, variance.sqrt(), self.band).clamp(0.0, 1.0), variance
 
 
 def exact_variance(posterior: CachedGPPosterior) -> None:
@@ -190,7 +190,7 @@ def low_rank_variance(
     with torch.no_grad():
         query = probes.to(posterior.chol).unsqueeze(0) * posterior.inv_lengthscale
         sq = torch.cdist(posterior.inputs, query).square()
-        k_star = posterior.outputscale.unsqueeze(-1) * torch.exp(-0.5 * sq)  # (l, m, M)
+        k_star = posterior.outputscale.reshape(-1, 1, 1) * torch.exp(-0.5 * sq)  # (l, m, M)
         v = torch.linalg.solve_triangular(posterior.chol, k_star, upper=False)
         u, sigma, _ = torch.linalg.svd(v, full_matrices=False)
         keep = int((sigma > tolerance**0.5).sum(-1).max())

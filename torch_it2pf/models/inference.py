@@ -145,8 +145,8 @@ def inference_tensors(
         "input_std": model.input_scaler.std,
         "output_shift": shift,
         "output_scale": scale,
-        # (3, p): y = (y_l + y_r) / 2 (eq 23), y_l, y_r rescaled by one addcmul
-        "output_factors": scale * scale.new_tensor([[0.5], [1.0], [1.0]]),
+        # (p,): y = (y_l + y_r) / 2 (eq 23) rescaled by one addcmul
+        "output_half_scale": 0.5 * scale,
         "rule_shift": shift.unsqueeze(-1),
         "rule_scale": scale.unsqueeze(-1),
         "centers": gp.centers,
@@ -255,52 +255,44 @@ class FuzzyInference(nn.Module):
 
     def firing(self, pos: Tensor) -> tuple[Tensor, Tensor]:
         """LMF and UMF ``(N, l)`` at filtered z-scores ``pos (N, n)`` (eq 6, 18-19)."""
-        _, lower, upper, _ = self._grades(pos)
+        lower, upper = self._grades(pos)[1].unbind(0)
         return lower, upper
 
-    def _grades(self, pos: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        """FCM grades, LMF and UMF, each ``(N, l)``, and the GP variance ``(l, N)`` (type-1:
-        the grades four times)."""
+    def _grades(self, pos: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """FCM grades ``(N, l)``, ``[LMF; UMF]`` ``(2, N, l)`` and the GP variance ``(N, l)``
+        (type-1: the grades as both bounds and as the variance)."""
         prior = fcm_grades_from_exponent(pos, self.centers, self.fcm_exponent)
         if not self.use_gp:
-            return prior, prior, prior, prior
-        lower, upper, variance = self.gp.interval(pos, prior)
-        return prior, lower, upper, variance
+            return prior, prior.expand(2, -1, -1), prior
+        bounds, variance = self.gp.interval(pos, prior)
+        return prior, bounds, variance
 
-    def _block(self, kin: Tensor) -> InferenceOutput:
-        """:meth:`forward` on one block of kinematics ``kin (N, n, 3)``."""
+    def _block(self, kin: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """:meth:`forward` on one block of kinematics ``kin (N, n, 3)`` in normalised units:
+        ``[y_l, y_r]`` ``(N, 2, p)`` (eq 21-22), ``[LMF; UMF]`` ``(2, N, l)`` and the rule
+        outputs ``(N, p, l)``."""
         rules = self._rules(kin)
-        prior, lower, upper, variance = self._grades(kin[..., 0])
+        prior, bounds, variance = self._grades(kin[..., 0])
+        weights = bounds.unsqueeze(-2).unbind(0)  # lower, upper as (N, 1, l)
         if self.vertex_reduction and kin.size(0) <= self.vertex_rows:
-            y_l, y_r = reduce_vertices(
-                rules, lower.unsqueeze(-2), upper.unsqueeze(-2), self.vertices
-            )
+            y_l, y_r = reduce_vertices(rules, weights[0], weights[1], self.vertices)
         else:
             temperature: Tensor | None = None
             if self.method == "soft":
                 temperature = self.temperature
-            y_l, y_r = type_reduce(
-                self.method, rules, lower.unsqueeze(-2), upper.unsqueeze(-2), temperature
-            )
+            y_l, y_r = type_reduce(self.method, rules, weights[0], weights[1], temperature)
         interval = torch.stack([y_l, y_r], 1)  # (N, 2, p)
         if self.fallback:
-            ratio = (variance / self.gp.outputscale).transpose(0, 1)
             interval = blend_towards_estimate(
-                interval, prior, ratio, self.fallback_means, self.fallback_reference
+                interval,
+                prior,
+                variance / self.gp.outputscale,
+                self.fallback_means,
+                self.fallback_reference,
             )
         if self.guard_outputs:
             interval = _saturate(interval, self.output_lower, self.output_upper, self.output_margin)
-        # crisp output (eq 23) beside the interval, all three rescaled by one addcmul
-        ends = torch.cat([interval.sum(1, keepdim=True), interval], 1)
-        y, y_l, y_r = torch.addcmul(self.output_shift, ends, self.output_factors).unbind(1)
-        return (
-            y,
-            y_l,
-            y_r,
-            lower,
-            upper,
-            torch.addcmul(self.rule_shift, rules, self.rule_scale),
-        )
+        return interval, bounds, rules
 
     def forward(self, pos: Tensor, vel: Tensor, acc: Tensor) -> InferenceOutput:
         """Prediction from filtered z-scores and their derivatives, each ``(N, n)``.
@@ -312,16 +304,30 @@ class FuzzyInference(nn.Module):
         return self._rows(torch.stack([pos, vel, acc], -1))
 
     def _rows(self, kin: Tensor) -> InferenceOutput:
-        """:meth:`forward` on kinematics ``kin (N, n, 3)``, in blocks of ``block_rows``."""
+        """:meth:`forward` on kinematics ``kin (N, n, 3)``, in blocks of ``block_rows``.
+
+        The outputs are rescaled and split after the blocks, each on its own, so that a caller
+        needing only ``y`` (the streaming ``step``) runs none of the others: TorchScript drops
+        them."""
         if kin.size(0) <= self.block_rows:
-            return self._block(kin)
-        parts: list[InferenceOutput] = []
-        for start in range(0, kin.size(0), self.block_rows):
-            parts.append(self._block(kin[start : start + self.block_rows]))
-        out: list[Tensor] = []
-        for k in range(6):
-            out.append(torch.cat([part[k] for part in parts]))
-        return out[0], out[1], out[2], out[3], out[4], out[5]
+            interval, bounds, rules = self._block(kin)
+        else:
+            parts: list[tuple[Tensor, Tensor, Tensor]] = []
+            for start in range(0, kin.size(0), self.block_rows):
+                parts.append(self._block(kin[start : start + self.block_rows]))
+            interval = torch.cat([part[0] for part in parts])
+            bounds = torch.cat([part[1] for part in parts], 1)
+            rules = torch.cat([part[2] for part in parts])
+        y = torch.addcmul(self.output_shift, interval.sum(1), self.output_half_scale)  # eq 23
+        ends = torch.addcmul(self.output_shift, interval, self.output_scale)  # (N, 2, p)
+        return (
+            y,
+            ends.select(1, 0),
+            ends.select(1, 1),
+            bounds.select(0, 0),
+            bounds.select(0, 1),
+            torch.addcmul(self.rule_shift, rules, self.rule_scale),
+        )
 
     # ------------------------------------------------------------------ sequences and streams
     @torch.jit.export
@@ -347,7 +353,9 @@ class FuzzyInference(nn.Module):
         """Filter state after sample ``x_t (B, n)``; a stream not yet started restarts on it."""
         started = state[2]
         z = (x_t - self.input_mean) / self.input_std
-        if bool(started.all()):  # the running stream: its all-True flags stay as they are
+        # one stream's flag is read as it is: cheaper than all() in TorchScript
+        running = bool(started) if started.size(0) == 1 else bool(started.all())
+        if running:  # the running streams: their all-True flags stay as they are
             _, _, _, mean, cov = self.derivative_filter.step(z, state[0], state[1])
             return mean, cov, started
         mean, cov = self.derivative_filter.init_state(z)
