@@ -288,7 +288,8 @@ def test_forward_in_blocks_equals_one_block(models, recorded):
     predictor = build_predictor(models["gp_it2pfl"])
     x = probe_inputs(models["gp_it2pfl"], batch=3, steps=50, seed=4)
     whole = predictor.forward_details(x)
-    predictor.block_rows = 7  # 150 rows in 22 blocks, the last one short
+    assert predictor.core.block_rows >= 150  # one block above
+    predictor.core.block_rows = 7  # 150 rows in 22 blocks, the last one short
     for blocked, single in zip(predictor.forward_details(x), whole, strict=True):
         torch.testing.assert_close(blocked, single, rtol=0, atol=1e-12)
 

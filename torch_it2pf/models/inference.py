@@ -200,6 +200,30 @@ class FuzzyInference(nn.Module):
     vertex_reduction: Final[bool]
     vertex_rows: Final[int]
     affine: Final[bool]
+    # the buffers (inference_tensors, vertex_matrix), typed for the type checker
+    affine_bias: Tensor
+    affine_weights: Tensor
+    centers: Tensor
+    chi: Tensor
+    consequents: Tensor
+    fcm_exponent: Tensor
+    input_mean: Tensor
+    input_std: Tensor
+    output_half_scale: Tensor
+    output_lower: Tensor
+    output_margin: Tensor
+    output_scale: Tensor
+    output_shift: Tensor
+    output_upper: Tensor
+    rule_scale: Tensor
+    rule_shift: Tensor
+    support_lower: Tensor
+    support_margin: Tensor
+    support_upper: Tensor
+    temperature: Tensor
+    fallback_means: Tensor
+    fallback_reference: Tensor
+    vertices: Tensor
 
     def __init__(self, model) -> None:
         super().__init__()
