@@ -80,11 +80,14 @@ def test_in_distribution_frames_are_unchanged_and_far_frames_take_the_estimate(d
 
 
 def test_exported_and_reloaded_models_keep_the_fallback(data, pair, tmp_path):
-    _, model = pair
+    plain, model = pair
     _, test = data.split(test_episodes=[3])
     far = test.x * 5.0
     with torch.no_grad():
         eager = model.predict(far, data.dt, test.episode_index)
+        # the fallback moves these predictions, so an export that lost it would differ
+        moved = (eager - plain.predict(far, data.dt, test.episode_index)).abs().max()
+    assert float(moved) > 1e-3
     for low_rank in (False, None):
         module = export_model(model, tmp_path / "m.pt", low_rank=low_rank)
         with torch.no_grad():

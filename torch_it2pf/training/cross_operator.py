@@ -151,20 +151,21 @@ def summarise(
     """The recipe's ``summary`` from its per-split results (see the module docstring)."""
     rows = list(splits.values())
     labels = [label for label in rows[0]["rmse"] if label != "training mean"]
+    worse = {
+        label: sum(r["rmse"][label] > r["rmse"]["training mean"] for r in rows) for label in labels
+    }
     summary: dict = {}
     if gp in labels:
         if nn in labels:
             summary["geomean_ratio_vs_nn"] = _geomean([r["rmse"][gp] / r["rmse"][nn] for r in rows])
-        summary["worse_than_mean"] = sum(r["rmse"][gp] > r["rmse"]["training mean"] for r in rows)
+        summary["worse_than_mean"] = worse[gp]
         summary["max_output_excess"] = max(r["output_excess"][gp] for r in rows)
         if type1 in labels:
             summary["geomean_ratio_it2_vs_type1"] = _geomean(
                 [r["rmse"][gp] / r["rmse"][type1] for r in rows]
             )
     summary["splits"] = len(rows)
-    summary["worse_than_mean_by_model"] = {
-        label: sum(r["rmse"][label] > r["rmse"]["training mean"] for r in rows) for label in labels
-    }
+    summary["worse_than_mean_by_model"] = worse
     return summary
 
 
