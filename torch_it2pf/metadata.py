@@ -65,6 +65,7 @@ class ModelMetadata:
         derived: forward-kinematics features by name (``data/derived.py``).
         context: per-episode context features by name (``data/context.py``).
         frames: task frames by name (``data/context.py``).
+        clocks: phase clocks by name (``data/clock.py``).
         split: the split's segments (``DatasetSplit.to_dict``).
         train_episodes, val_episodes, test_episodes: episode indices of each part.
         input_bounds, workspace_bounds: training range of the inputs and of the outputs.
@@ -86,6 +87,7 @@ class ModelMetadata:
     derived: dict = field(default_factory=dict)
     context: dict = field(default_factory=dict)
     frames: dict = field(default_factory=dict)
+    clocks: dict = field(default_factory=dict)
     split: dict | None = None
     train_episodes: tuple[int, ...] = ()
     val_episodes: tuple[int, ...] = ()
@@ -106,7 +108,7 @@ _STRINGS = (
     "output_names",
 )
 _EPISODES = ("train_episodes", "val_episodes", "test_episodes")
-_DICTS = ("dataset", "derived", "context", "frames", "split", "selection", "tuned")
+_DICTS = ("dataset", "derived", "context", "frames", "clocks", "split", "selection", "tuned")
 
 
 def _strings(value: object, key: str) -> tuple[str, ...]:

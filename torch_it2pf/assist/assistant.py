@@ -124,6 +124,7 @@ class Assistant:
         self.context: dict[str, np.ndarray] | None = None
         self._default: np.ndarray | None = None
         self._frame_bounds = frame_bounds
+        self._clocks = signals.clock_states(CONTROL_DT)
 
     @classmethod
     def build(
@@ -185,6 +186,8 @@ class Assistant:
             self.safety.reset(self._default)
         self.last, self.raw_target, self.context = None, None, None
         self._readings = []
+        for clock in self._clocks:
+            clock.reset()
 
     def _latch_context(self, leader_target, obs, readings) -> None:
         value = self.signals.read_context(obs, readings, leader_target)
@@ -218,7 +221,8 @@ class Assistant:
         if self.context is None:
             self._latch_context(leader_target, obs, readings)
         origin = self.signals.origin_value(leader_target, obs, readings, self.context)
-        x = self.signals.model_input(leader_target, obs, readings, self.context, origin)
+        clocks = self.signals.tick_clocks(self._clocks, leader_target, obs, readings)
+        x = self.signals.model_input(leader_target, obs, readings, self.context, origin, clocks)
         self.last = self.predictor.step(x)
         target = self.signals.compose(self.last.y, self._default, origin)
         if self.safety is not None:

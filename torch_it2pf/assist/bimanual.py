@@ -88,12 +88,13 @@ class BimanualAssist:
                 f"({', '.join(self.assisted_keys)}), got {list(start_joints)}"
             )
         meta = predictor.metadata
-        if meta.get("frames") or meta.get("context"):
+        if meta.get("frames") or meta.get("context") or meta.get("clocks"):
             raise ValueError(
                 f"the model uses task frames {sorted(meta.get('frames') or {})} / "
-                f"context {sorted(meta.get('context') or {})}; the assisted "
-                "teleoperator has no tracker and does not apply them (use "
-                "it2pf-assist, or train without frames and context)"
+                f"context {sorted(meta.get('context') or {})} / phase clocks "
+                f"{sorted(meta.get('clocks') or {})}; the assisted teleoperator has no "
+                "tracker and does not apply them (use it2pf-assist, or train without "
+                "frames, context and clocks)"
             )
         table = {
             k: {"shape": (len(self.action_keys),), "names": self.action_keys}

@@ -67,8 +67,9 @@ def training_inputs(metadata: dict) -> list[np.ndarray]:
     """The training episodes' model inputs of a checkpoint, from the dataset in its metadata.
 
     Needs ``dataset.root``, ``train_episodes`` and the input selection (:func:`input_spec`).
-    A checkpoint with ``context`` or ``frames`` gets its inputs as the trainer made them
-    (:func:`torch_it2pf.training.prepared.prepare_data`): context held, framed columns shifted.
+    A checkpoint with ``context``, ``frames`` or ``clocks`` gets its inputs as the trainer made
+    them (:func:`torch_it2pf.training.prepared.prepare_data`): context held, framed columns
+    shifted, clocks run.
 
     Raises:
         ValueError: naming what is missing.
@@ -80,7 +81,7 @@ def training_inputs(metadata: dict) -> list[np.ndarray]:
             "training inputs to calibrate the safety layer (train with "
             "it2pf-train, or run without safety)"
         )
-    if metadata.get("context") or metadata.get("frames"):
+    if metadata.get("context") or metadata.get("frames") or metadata.get("clocks"):
         from torch_it2pf.training.config import DataConfig, SplitConfig
         from torch_it2pf.training.prepared import config_from_metadata, prepare_data
 

@@ -10,7 +10,9 @@ LeRobot features it was fitted on (:mod:`torch_it2pf.data.recording`): ``input_s
 * ``observation.object_pose`` / ``observation.goal_pose``: the tracker's live reading
   (:mod:`torch_it2pf.sim.tracker`); a live object pose is the causal-confusion trap (README);
 * ``context.NAME``: the context's source read once, at the moment the checkpoint names
-  (``start``: the first reading of the episode), then held.
+  (``start``: the first reading of the episode), then held;
+* ``clock.NAME``: a phase clock (:mod:`torch_it2pf.data.clock`) run by the loop from its own
+  steps and, for a ``dwell`` clock, the leader's samples.
 
 Outputs ``action`` elements ``follower_<c>`` (the commanded target) or ``observation.follower_ee``
 elements ``<c>`` (the reached pose) are written into component ``c`` of the follower's target,
@@ -24,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from torch_it2pf.data.clock import CLOCK_PREFIX, ClockState, PhaseClock
 from torch_it2pf.data.context import CONTEXT_PREFIX
 from torch_it2pf.data.selection import resolve_selection
 
@@ -37,9 +40,13 @@ _POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 Block = tuple[str, tuple[int, ...]]  # (source, indices into that source's vector)
 
 
-def loop_features(target_names: dict[str, tuple[str, ...]], context: dict | None = None) -> dict:
+def loop_features(
+    target_names: dict[str, tuple[str, ...]],
+    context: dict | None = None,
+    clocks: dict | None = None,
+) -> dict:
     """The feature table the loop can serve: recorded features by their element names, plus the
-    checkpoint's ``context`` records as ``context.NAME``."""
+    checkpoint's ``context`` records as ``context.NAME`` and its ``clocks`` as ``clock.NAME``."""
     lead, follow = list(target_names["leader"]), list(target_names["follower"])
     table = {
         "action": [f"leader_{n}" for n in lead] + [f"follower_{n}" for n in follow],
@@ -49,6 +56,8 @@ def loop_features(target_names: dict[str, tuple[str, ...]], context: dict | None
     }
     for name, record in (context or {}).items():
         table[CONTEXT_PREFIX + name] = list(record["names"])
+    for name in clocks or {}:
+        table[CLOCK_PREFIX + name] = PhaseClock.spec()["names"]
     return {k: {"dtype": "float64", "shape": (len(v),), "names": v} for k, v in table.items()}
 
 
@@ -102,9 +111,11 @@ def _block(key: str, names: tuple[str, ...], target_names: dict, context: dict, 
     if key.startswith(CONTEXT_PREFIX) and key.removeprefix(CONTEXT_PREFIX) in context:
         name = key.removeprefix(CONTEXT_PREFIX)
         return f"context:{name}", tuple(list(context[name]["names"]).index(n) for n in names)
+    if key.startswith(CLOCK_PREFIX):
+        return f"clock:{key.removeprefix(CLOCK_PREFIX)}", (0,)
     raise ValueError(
         f"input feature {key!r} is not available in the closed loop; valid: "
-        f"{[*INPUT_SOURCES, *LIVE_TRACKED]} and the checkpoint's context.NAME"
+        f"{[*INPUT_SOURCES, *LIVE_TRACKED]} and the checkpoint's context.NAME and clock.NAME"
     )
 
 
@@ -123,6 +134,8 @@ class SignalMap:
         origin: the frames' origin blocks, concatenated into one origin vector (``()``: none).
         frame_inputs, frame_outputs: ``(column, origin position)`` of every shifted input /
             output column.
+        clocks: ``(name, record, source block)`` of each phase clock (the source ``("", ())``
+            for an ``elapsed`` clock).
     """
 
     input_source: str
@@ -135,6 +148,7 @@ class SignalMap:
     origin: tuple[Block, ...] = field(default=())
     frame_inputs: tuple[tuple[int, int], ...] = field(default=())
     frame_outputs: tuple[tuple[int, int], ...] = field(default=())
+    clocks: tuple[tuple[str, dict, Block], ...] = field(default=())
 
     def __post_init__(self) -> None:
         if not self.blocks:
@@ -150,7 +164,8 @@ class SignalMap:
             ValueError: naming the missing or unknown feature or element, or a width mismatch.
         """
         context = metadata.get("context") or {}
-        table = loop_features(target_names, context)
+        clock_records = metadata.get("clocks") or {}
+        table = loop_features(target_names, context, clock_records)
         blocks, outputs = [], []
         for role, into, width in (("input", blocks, n_inputs), ("output", outputs, n_outputs)):
             selections = resolve_selection(_specs(metadata, role), table)
@@ -172,6 +187,13 @@ class SignalMap:
             sel = resolve_selection(record["source"], table)[0]
             source, index = _block(sel.key, sel.names, target_names, {}, "input")
             ctx.append((name, source, index))
+        clocks = []
+        for name, record in clock_records.items():
+            block: Block = ("", ())
+            if record.get("source"):
+                sel = resolve_selection(record["source"], table)[0]
+                block = _block(sel.key, sel.names, target_names, {}, "input")
+            clocks.append((name, dict(record), block))
         origin, shifted, offset = [], {"input": [], "output": []}, 0
         for frame in (metadata.get("frames") or {}).values():
             origin += [
@@ -195,6 +217,7 @@ class SignalMap:
             tuple(origin),
             tuple(shifted["input"]),
             tuple(shifted["output"]),
+            tuple(clocks),
         )
 
     @property
@@ -228,9 +251,25 @@ class SignalMap:
             out[name] = value
         return out
 
+    def clock_states(self, dt: float) -> list[ClockState]:
+        """One running clock per phase clock, in :attr:`clocks` order."""
+        return [
+            ClockState(r["kind"], dt, r.get("radius", 1.0), r["cap"]) for _, r, _ in self.clocks
+        ]
+
+    def tick_clocks(
+        self, states: list[ClockState], leader_target, obs, readings=None
+    ) -> dict[str, np.ndarray]:
+        """Advance every clock by one step; their values ``{name: (1,)}`` now."""
+        out = {}
+        for (name, _, (source, index)), state in zip(self.clocks, states, strict=True):
+            x = self._read(source, index, leader_target, obs, readings, {}) if source else None
+            out[name] = np.array([state.update(x)])
+        return out
+
     @staticmethod
     def _read(
-        source: str, index: tuple[int, ...], leader_target, obs, readings, context
+        source: str, index: tuple[int, ...], leader_target, obs, readings, context, clocks=None
     ) -> np.ndarray | None:
         if source == "leader_target":
             vec = leader_target
@@ -238,12 +277,16 @@ class SignalMap:
             vec = obs.get("leader_pose")
         elif source.startswith("tracked:"):
             vec = None if readings is None else readings.get(source.removeprefix("tracked:"))
+        elif source.startswith("clock:"):
+            vec = (clocks or {}).get(source.removeprefix("clock:"))
         else:
             vec = (context or {}).get(source.removeprefix("context:"))
         return None if vec is None else np.asarray(vec, dtype=np.float64)[list(index)]
 
-    def _gather(self, blocks, leader_target, obs, readings, context) -> np.ndarray | None:
-        parts = [self._read(s, i, leader_target, obs, readings, context) for s, i in blocks]
+    def _gather(
+        self, blocks, leader_target, obs, readings, context, clocks=None
+    ) -> np.ndarray | None:
+        parts = [self._read(s, i, leader_target, obs, readings, context, clocks) for s, i in blocks]
         return None if any(p is None for p in parts) else np.concatenate(parts)
 
     def origin_value(
@@ -265,10 +308,12 @@ class SignalMap:
         readings: dict | None = None,
         context: dict | None = None,
         origin: np.ndarray | None = None,
+        clocks: dict | None = None,
     ) -> np.ndarray | None:
         """The model's input ``(n,)`` at this step (in the frame); None when a sample is
-        missing (the leader's, a tracker reading, the context or the origin)."""
-        x = self._gather(self.blocks, leader_target, obs, readings, context)
+        missing (the leader's, a tracker reading, the context or the origin). ``clocks``: the
+        phase clocks' values (:meth:`tick_clocks`)."""
+        x = self._gather(self.blocks, leader_target, obs, readings, context, clocks)
         if x is None or not self.frame_inputs:
             return x
         if origin is None:

@@ -88,6 +88,31 @@ class ContextConfig:
 
 
 @dataclass
+class ClockConfig:
+    """A phase clock ``clock.NAME`` (:mod:`torch_it2pf.data.clock`).
+
+    Attributes:
+        kind: ``elapsed`` (seconds since the episode's start) or ``dwell`` (seconds the source
+            has stayed within ``radius`` of where it came to rest).
+        source: ``dwell`` only: the limb's position, e.g. ``action[leader_x,leader_y,leader_z]``.
+        radius: ``dwell``'s rest radius in the source's units.
+        cap: the clock's largest value, seconds.
+    """
+
+    kind: str = ""
+    source: str = ""
+    radius: float = 0.002
+    cap: float = 60.0
+
+    def __post_init__(self) -> None:
+        if not self.kind:
+            raise ValueError(
+                "a clock needs kind (elapsed or dwell), e.g. --clocks.wait.kind dwell "
+                "--clocks.wait.source 'action[leader_x,leader_y,leader_z]'"
+            )
+
+
+@dataclass
 class FrameConfig:
     """A task frame (:mod:`torch_it2pf.data.context`): ``input`` / ``output`` elements minus
     ``origin``, one per origin element, in its order.
@@ -203,6 +228,8 @@ class DataConfig:
     context: dict[str, ContextConfig] = field(default_factory=dict)
     #: named task frames: input / output columns relative to an origin (data/context.py)
     frames: dict[str, FrameConfig] = field(default_factory=dict)
+    #: phase clocks, selectable as ``clock.NAME`` (data/clock.py)
+    clocks: dict[str, ClockConfig] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.input = split_specs(self.input) if self.input else []

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from torch_it2pf.data.clock import PhaseClock
 from torch_it2pf.data.context import ContextFeature, TaskFrame
 from torch_it2pf.data.derived import ForwardKinematicsFeature
 from torch_it2pf.data.selection import (
@@ -27,6 +28,7 @@ from torch_it2pf.data.source import LeRobotSource
 from torch_it2pf.data.splits import DatasetSplit, Segment, split_dataset
 from torch_it2pf.metadata import Bounds, ModelMetadata, write_metadata
 from torch_it2pf.training.config import (
+    ClockConfig,
     ContextConfig,
     DataConfig,
     DatasetConfig,
@@ -70,6 +72,7 @@ class PreparedData:
         y_all: ``(n_frames, p)`` float64 outputs of every dataset row (in the frame, if any).
         context: the context features by name (``context.NAME``).
         frames: the task frames by name (each column shifted by at most one).
+        clocks: the phase clocks by name (``clock.NAME``).
     """
 
     source: LeRobotSource
@@ -81,6 +84,7 @@ class PreparedData:
     y_all: np.ndarray
     context: dict[str, ContextFeature] = dataclasses.field(default_factory=dict)
     frames: dict[str, TaskFrame] = dataclasses.field(default_factory=dict)
+    clocks: dict[str, PhaseClock] = dataclasses.field(default_factory=dict)
 
     @property
     def fps(self) -> float:
@@ -134,6 +138,7 @@ class PreparedData:
                 derived={k: v.to_dict() for k, v in self.derived.items()},
                 context={k: v.to_dict() for k, v in self.context.items()},
                 frames={k: v.to_dict() for k, v in self.frames.items()},
+                clocks={k: v.to_dict() for k, v in self.clocks.items()},
                 split=self.split.to_dict(),
                 train_episodes=tuple(self.split.episodes("train")),
                 val_episodes=tuple(self.split.episodes("val")),
@@ -165,6 +170,11 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
         for name, c in config.context.items()
     }
     features.update({c.key: c.spec() for c in context.values()})
+    clocks = {
+        name: PhaseClock(name, c.kind, source.features, c.source, c.radius, c.cap)
+        for name, c in config.clocks.items()
+    }
+    features.update({c.key: c.spec() for c in clocks.values()})
     inputs = resolve_selection(config.input, features)
     outputs = resolve_selection(config.output, features)
     shared = {(s.key, i) for s in inputs for i in s.indices} & {
@@ -186,15 +196,18 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
                 f"two frames shift the same {role} column; each column may be in one frame only"
             )
     origins = [s for f in frames.values() for s in f.origin]
-    computed = set(derived) | {c.key for c in context.values()}
+    computed = set(derived) | {c.key for c in context.values()} | {c.key for c in clocks.values()}
     keys = {s.key for s in inputs + outputs + origins if s.key not in computed}
     keys |= {k for name, d in derived.items() for k in d.keys}
     keys |= {c.selection.key for c in context.values()}
+    keys |= {c.selection.key for c in clocks.values() if c.selection is not None}
     columns = source.read(sorted(keys))
     for name, feature in derived.items():
         columns[name] = feature.compute(columns)
-    for feature in context.values():
-        columns[feature.key] = feature.compute(columns, source.episodes)
+    for held in context.values():
+        columns[held.key] = held.compute(columns, source.episodes)
+    for clock in clocks.values():
+        columns[clock.key] = clock.compute(columns, source.episodes, 1.0 / source.fps)
     if split is None:
         s = config.split or SplitConfig()
         split = split_dataset(
@@ -213,7 +226,9 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
         x_all, y_all = frame.apply(x_all, y_all, frame.origin_values(columns))
     for what, values, selections in (("input", x_all, inputs), ("output", y_all, outputs)):
         _check_finite(values, what, column_labels(selections), split, source)
-    return PreparedData(source, inputs, outputs, derived, split, x_all, y_all, context, frames)
+    return PreparedData(
+        source, inputs, outputs, derived, split, x_all, y_all, context, frames, clocks
+    )
 
 
 def _check_finite(
@@ -268,6 +283,10 @@ def config_from_metadata(
         k: FrameConfig(v["origin_spec"], v["input"], v["output"])
         for k, v in metadata.get("frames", {}).items()
     }
+    clocks = config.clocks or {
+        k: ClockConfig(v["kind"], v.get("source", ""), v.get("radius", 0.002), v["cap"])
+        for k, v in metadata.get("clocks", {}).items()
+    }
     merged = DataConfig(
         dataset=dataset,
         input=config.input or metadata.get("input_spec", []),
@@ -276,6 +295,7 @@ def config_from_metadata(
         split=config.split or SplitConfig(),
         context=context,
         frames=frames,
+        clocks=clocks,
     )
     same = bool(recorded) and str(Path(dataset.root).expanduser().resolve()) == recorded.get("root")
     if config.split is None and not same:
