@@ -16,6 +16,7 @@ SHIPPED = {
     "hand_foot_block": "block",
     "hand_foot_conveyor": "conveyor",
     "peg_transfer": "peg_transfer",
+    "peg_transfer_16": "peg_transfer",
 }
 
 
