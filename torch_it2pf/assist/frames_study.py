@@ -3,7 +3,7 @@
 For every task given, from its train config ``trainers/assist/<task>.train.json`` (the user
 path: ``it2pf-train --config ...`` then ``it2pf-assist``), with the safety layer on:
 
-* ``leader only``: the config without its context and frames (the config's model);
+* ``leader only``: the config without its context, frames and clocks (the config's model);
 * ``frame/context``: the config as is, with the other models (GP-IT2PFL, the network, the GP
   regression: whichever the config does not name) under the same settings when ``--baselines``
   is given;
@@ -99,12 +99,12 @@ def _drivers(
     """``(label, model or None, tracker)`` of every driver of ``task`` not in ``skip``.
 
     The config's own model drives the ``leader only`` (its ``action`` inputs alone, without
-    context and frames), ``frame/context`` and tracker rows; with ``baselines`` the other models
-    of :data:`MODELS` run under the same settings, labelled by name."""
+    context, frames and clocks), ``frame/context`` and tracker rows; with ``baselines`` the other
+    models of :data:`MODELS` run under the same settings, labelled by name."""
     from torch_it2pf.registry import load_model
 
     own = config.get("model", {}).get("name", "gp_it2pfl")
-    plain = {k: v for k, v in config.items() if k not in ("context", "frames")}
+    plain = {k: v for k, v in config.items() if k not in ("context", "frames", "clocks")}
     plain["input"] = [s for s in config["input"] if s.startswith("action[")]
     framed = _fit(config, work / "frame")
     out: list[tuple[str, object, TrackerConfig | None]] = []

@@ -133,6 +133,8 @@ def _assistant_factory(args: AssistConfig):
             f", context {sorted(metadata.get('context', {}))}, frames "
             f"{sorted(metadata.get('frames', {}))}"
         )
+    if metadata.get("clocks"):
+        describe += f", clocks {sorted(metadata['clocks'])}"
     if any(str(s).startswith("observation.object_pose") for s in metadata.get("input_spec", [])):
         print(
             "warning: the model reads the object's live pose; in the loop the leader moves the "
