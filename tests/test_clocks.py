@@ -11,6 +11,7 @@ import torch
 from torch_it2pf.assist import Assistant, SafetyConfig, StreamingPredictor, calibrate, run_episode
 from torch_it2pf.assist.data import training_inputs
 from torch_it2pf.data.clock import ClockState, PhaseClock
+from torch_it2pf.data.source import LeRobotSource
 from torch_it2pf.data.splits import Segment
 from torch_it2pf.export import export_model
 from torch_it2pf.sim import make_env, make_operator
@@ -94,14 +95,7 @@ def test_elapsed_clock_equals_the_recorded_timestamps_and_round_trips():
     ],
 )
 def test_clock_errors_name_the_problem(kwargs, match):
-    features = prepare_data(
-        DataConfig(
-            DatasetConfig(str(ROOT)),
-            input=[LEADER],
-            output=["action[follower_y]"],
-            split=SplitConfig(train_episodes=[0], test_episodes=[1]),
-        )
-    ).source.features
+    features = LeRobotSource(ROOT).features
     with pytest.raises(ValueError, match=match):
         PhaseClock(features=features, **kwargs)
     with pytest.raises(ValueError, match="needs kind"):
@@ -159,17 +153,9 @@ def test_the_loop_runs_the_clocks_as_the_trainer_did_through_the_exported_file(f
         episode = run_episode(env, make_operator(env, 3002), assistant, max_steps=300)
         seen = np.array(inputs)[:, 3:]
         segment = [Segment(0, 0, len(episode))]
+        features = {"action": {"shape": (3,), "names": [f"leader_{c}" for c in "xyz"]}}
         for column, name in enumerate(("t", "wait")):
-            record = dict(predictor.metadata["clocks"][name])
-            features = {"action": {"shape": (3,), "names": [f"leader_{c}" for c in "xyz"]}}
-            clock = PhaseClock(
-                name,
-                record["kind"],
-                features,
-                record.get("source", ""),
-                record.get("radius", 0.002),
-                record["cap"],
-            )
+            clock = PhaseClock.from_record(name, predictor.metadata["clocks"][name], features)
             offline = clock.compute({"action": episode.leader_target}, segment, DT)[:, 0]
             np.testing.assert_allclose(seen[:, column], offline, atol=1e-12)
         assert seen[:, 1].max() > 0.3 and seen[:, 0][-1] == pytest.approx(2.99)

@@ -134,8 +134,8 @@ class SignalMap:
         origin: the frames' origin blocks, concatenated into one origin vector (``()``: none).
         frame_inputs, frame_outputs: ``(column, origin position)`` of every shifted input /
             output column.
-        clocks: ``(name, record, source block)`` of each phase clock (the source ``("", ())``
-            for an ``elapsed`` clock).
+        clocks: ``(clock, source block)`` of each phase clock (the source ``("", ())`` for an
+            ``elapsed`` clock).
     """
 
     input_source: str
@@ -148,7 +148,7 @@ class SignalMap:
     origin: tuple[Block, ...] = field(default=())
     frame_inputs: tuple[tuple[int, int], ...] = field(default=())
     frame_outputs: tuple[tuple[int, int], ...] = field(default=())
-    clocks: tuple[tuple[str, dict, Block], ...] = field(default=())
+    clocks: tuple[tuple[PhaseClock, Block], ...] = field(default=())
 
     def __post_init__(self) -> None:
         if not self.blocks:
@@ -189,11 +189,12 @@ class SignalMap:
             ctx.append((name, source, index))
         clocks = []
         for name, record in clock_records.items():
+            clock = PhaseClock.from_record(name, record, table)
             block: Block = ("", ())
-            if record.get("source"):
-                sel = resolve_selection(record["source"], table)[0]
+            if clock.selection is not None:
+                sel = clock.selection
                 block = _block(sel.key, sel.names, target_names, {}, "input")
-            clocks.append((name, dict(record), block))
+            clocks.append((clock, block))
         origin, shifted, offset = [], {"input": [], "output": []}, 0
         for frame in (metadata.get("frames") or {}).values():
             origin += [
@@ -253,18 +254,16 @@ class SignalMap:
 
     def clock_states(self, dt: float) -> list[ClockState]:
         """One running clock per phase clock, in :attr:`clocks` order."""
-        return [
-            ClockState(r["kind"], dt, r.get("radius", 1.0), r["cap"]) for _, r, _ in self.clocks
-        ]
+        return [clock.state(dt) for clock, _ in self.clocks]
 
     def tick_clocks(
         self, states: list[ClockState], leader_target, obs, readings=None
     ) -> dict[str, np.ndarray]:
         """Advance every clock by one step; their values ``{name: (1,)}`` now."""
         out = {}
-        for (name, _, (source, index)), state in zip(self.clocks, states, strict=True):
+        for (clock, (source, index)), state in zip(self.clocks, states, strict=True):
             x = self._read(source, index, leader_target, obs, readings, {}) if source else None
-            out[name] = np.array([state.update(x)])
+            out[clock.name] = np.array([state.update(x)])
         return out
 
     @staticmethod

@@ -26,10 +26,19 @@ import numpy as np
 from torch_it2pf.data.context import CONTEXT_PREFIX
 from torch_it2pf.data.selection import resolve_selection, select_columns
 
-__all__ = ["CLOCK_KINDS", "CLOCK_PREFIX", "ClockState", "PhaseClock"]
+__all__ = [
+    "CLOCK_KINDS",
+    "CLOCK_PREFIX",
+    "DEFAULT_CAP",
+    "DEFAULT_RADIUS",
+    "ClockState",
+    "PhaseClock",
+]
 
 CLOCK_PREFIX = "clock."
 CLOCK_KINDS = ("elapsed", "dwell")
+DEFAULT_RADIUS = 0.002  # dwell's rest radius, m: above a surgical tool's tremor
+DEFAULT_CAP = 60.0  # s
 
 
 class ClockState:
@@ -85,8 +94,8 @@ class PhaseClock:
         kind: str,
         features: dict[str, dict],
         source: str = "",
-        radius: float = 0.002,
-        cap: float = 60.0,
+        radius: float = DEFAULT_RADIUS,
+        cap: float = DEFAULT_CAP,
     ) -> None:
         if not name or any(c in name for c in ".[],"):
             raise ValueError(f"clock name {name!r} must be non-empty, without '.', '[', ']' or ','")
@@ -108,6 +117,12 @@ class PhaseClock:
             self.selection = selections[0]
         elif source:
             raise ValueError(f"clock {name!r}: an elapsed clock takes no source, got {source!r}")
+
+    @classmethod
+    def from_record(cls, name: str, record: dict, features: dict[str, dict]) -> PhaseClock:
+        """The clock a checkpoint's metadata records (inverse of :meth:`to_dict`)."""
+        kept = {k: record[k] for k in ("source", "radius", "cap") if k in record}
+        return cls(name, record["kind"], features, **kept)
 
     @property
     def key(self) -> str:

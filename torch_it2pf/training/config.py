@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import yaml
 
+from torch_it2pf.data.clock import DEFAULT_CAP, DEFAULT_RADIUS
 from torch_it2pf.data.selection import split_specs
 from torch_it2pf.parallel import RayConfig
 
@@ -101,8 +102,8 @@ class ClockConfig:
 
     kind: str = ""
     source: str = ""
-    radius: float = 0.002
-    cap: float = 60.0
+    radius: float = DEFAULT_RADIUS
+    cap: float = DEFAULT_CAP
 
     def __post_init__(self) -> None:
         if not self.kind:

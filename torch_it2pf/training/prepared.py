@@ -284,7 +284,7 @@ def config_from_metadata(
         for k, v in metadata.get("frames", {}).items()
     }
     clocks = config.clocks or {
-        k: ClockConfig(v["kind"], v.get("source", ""), v.get("radius", 0.002), v["cap"])
+        k: ClockConfig(**{f: v[f] for f in ("kind", "source", "radius", "cap") if f in v})
         for k, v in metadata.get("clocks", {}).items()
     }
     merged = DataConfig(
