@@ -1,6 +1,7 @@
 """Model selection inside the training part (training/selection.py) and the cross-operator
 recipe (training/cross_operator.py)."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -73,6 +74,39 @@ def test_selection_keeps_the_lower_validation_error_and_caps_the_folds(data):
     scores = report["scores"]
     assert len(scores["linear"]["fold_rmse"]) == 2
     assert report["chosen"] == min(scores, key=lambda k: scores[k]["geomean_rmse"])
+
+
+def _with_episode_constant_column(data, values):
+    """``data`` with input column 0 replaced by one constant per episode (like a context)."""
+    x_all = data.x_all.copy()
+    for segment in data.source.episodes:
+        x_all[segment.start : segment.stop, 0] = values.get(segment.episode, 0.0)
+    return dataclasses.replace(data, x_all=x_all)
+
+
+def test_selection_skips_a_fold_whose_training_rows_hold_a_constant_input(data):
+    """Episodes 0 and 1 share the column's value, so the fold trained on them cannot be fitted;
+    the other two folds score every candidate, and the skipped fold is logged and reported."""
+    shared = _with_episode_constant_column(data, {0: 1.0, 1: 1.0, 2: 2.0})
+    config = selection.SelectConfig({"two rules": {"n_rules": 2}, "three rules": {"n_rules": 3}})
+    messages = []
+    _, report = selection.select_model(
+        ModelConfig("gp_it2pfl", SMALL), shared, config, log=messages.append
+    )
+    assert report["skipped_folds"] == ["split by episode: train [0, 1], val [2]"]
+    assert len(report["folds"]) == 2
+    assert all(len(s["fold_rmse"]) == 2 for s in report["scores"].values())
+    name = shared.input_names[0]
+    assert any("skipping fold" in m and name in m for m in messages)
+
+
+def test_selection_names_the_column_when_every_fold_is_constant(data):
+    constant = _with_episode_constant_column(data, {0: 1.0, 1: 1.0, 2: 1.0})
+    config = selection.SelectConfig({"two rules": {"n_rules": 2}})
+    with pytest.raises(ValueError, match=r"constant in the training rows of every validation fold"):
+        selection.select_model(
+            ModelConfig("gp_it2pfl", SMALL), constant, config, log=lambda _: None
+        )
 
 
 def test_select_config_rejects_bad_values():
