@@ -10,8 +10,8 @@ Sections:
 * the GP membership hyperparameter fit alone (8 rules, m = 256 observations, the default
   config's), which does not grow with N: GPyTorch's ``ExactMarginalLogLikelihood`` with autograd
   and Adam (the reference the fit used to call), the plain-torch closed-form gradient with the
-  same Adam iterations (the default now) and L-BFGS (``optimizer="lbfgs"``), with the marginal
-  log-likelihood each reaches.
+  same Adam iterations (the default now), with a quarter, half and twice the steps, and L-BFGS
+  (``optimizer="lbfgs"``), with the marginal log-likelihood each reaches.
 
 Runs single-threaded unless ``--threads`` says otherwise.
 
@@ -24,6 +24,7 @@ import functools
 import math
 import os
 import time
+from pathlib import Path
 
 import gpytorch
 import torch
@@ -119,25 +120,25 @@ def membership_rows(n_iter: int, m: int) -> list[dict]:
     z_measured = model.input_scaler.transform(data.x)
     z_filtered = model.features(data.x, data.dt, data.episode_index)[0]
     centers, chi = model.membership.centers.clone(), float(model.membership.chi.detach())
+    # the default's Adam steps against a quarter, half and twice as many: the likelihood keeps
+    # rising with the steps while sigma^2 shrinks, so no stopping rule reaches the default's
+    # likelihood sooner (it is not converged; L-BFGS converges to sigma^2 ~ 0)
+    runs = [("gpytorch + autograd, adam", "gpytorch", n_iter)]
+    runs += [("closed-form gradient, adam", "adam", n_iter)]
+    runs += [
+        (f"closed-form gradient, adam, {k} steps", "adam", k)
+        for k in sorted({max(1, n_iter // 4), max(1, n_iter // 2), 2 * n_iter})
+    ]
+    runs += [("closed-form gradient, lbfgs", "lbfgs", n_iter)]
     rows = []
-    for label in (
-        "gpytorch + autograd, adam",
-        "closed-form gradient, adam",
-        "closed-form gradient, lbfgs",
-    ):
+    for label, optimizer, steps in runs:
         gp = GPMembership(centers, chi)
         gp.fit(z_filtered, z_measured, n_observations=m, learn_hyperparameters=False)
         start = time.perf_counter()
-        if label.startswith("gpytorch"):
-            gpytorch_adam(gp, n_iter)
+        if optimizer == "gpytorch":
+            gpytorch_adam(gp, steps)
         else:
-            gp.fit(
-                z_filtered,
-                z_measured,
-                n_observations=m,
-                n_iter=n_iter,
-                optimizer=label.split(", ")[1],
-            )
+            gp.fit(z_filtered, z_measured, n_observations=m, n_iter=steps, optimizer=optimizer)
         seconds = time.perf_counter() - start
         mll = gp.marginal_log_likelihood()
         with torch.no_grad():
@@ -228,9 +229,10 @@ def main() -> None:
             "load_average": load,
         },
     )
-    if not args.quick:
-        plot(fits, RESULTS_DIR / "fit_time.png")
-        print(f"wrote {RESULTS_DIR / 'fit_time.png'}")
+    if not args.quick:  # the plot goes next to the JSON, so --output leaves the committed one
+        figure = (Path(args.output).parent if args.output else RESULTS_DIR) / "fit_time.png"
+        plot(fits, figure)
+        print(f"wrote {figure}")
 
 
 if __name__ == "__main__":
