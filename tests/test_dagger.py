@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 
 from torch_it2pf.assist import Assistant, SafetyConfig, StreamingPredictor, calibrate, run_episode
-from torch_it2pf.assist.dagger import run_dagger
+from torch_it2pf.assist.dagger import recorded_split, run_dagger
 from torch_it2pf.assist.data import load_columns, training_inputs
 from torch_it2pf.registry import load_model
 from torch_it2pf.sim import make_env, make_operator
@@ -53,3 +53,17 @@ def test_one_iteration_aggregates_expert_labels_and_refits(tmp_path):
     assert np.abs(follower[1:] - episode.follower_command[:-1]).max() < 0.05  # driven by it
     recorded = load_columns(ROOT, "action", [0, 4])
     np.testing.assert_array_equal(load_columns(root, "action", [0, 4])[1], recorded[1])
+
+
+def test_the_config_split_is_kept_as_listed_an_empty_test_list_included():
+    recorded = list(range(5))
+    assert recorded_split({"train_episodes": recorded, "test_episodes": []}, recorded) == (
+        recorded,
+        [],
+    )
+    assert recorded_split({"train_episodes": [0, 1], "test_episodes": [4]}, recorded) == (
+        [0, 1],
+        [4],
+    )
+    assert recorded_split({}, recorded) == ([0, 1, 2, 3], [4])
+    assert recorded_split({"test_episodes": [0]}, recorded) == ([1, 2, 3, 4], [0])

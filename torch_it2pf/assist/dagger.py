@@ -41,7 +41,7 @@ from torch_it2pf.data.recording import TASK_TEXT, create_dataset, dataset_featur
 from torch_it2pf.data.source import LeRobotSource
 from torch_it2pf.sim import TASKS, make_env, make_operator
 
-__all__ = ["copy_episodes", "labelled_frames", "main", "run_dagger"]
+__all__ = ["copy_episodes", "labelled_frames", "main", "recorded_split", "run_dagger"]
 
 
 def copy_episodes(source: LeRobotSource, dataset, task: str) -> int:
@@ -92,6 +92,16 @@ def _train(config_data: dict, root: Path, train_eps: list[int], test_eps: list[i
     return train(build_config(TrainConfig, data), log=lambda line: None)
 
 
+def recorded_split(split: dict, recorded: list[int]) -> tuple[list[int], list[int]]:
+    """``(train, test)`` recorded episodes of a train config's ``split`` block: as listed, an
+    explicit empty ``test_episodes`` included; without a test list the last recorded episode is
+    held out, and without a train list every other episode trains."""
+    listed_test = split.get("test_episodes")
+    test = list(recorded[-1:] if listed_test is None else listed_test)
+    train = list(split.get("train_episodes") or [e for e in recorded if e not in test])
+    return train, test
+
+
 def run_dagger(
     task: str,
     config_data: dict,
@@ -124,10 +134,9 @@ def run_dagger(
             f"{original.root} lacks {missing}; re-record it with it2pf-record "
             "(its card gives the command)"
         )
-    split = config_data.get("split", {})
-    recorded = [s.episode for s in original.episodes]
-    test_eps = list(split.get("test_episodes") or recorded[-1:])
-    train_eps = list(split.get("train_episodes") or [e for e in recorded if e not in test_eps])
+    train_eps, test_eps = recorded_split(
+        config_data.get("split", {}), [s.episode for s in original.episodes]
+    )
     if output_dir.exists():
         shutil.rmtree(output_dir)
     record = {
