@@ -26,6 +26,7 @@ __all__ = [
     "check_finite",
     "check_matrix",
     "check_non_constant_columns",
+    "constant_columns",
     "resolve_dtype",
     "validate_fit_data",
     "validate_predict_data",
@@ -84,9 +85,17 @@ def check_matrix(tensor: Tensor, name: str, n_columns: int | None = None) -> Non
     check_finite(tensor, name)
 
 
+def constant_columns(matrix: Tensor | np.ndarray) -> list[int]:
+    """Indices of the constant columns of the ``(N, n)`` matrix (none when ``N = 0``)."""
+    values = torch.as_tensor(matrix)
+    if values.shape[0] == 0:
+        return []
+    return (values.amax(dim=0) == values.amin(dim=0)).nonzero().flatten().tolist()
+
+
 def check_non_constant_columns(tensor: Tensor, name: str) -> None:
     """Raises if a column of the ``(N, n)`` matrix is constant (its z-score would divide by 0)."""
-    constant = (tensor.amax(dim=0) == tensor.amin(dim=0)).nonzero().flatten().tolist()
+    constant = constant_columns(tensor)
     if constant:
         raise ValueError(
             f"{name} has constant column(s) {constant}: a constant input carries no "

@@ -19,6 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from torch_it2pf._validation import constant_columns
 from torch_it2pf.data.splits import DatasetSplit, validation_folds
 from torch_it2pf.training.config import ModelConfig, SelectConfig
 from torch_it2pf.training.evaluation import part_metrics
@@ -35,11 +36,7 @@ def _fit(spec: ModelConfig, data: PreparedData):
 
 def _constant_inputs(fold_data: PreparedData) -> list[str]:
     """Names of the input columns that are constant over the fold's training rows."""
-    x = fold_data.part("train").x
-    if x.shape[0] == 0:
-        return []
-    constant = np.flatnonzero(x.max(axis=0) == x.min(axis=0))
-    return [fold_data.input_names[i] for i in constant]
+    return [fold_data.input_names[i] for i in constant_columns(fold_data.part("train").x)]
 
 
 def select_model(
