@@ -40,16 +40,17 @@ from torch_it2pf.assist.fitting import (
 )
 from torch_it2pf.assist.frames import FrameRecorder
 from torch_it2pf.assist.metrics import EpisodeMetrics, summarise
-from torch_it2pf.assist.monitor import calibrate
+from torch_it2pf.assist.monitor import Calibration, calibrate
 from torch_it2pf.assist.predictor import StreamingPredictor
 from torch_it2pf.assist.report import write_report
 from torch_it2pf.assist.runner import run_episode
+from torch_it2pf.assist.safety import SafetyConfig
 from torch_it2pf.parallel import RayConfig, parallel_map
 from torch_it2pf.registry import load_model
-from torch_it2pf.sim import make_env, make_operator
+from torch_it2pf.sim import PoseTracker, TrackerConfig, make_env, make_operator
 from torch_it2pf.training.command_line import run_options_cli
 
-__all__ = ["closed_loop", "main", "run_task"]
+__all__ = ["SeedJob", "closed_loop", "main", "package_versions", "run_seed", "run_task"]
 
 
 def _train(cfg: ExperimentConfig, task: str, name: str, episodes: dict, reuse: bool) -> dict:
@@ -94,17 +95,66 @@ def _train(cfg: ExperimentConfig, task: str, name: str, episodes: dict, reuse: b
     return record
 
 
-def _seed_episode(job: tuple) -> tuple[EpisodeMetrics, FrameRecorder | None]:
-    """One closed-loop episode on ``seed``: ``(metrics, frames)`` (frames only if asked)."""
-    task, seed, model, safety, calibration, record = job
-    env = make_env(task, seed)
+#: The libraries a closed-loop figure depends on beyond this package (the fits' solvers, the
+#: simulator), recorded with every result.
+VERSIONED = ("torch", "gpytorch", "linear_operator", "mujoco", "numpy", "pytorch_kinematics")
+
+
+def package_versions() -> dict[str, str]:
+    """``{package: version}`` of :data:`VERSIONED` and this package, as installed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for name in ("torch-it2pf", *VERSIONED):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+@dataclass(frozen=True)
+class SeedJob:
+    """One closed-loop episode, as a self-contained Ray task (:func:`run_seed`).
+
+    Attributes:
+        task: the simulated task.
+        seed: its seed (the scene, the operator and the tracker's noise).
+        model: the fitted model; None: the operator's own second limb (the reference).
+        safety: safety thresholds; None turns the safety layer off.
+        calibration: training-data scores of the hold tests; None leaves them off.
+        tracking: tracker imperfections (None: exact poses at once).
+        context_samples: tracker readings averaged into each context value.
+        record: keep the rendered frames of the episode.
+    """
+
+    task: str
+    seed: int
+    model: object = None
+    safety: SafetyConfig | None = None
+    calibration: Calibration | None = None
+    tracking: TrackerConfig | None = None
+    context_samples: int = 1
+    record: bool = False
+
+
+def run_seed(job: SeedJob) -> tuple[EpisodeMetrics, FrameRecorder | None]:
+    """Run ``job``'s episode: ``(metrics, frames)`` (frames only if asked)."""
+    env = make_env(job.task, job.seed)
     assistant = (
         None
-        if model is None
-        else Assistant.build(StreamingPredictor(model), env, safety, calibration)
+        if job.model is None
+        else Assistant.build(
+            StreamingPredictor(job.model),
+            env,
+            job.safety,
+            job.calibration,
+            PoseTracker(job.tracking, job.seed),
+            job.context_samples,
+        )
     )
-    recorder = FrameRecorder() if record else None
-    episode = run_episode(env, make_operator(env, seed), assistant, on_step=recorder)
+    recorder = FrameRecorder() if job.record else None
+    episode = run_episode(env, make_operator(env, job.seed), assistant, on_step=recorder)
     env.close()
     return EpisodeMetrics.of(episode), recorder
 
@@ -132,17 +182,17 @@ def closed_loop(
         )
         calibration = calibrate(StreamingPredictor(model), inputs)
     jobs = [
-        (
+        SeedJob(
             task,
             seed,
             model,
             cfg.safety if safety and model is not None else None,
             calibration,
-            frames is not None and i == 0,
+            record=frames is not None and i == 0,
         )
         for i, seed in enumerate(cfg.seeds)
     ]
-    runs = parallel_map(_seed_episode, jobs, ray or RayConfig(off=True))
+    runs = parallel_map(run_seed, jobs, ray or RayConfig(off=True))
     per_episode = [metrics for metrics, _ in runs]
     recorder = runs[0][1]
     if recorder is not None:
@@ -177,6 +227,7 @@ def run_task(
         "input": {"feature": cols["input"][0], "names": cols["input"][1]},
         "output": {"feature": cols["output"][0], "names": cols["output"][1]},
         "safety": dataclasses.asdict(cfg.safety),
+        "versions": package_versions(),
         "runs": {},
     }
     result["runs"]["reference"] = closed_loop(cfg, task, None, safety=False, ray=ray)

@@ -5,8 +5,9 @@ path: ``it2pf-train --config ...`` then ``it2pf-assist``), with the safety layer
 
 * ``leader only``: the config without its context, frames and clocks (the config's model);
 * ``frame/context``: the config as is, with the other models (GP-IT2PFL, the network, the GP
-  regression: whichever the config does not name) under the same settings when ``--baselines``
-  is given;
+  regression: whichever the config does not name) when ``--baselines`` is given, each from
+  ``<task>.<model>.train.json`` where the task has a setting of that model's own, else under the
+  config's settings (the table names the file each row was trained from);
 * ``frame/context, tracker 2 mm / 20 ms``: the same checkpoint, the tracker noisy and late, each
   context value the mean of the first 10 readings (chosen on seeds 3000-3009: 10/10 on the ball,
   9/10 with one reading);
@@ -15,7 +16,10 @@ path: ``it2pf-train --config ...`` then ``it2pf-assist``), with the safety layer
 * ``reference``: the operator's own second limb.
 
 The seeds are the evaluation seeds; nothing is chosen on them (the configs were chosen on
-recorded episodes and aggregation seeds, README)::
+recorded episodes and aggregation seeds, README). Each seed is a Ray task
+(:mod:`torch_it2pf.parallel`: a local Ray by default, ``--ray.address`` joins a cluster,
+``--ray.off`` runs serially, with the same numbers); the tables are rewritten after every
+driver::
 
     python -m torch_it2pf.assist.frames_study --tasks ball block --seed 2000 --count 20 \\
         --dagger outputs/dagger
@@ -28,14 +32,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from torch_it2pf._validation import check_at_least, check_choice
-from torch_it2pf.assist.assistant import Assistant
 from torch_it2pf.assist.data import training_inputs
-from torch_it2pf.assist.metrics import EpisodeMetrics, summarise
+from torch_it2pf.assist.experiment import SeedJob, package_versions, run_seed
+from torch_it2pf.assist.metrics import summarise
 from torch_it2pf.assist.monitor import calibrate
 from torch_it2pf.assist.predictor import StreamingPredictor
-from torch_it2pf.assist.runner import run_episode
 from torch_it2pf.assist.safety import SafetyConfig
-from torch_it2pf.sim import TASKS, PoseTracker, TrackerConfig, make_env, make_operator
+from torch_it2pf.parallel import RayConfig, parallel_map
+from torch_it2pf.sim import TASKS, TrackerConfig
 
 __all__ = ["closed_loop", "main"]
 
@@ -51,30 +55,31 @@ def closed_loop(
     tracking: TrackerConfig | None = None,
     safety: SafetyConfig | None = None,
     context_samples: int = 1,
+    ray: RayConfig | None = None,
 ) -> dict:
-    """Summary of ``model`` (None: the reference) on ``seeds``, safety on, as it2pf-assist."""
-    predictor = None if model is None else StreamingPredictor(model)
-    calibration = (
-        None if predictor is None else calibrate(predictor, training_inputs(predictor.metadata))
-    )
-    metrics = []
-    for seed in seeds:
-        env = make_env(task, seed)
-        assistant = (
-            None
-            if predictor is None
-            else Assistant.build(
-                predictor,
-                env,
-                safety or SafetyConfig(),
-                calibration,
-                PoseTracker(tracking, seed),
-                context_samples,
-            )
+    """Summary of ``model`` (None: the reference) on ``seeds``, safety on, as it2pf-assist.
+
+    Each seed is one task of :func:`~torch_it2pf.parallel.parallel_map` (``ray``; default
+    serial), with its own environment, operator and tracker, so the numbers do not depend on
+    where the seeds ran."""
+    calibration = None
+    if model is not None:
+        predictor = StreamingPredictor(model)
+        calibration = calibrate(predictor, training_inputs(predictor.metadata))
+    jobs = [
+        SeedJob(
+            task,
+            seed,
+            model,
+            None if model is None else safety or SafetyConfig(),
+            calibration,
+            tracking,
+            context_samples,
         )
-        metrics.append(EpisodeMetrics.of(run_episode(env, make_operator(env, seed), assistant)))
-        env.close()
-    return summarise(metrics)
+        for seed in seeds
+    ]
+    runs = parallel_map(run_seed, jobs, ray or RayConfig(off=True))
+    return summarise([metrics for metrics, _ in runs])
 
 
 def _fit(config_data: dict, out: Path):
@@ -90,43 +95,53 @@ def _fit(config_data: dict, out: Path):
 
 def _drivers(
     task: str,
-    config: dict,
+    configs: Path,
     work: Path,
     dagger: Path | None,
     baselines: bool,
     skip: tuple[str, ...] = (),
-):
-    """``(label, model or None, tracker)`` of every driver of ``task`` not in ``skip``.
+) -> list[tuple[str, object, TrackerConfig | None, str]]:
+    """``(label, model or None, tracker, config file)`` of every driver of ``task`` not in
+    ``skip``.
 
-    The config's own model drives the ``leader only`` (its ``action`` inputs alone, without
-    context, frames and clocks), ``frame/context`` and tracker rows; with ``baselines`` the other
-    models of :data:`MODELS` run under the same settings, labelled by name."""
+    The config ``configs/<task>.train.json`` names its own model, which drives the ``leader
+    only`` (its ``action`` inputs alone, without context, frames and clocks), ``frame/context``
+    and tracker rows; with ``baselines`` the other models of :data:`MODELS` run from their own
+    ``<task>.<model>.train.json`` where the task has one (a setting chosen for that model), else
+    under the same settings, labelled by name."""
     from torch_it2pf.registry import load_model
+    from torch_it2pf.training.overrides import load_config_file
 
+    path = configs / f"{task}.train.json"
+    config = load_config_file(path)
     own = config.get("model", {}).get("name", "gp_it2pfl")
     plain = {k: v for k, v in config.items() if k not in ("context", "frames", "clocks")}
     plain["input"] = [s for s in config["input"] if s.startswith("action[")]
     framed = _fit(config, work / "frame")
-    out: list[tuple[str, object, TrackerConfig | None]] = []
+    out: list[tuple[str, object, TrackerConfig | None, str]] = []
     if "reference" not in skip:
-        out.append(("reference", None, None))
+        out.append(("reference", None, None, "-"))
     if "leader only" not in skip:
-        out.append((f"leader only, {own}", _fit(plain, work / "leader_only"), None))
-    out.append((f"frame/context, {own}", framed, None))
+        leader_only = _fit(plain, work / "leader_only")
+        out.append((f"leader only, {own}", leader_only, None, f"{path}, action inputs only"))
+    out.append((f"frame/context, {own}", framed, None, str(path)))
     if baselines:
         for name in (m for m in MODELS if m != own):
-            out.append(
-                (
-                    f"frame/context, {name}",
-                    _fit({**config, "model": {"name": name}}, work / name),
-                    None,
-                )
-            )
+            own_path = configs / f"{task}.{name}.train.json"
+            if own_path.is_file():
+                model = _fit(load_config_file(own_path), work / name)
+                used = str(own_path)
+            else:
+                model = _fit({**config, "model": {"name": name}}, work / name)
+                used = f"{path} with model {name}"
+            out.append((f"frame/context, {name}", model, None, used))
     if "tracker" not in skip:
-        out.append((f"frame/context, {own}, tracker 2 mm / 20 ms", framed, NOISY))
+        out.append((f"frame/context, {own}, tracker 2 mm / 20 ms", framed, NOISY, str(path)))
     final = None if dagger is None else dagger / task / "final" / "checkpoint"
     if final is not None and final.is_dir():
-        out.append((f"frame/context + aggregation, {own}", load_model(final), None))
+        out.append(
+            (f"frame/context + aggregation, {own}", load_model(final), None, str(final.parent))
+        )
     return out
 
 
@@ -137,21 +152,23 @@ def _markdown(result: dict) -> str:
         f"Generated by `{result['command']}`. Seeds {result['seeds'][0]}.."
         f"{result['seeds'][-1]} (evaluation seeds: no setting was chosen on them), safety "
         "layer on. RMSE of the commanded follower target against the "
-        "operator's own second limb.",
+        "operator's own second limb. Versions: "
+        + ", ".join(f"{k} {v}" for k, v in result.get("versions", {}).items())
+        + ".",
         "",
     ]
     for task, rows in result["tasks"].items():
         lines += [
             f"## {task}",
             "",
-            "| driver | success | RMSE x / y / z (mm) | held steps |",
-            "|---|---|---|---|",
+            "| driver | success | RMSE x / y / z (mm) | held steps | trained from |",
+            "|---|---|---|---|---|",
         ]
         for label, s in rows.items():
             rmse = " / ".join(f"{1e3 * s['rmse'][c]:.1f}" for c in "xyz" if c in s["rmse"])
             lines.append(
                 f"| {label} | {s['successes']}/{s['episodes']} | {rmse} | "
-                f"{100 * s['hold_fraction']:.1f}% |"
+                f"{100 * s['hold_fraction']:.1f}% | {s.get('config', '-')} |"
             )
         lines.append("")
     return "\n".join(lines)
@@ -175,6 +192,7 @@ class FramesStudyOptions:
         skip: drivers not to run (reference, leader only, tracker), e.g. measured before.
         work_dir: where the fitted checkpoints go.
         out: path stem of the tables written.
+        ray: where the closed-loop seeds run (a local Ray by default; --ray.off serially).
     """
 
     tasks: list[str] = field(default_factory=list)
@@ -186,6 +204,7 @@ class FramesStudyOptions:
     skip: list[str] = field(default_factory=list)
     work_dir: str = "outputs/frames_study"
     out: str = "trainers/assist/frames_results"
+    ray: RayConfig = field(default_factory=RayConfig)
 
     def __post_init__(self) -> None:
         if not self.tasks:
@@ -206,33 +225,34 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _study(args: FramesStudyOptions, argv: list[str]) -> None:
-    from torch_it2pf.training.overrides import load_config_file
-
     seeds = list(range(args.seed, args.seed + args.count))
     result = {
         "command": "python -m torch_it2pf.assist.frames_study " + " ".join(argv),
         "seeds": seeds,
+        "versions": package_versions(),
         "tasks": {},
     }
     stem, work_dir = Path(args.out), Path(args.work_dir)
     dagger = None if args.dagger is None else Path(args.dagger)
     for task in args.tasks:
-        config = load_config_file(Path(args.configs) / f"{task}.train.json")
-        rows = {}
-        for label, model, tracking in _drivers(
-            task, config, work_dir / task, dagger, args.baselines, tuple(args.skip)
+        rows = result["tasks"][task] = {}
+        for label, model, tracking, used in _drivers(
+            task, Path(args.configs), work_dir / task, dagger, args.baselines, tuple(args.skip)
         ):
-            rows[label] = closed_loop(
-                task,
-                model,
-                seeds,
-                tracking,
-                context_samples=1 if tracking is None else NOISY_SAMPLES,
-            )
+            rows[label] = {
+                **closed_loop(
+                    task,
+                    model,
+                    seeds,
+                    tracking,
+                    context_samples=1 if tracking is None else NOISY_SAMPLES,
+                    ray=args.ray,
+                ),
+                "config": used,
+            }
             print(f"{task} {label}: {rows[label]['successes']}/{len(seeds)}", flush=True)
-        result["tasks"][task] = rows
-        stem.with_suffix(".json").write_text(json.dumps(result, indent=1, default=float))
-        stem.with_suffix(".md").write_text(_markdown(result))
+            stem.with_suffix(".json").write_text(json.dumps(result, indent=1, default=float))
+            stem.with_suffix(".md").write_text(_markdown(result))
     print(f"wrote {stem.with_suffix('.md')}")
 
 
