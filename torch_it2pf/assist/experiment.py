@@ -25,8 +25,10 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import torch
 
 from torch_it2pf.assist.assistant import Assistant
 from torch_it2pf.assist.data import load_columns
@@ -130,7 +132,7 @@ class SeedJob:
 
     task: str
     seed: int
-    model: object = None
+    model: torch.nn.Module | None = None
     safety: SafetyConfig | None = None
     calibration: Calibration | None = None
     tracking: TrackerConfig | None = None
@@ -216,7 +218,7 @@ def run_task(
     default serial), write its JSON."""
     data, cols = cfg.tasks[task], task_columns(cfg, task)
     load = load_task_episodes(cfg, task)
-    result = {
+    result: dict[str, Any] = {
         "task": task,
         "dataset": data.dataset,
         "recording_seed": data.recording_seed,
