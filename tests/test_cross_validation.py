@@ -7,13 +7,15 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from _context import with_episode_constant_column
 from _parquet import parquet_columns
 
 from torch_it2pf.data.splits import Segment
 from torch_it2pf.metrics import mean_axis_rmse
 from torch_it2pf.registry import make_model
-from torch_it2pf.training.config import ModelConfig
+from torch_it2pf.training.config import DataConfig, DatasetConfig, ModelConfig
 from torch_it2pf.training.cross_validation import cross_validate, run_cross_validation
+from torch_it2pf.training.prepared import prepare_data
 
 ROOT = Path(__file__).resolve().parents[1]
 PEG = ROOT / "datasets" / "peg_transfer"
@@ -58,3 +60,39 @@ def test_single_episode_dataset_is_refused():
     data = SimpleNamespace(source=SimpleNamespace(root="one", episodes=[Segment(0, 0, 500)]))
     with pytest.raises(ValueError, match="needs >= 2 episodes, the dataset has 1"):
         cross_validate(data, ModelConfig("linear_tsk", {}))
+
+
+@pytest.fixture(scope="module")
+def peg_data():
+    return prepare_data(
+        DataConfig(
+            dataset=DatasetConfig(str(PEG)),
+            input="observation.leader_ee[x,y,z]",
+            output="observation.follower_ee[z]",
+        )
+    )
+
+
+def test_a_fold_whose_training_episodes_share_a_context_value_is_skipped(peg_data):
+    """Every episode but the last shares the column's value: only the fold holding out the
+    last episode trains on a constant column; it is skipped and named, the others are scored."""
+    episodes = [s.episode for s in peg_data.source.episodes]
+    last = episodes[-1]
+    shared = with_episode_constant_column(
+        peg_data, {e: 2.0 if e == last else 1.0 for e in episodes}
+    )
+    messages = []
+    folds = cross_validate(shared, ModelConfig("linear_tsk", {"n_rules": 2}), log=messages.append)
+    assert [f["episode"] for f in folds] == episodes[:-1]
+    name = shared.input_names[0]
+    assert [m for m in messages if "skipping" in m] == [
+        f"{PEG}: skipping held-out episode {last}: ['{name}'] constant"
+    ]
+
+
+def test_every_fold_constant_names_the_column(peg_data):
+    constant = with_episode_constant_column(
+        peg_data, {s.episode: 1.0 for s in peg_data.source.episodes}
+    )
+    with pytest.raises(ValueError, match=r"constant in the training episodes of every"):
+        cross_validate(constant, ModelConfig("linear_tsk", {}), log=lambda _: None)

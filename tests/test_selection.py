@@ -1,11 +1,11 @@
 """Model selection inside the training part (training/selection.py) and the cross-operator
 recipe (training/cross_operator.py)."""
 
-import dataclasses
 import json
 
 import numpy as np
 import pytest
+from _context import with_episode_constant_column
 
 from torch_it2pf.data.splits import split_dataset
 from torch_it2pf.training import evaluation, selection
@@ -76,18 +76,10 @@ def test_selection_keeps_the_lower_validation_error_and_caps_the_folds(data):
     assert report["chosen"] == min(scores, key=lambda k: scores[k]["geomean_rmse"])
 
 
-def _with_episode_constant_column(data, values):
-    """``data`` with input column 0 replaced by one constant per episode (like a context)."""
-    x_all = data.x_all.copy()
-    for segment in data.source.episodes:
-        x_all[segment.start : segment.stop, 0] = values.get(segment.episode, 0.0)
-    return dataclasses.replace(data, x_all=x_all)
-
-
 def test_selection_skips_a_fold_whose_training_rows_hold_a_constant_input(data):
     """Episodes 0 and 1 share the column's value, so the fold trained on them cannot be fitted;
     the other two folds score every candidate, and the skipped fold is logged and reported."""
-    shared = _with_episode_constant_column(data, {0: 1.0, 1: 1.0, 2: 2.0})
+    shared = with_episode_constant_column(data, {0: 1.0, 1: 1.0, 2: 2.0})
     config = selection.SelectConfig({"two rules": {"n_rules": 2}, "three rules": {"n_rules": 3}})
     messages = []
     _, report = selection.select_model(
@@ -101,7 +93,7 @@ def test_selection_skips_a_fold_whose_training_rows_hold_a_constant_input(data):
 
 
 def test_selection_names_the_column_when_every_fold_is_constant(data):
-    constant = _with_episode_constant_column(data, {0: 1.0, 1: 1.0, 2: 1.0})
+    constant = with_episode_constant_column(data, {0: 1.0, 1: 1.0, 2: 1.0})
     config = selection.SelectConfig({"two rules": {"n_rules": 2}})
     with pytest.raises(ValueError, match=r"constant in the training rows of every validation fold"):
         selection.select_model(

@@ -8,7 +8,8 @@ every task and candidate, each episode in turn is held out, the model is fitted 
 and scored on it; the score of a candidate on a task is the mean over held-out episodes of the
 mean axis RMSE (Table I's metric). A task's ``exclude_episodes`` (the episodes a results table
 tests on) take no part at all: they are neither fitted on nor held out, so a choice made here
-never sees them. :func:`run_cross_validation` writes ``results.md`` (tasks by
+never sees them. A fold whose training episodes hold a constant input (a start-of-episode context
+they share) is skipped for every candidate and listed. :func:`run_cross_validation` writes ``results.md`` (tasks by
 candidates, the best per task in bold, and the spread over folds) and ``results.json`` (every
 fold's metrics) into the recipe's ``output_dir``. Folds and candidates run as Ray tasks
 (:mod:`torch_it2pf.parallel`): a local Ray by default, ``--ray.address`` (or ``RAY_ADDRESS``)
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -49,16 +51,51 @@ def _episodes(data: PreparedData, exclude: tuple[int, ...]) -> list[int]:
     return episodes
 
 
-def _fold(job: tuple[PreparedData, ModelConfig, list[int], int]) -> dict:
-    """One fold: fit ``spec`` on every episode but ``held_out``, score it on ``held_out``."""
-    data, spec, episodes, held_out = job
+def _fold_data(data: PreparedData, episodes: list[int], held_out: int) -> PreparedData:
+    """``data`` split to train on ``episodes`` but ``held_out`` and test on ``held_out``."""
     split = split_dataset(
         data.source.episodes,
         data.fps,
         train_episodes=[e for e in episodes if e != held_out],
         test_episodes=[held_out],
     )
-    fold = data.with_split(split)
+    return data.with_split(split)
+
+
+def _held_out_episodes(
+    data: PreparedData, episodes: list[int], log: Callable[[str], None]
+) -> tuple[list[int], dict[int, list[str]]]:
+    """The episodes whose fold can be fitted, and the skipped ones with their constant inputs.
+
+    A fold whose training episodes share a start-of-episode context value has a constant input
+    column; it is skipped (as in :func:`~torch_it2pf.training.selection.select_model`) for every
+    candidate alike, so the candidates' scores stay comparable.
+
+    Raises:
+        ValueError: when every fold has a constant input, naming the columns.
+    """
+    held_out, skipped = [], {}
+    for episode in episodes:
+        constant = _fold_data(data, episodes, episode).constant_inputs()
+        if constant:
+            skipped[episode] = constant
+            log(f"{data.source.root}: skipping held-out episode {episode}: {constant} constant")
+        else:
+            held_out.append(episode)
+    if not held_out:
+        names = sorted({name for names in skipped.values() for name in names})
+        raise ValueError(
+            f"{data.source.root}: input(s) {names} are constant in the training episodes of "
+            "every leave-one-episode-out fold; a context feature that does not vary between "
+            "episodes cannot be fitted: record more episodes or drop the input"
+        )
+    return held_out, skipped
+
+
+def _fold(job: tuple[PreparedData, ModelConfig, list[int], int]) -> dict:
+    """One fold: fit ``spec`` on every episode but ``held_out``, score it on ``held_out``."""
+    data, spec, episodes, held_out = job
+    fold = _fold_data(data, episodes, held_out)
     model = fit_model(spec, fold, progress=False)
     metrics = part_metrics(model, fold.part("test"), fold.dt, fold.output_names)
     return {"episode": held_out, **metrics}
@@ -69,6 +106,7 @@ def cross_validate(
     spec: ModelConfig,
     exclude: tuple[int, ...] = (),
     ray: RayConfig | None = None,
+    log: Callable[[str], None] = print,
 ) -> list[dict]:
     """Leave-one-episode-out scores of one candidate on one dataset.
 
@@ -77,13 +115,16 @@ def cross_validate(
         spec: registry model name and config overrides.
         exclude: episodes left out of every fold (neither fitted on nor scored).
         ray: where the folds run (:func:`~torch_it2pf.parallel.parallel_map`; default serial).
+        log: where a skipped fold (a constant input in its training episodes) is reported.
 
     Returns:
-        one dict per held-out episode: ``{"episode": e, **part_metrics on episode e}``.
+        one dict per held-out episode whose fold can be fitted:
+        ``{"episode": e, **part_metrics on episode e}``.
     """
     episodes = _episodes(data, exclude)
+    held_out, _ = _held_out_episodes(data, episodes, log)
     return parallel_map(
-        _fold, [(data, spec, episodes, e) for e in episodes], ray or RayConfig(off=True)
+        _fold, [(data, spec, episodes, e) for e in held_out], ray or RayConfig(off=True)
     )
 
 
@@ -113,6 +154,14 @@ def _markdown(recipe: dict, tasks: dict) -> str:
     lines += [f"- {label}: `{json.dumps(spec)}`" for label, spec in recipe["models"].items()]
     lines += ["", "Datasets:", ""]
     lines += [f"- {task}: {entry['dataset']}" for task, entry in tasks.items()]
+    skipped = {
+        task: entry["skipped_folds"] for task, entry in tasks.items() if entry["skipped_folds"]
+    }
+    if skipped:
+        lines += ["", "Folds skipped (inputs constant in their training episodes):", ""]
+        lines += [
+            f"- {task}: held-out episode(s) {sorted(map(int, s))}" for task, s in skipped.items()
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -148,17 +197,18 @@ def run_cross_validation(
         )
         exclude = tuple(int(e) for e in task.get("exclude_episodes", ()))
         episodes = _episodes(data, exclude)
+        held_out, skipped = _held_out_episodes(data, episodes, log)
         specs = {}
         for name, spec in recipe["models"].items():
             spec = dict(spec)
             specs[name] = ModelConfig(spec.pop("name"), spec)
-        log(f"[{label}] {len(specs)} candidate(s) x {len(episodes)} fold(s)")
+        log(f"[{label}] {len(specs)} candidate(s) x {len(held_out)} fold(s)")
         # every fold of every candidate is one independent task
-        jobs = [(data, spec, episodes, e) for spec in specs.values() for e in episodes]
+        jobs = [(data, spec, episodes, e) for spec in specs.values() for e in held_out]
         results = iter(parallel_map(_fold, jobs, ray or RayConfig(off=True)))
         candidates = {}
         for name in specs:
-            folds = [next(results) for _ in episodes]
+            folds = [next(results) for _ in held_out]
             scores = np.array([f["mean_axis_rmse"] for f in folds])
             candidates[name] = {
                 "mean_axis_rmse": float(scores.mean()),
@@ -169,6 +219,7 @@ def run_cross_validation(
             "dataset": data.source.describe(),
             "candidates": candidates,
             "excluded_episodes": list(exclude),
+            "skipped_folds": {str(e): names for e, names in skipped.items()},
         }
     if not tasks:
         raise ValueError(f"recipe {path}: none of its datasets exists")

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from torch_it2pf._validation import constant_columns
 from torch_it2pf.data.clock import PhaseClock
 from torch_it2pf.data.context import ContextFeature, TaskFrame
 from torch_it2pf.data.derived import ForwardKinematicsFeature
@@ -116,6 +117,11 @@ class PreparedData:
             else np.zeros(0, dtype=np.int64)
         )
         return Part(self.x_all[rows], self.y_all[rows], ids.astype(np.int64), segments)
+
+    def constant_inputs(self, name: str = "train") -> list[str]:
+        """Names of the input columns constant over part ``name`` (a context shared by its
+        episodes): a model cannot be fitted on them."""
+        return [self.input_names[i] for i in constant_columns(self.part(name).x)]
 
     def with_split(self, split: DatasetSplit) -> PreparedData:
         """The same columns with another split (e.g. validation carved from training)."""

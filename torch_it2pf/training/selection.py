@@ -19,7 +19,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-from torch_it2pf._validation import constant_columns
 from torch_it2pf.data.splits import DatasetSplit, validation_folds
 from torch_it2pf.training.config import ModelConfig, SelectConfig
 from torch_it2pf.training.evaluation import part_metrics
@@ -32,11 +31,6 @@ def _fit(spec: ModelConfig, data: PreparedData):
     from torch_it2pf.training.trainer import fit_model  # the trainer imports this module
 
     return fit_model(spec, data, progress=False)
-
-
-def _constant_inputs(fold_data: PreparedData) -> list[str]:
-    """Names of the input columns that are constant over the fold's training rows."""
-    return [fold_data.input_names[i] for i in constant_columns(fold_data.part("train").x)]
 
 
 def select_model(
@@ -71,19 +65,19 @@ def select_model(
         seed=config.seed,
         gap_s=config.gap_s,
     )
-    usable, skipped, constant_columns = [], [], {}
+    usable, skipped, constant_names = [], [], {}
     for fold in folds:
         fold_data = data.with_split(dataclasses.replace(fold, test=fold.val, val=()))
-        constant = _constant_inputs(fold_data)
+        constant = fold_data.constant_inputs()
         if constant:
-            constant_columns.update(dict.fromkeys(constant))
+            constant_names.update(dict.fromkeys(constant))
             skipped.append(fold.describe(data.fps))
             log(f"select: skipping fold {skipped[-1]}: {constant} constant in its training rows")
         else:
             usable.append((fold, fold_data))
     if not usable:
         raise ValueError(
-            f"select: input(s) {list(constant_columns)} are constant in the training rows of "
+            f"select: input(s) {list(constant_names)} are constant in the training rows of "
             f"every validation fold ({skipped}); a context feature that does not vary between "
             "those episodes cannot be fitted: give more training episodes or drop the input"
         )
