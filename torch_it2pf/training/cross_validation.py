@@ -8,12 +8,13 @@ every task and candidate, each episode in turn is held out, the model is fitted 
 and scored on it; the score of a candidate on a task is the mean over held-out episodes of the
 mean axis RMSE (Table I's metric). A task's ``exclude_episodes`` (the episodes a results table
 tests on) take no part at all: they are neither fitted on nor held out, so a choice made here
-never sees them. A fold whose training episodes hold a constant input (a start-of-episode context
-they share) is skipped for every candidate and listed. :func:`run_cross_validation` writes ``results.md`` (tasks by
-candidates, the best per task in bold, and the spread over folds) and ``results.json`` (every
-fold's metrics) into the recipe's ``output_dir``. Folds and candidates run as Ray tasks
-(:mod:`torch_it2pf.parallel`): a local Ray by default, ``--ray.address`` (or ``RAY_ADDRESS``)
-joins a cluster, ``--ray.off`` runs serially, with the same numbers. Run::
+never sees them. A fold whose training episodes hold a constant input (a start-of-episode
+context they share) is skipped for every candidate and listed. :func:`run_cross_validation`
+writes ``results.md`` (tasks by candidates, the best per task in bold, and the spread over
+folds) and ``results.json`` (every fold's metrics) into the recipe's ``output_dir``. Folds
+and candidates run as Ray tasks (:mod:`torch_it2pf.parallel`): a local Ray by default,
+``--ray.address`` (or ``RAY_ADDRESS``) joins a cluster, ``--ray.off`` runs serially, with the
+same numbers. Run::
 
     python -m torch_it2pf.training.cross_validation trainers/defaults_cv.json [--ray.off]
 """
