@@ -96,3 +96,28 @@ def test_every_fold_constant_names_the_column(peg_data):
     )
     with pytest.raises(ValueError, match=r"constant in the training episodes of every"):
         cross_validate(constant, ModelConfig("linear_tsk", {}), log=lambda _: None)
+
+
+def test_the_recipe_skips_the_fold_whose_training_episodes_share_the_goal(tmp_path):
+    """The shipped peg transfer's target peg (its goal y) is the same in episodes 0, 1, 3 and 4
+    and differs in 2: holding out 2 leaves the goal constant in the training episodes."""
+    goal = parquet_columns(PEG, ["observation.goal_pose", "episode_index"])
+    episode = goal["episode_index"][:, 0].astype(int)
+    first = {e: goal["observation.goal_pose"][episode == e][0, 1] for e in np.unique(episode)}
+    assert [e for e in first if first[e] != first[0]] == [2]
+    recipe = {
+        "output_dir": str(tmp_path / "cv"),
+        "input": ["observation.leader_ee[x,y,z]", "observation.goal_pose[y]"],
+        "output": "observation.follower_ee[z]",
+        "tasks": {"Peg": {"root": str(PEG)}},
+        "models": {"TSK2": {"name": "linear_tsk", "n_rules": 2}},
+    }
+    path = tmp_path / "recipe.json"
+    path.write_text(json.dumps(recipe))
+    tasks = run_cross_validation(path, log=lambda _: None)
+    folds = tasks["Peg"]["candidates"]["TSK2"]["folds"]
+    assert [f["episode"] for f in folds] == [0, 1, 3, 4]
+    assert tasks["Peg"]["skipped_folds"] == {"2": ["observation.goal_pose.y"]}
+    saved = json.loads((tmp_path / "cv" / "results.json").read_text())
+    assert saved["tasks"]["Peg"]["skipped_folds"] == {"2": ["observation.goal_pose.y"]}
+    assert "- Peg: held-out episode(s) [2]" in (tmp_path / "cv" / "results.md").read_text()
