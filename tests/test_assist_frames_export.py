@@ -1,11 +1,10 @@
 """An assisted episode of a model with a task frame and a context feature, through the exported
 TorchScript file, with a noisy, late and lossy tracker (issue 14.1 and its tests)."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
+from _context import ball_frame_config
 
 from torch_it2pf.assist import Assistant, SafetyConfig, StreamingPredictor, calibrate, run_episode
 from torch_it2pf.assist.data import training_inputs
@@ -15,7 +14,6 @@ from torch_it2pf.training.config import TrainConfig
 from torch_it2pf.training.overrides import build_config
 from torch_it2pf.training.trainer import train
 
-ROOT = Path(__file__).resolve().parents[1] / "datasets" / "hand_foot_ball"
 SEED, STEPS = 3001, 160
 TRACKING = TrackerConfig(noise=0.002, latency=0.02, dropout=0.1)
 
@@ -24,25 +22,7 @@ TRACKING = TrackerConfig(noise=0.002, latency=0.02, dropout=0.1)
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("frame_run")
     config = build_config(
-        TrainConfig,
-        {
-            "dataset": {"root": str(ROOT)},
-            "output_dir": str(out / "run"),
-            "plots": False,
-            "progress": False,
-            "split": {"train_episodes": [0, 1], "test_episodes": [4]},
-            "input": ["action[leader_x,leader_y,leader_z]"],
-            "output": ["action[follower_x,follower_y,follower_z]"],
-            "context": {"start": {"source": "observation.object_pose[x,y]"}},
-            "frames": {
-                "object": {
-                    "origin": ["context.start[x,y]"],
-                    "input": ["action[leader_x,leader_y]"],
-                    "output": ["action[follower_x,follower_y]"],
-                }
-            },
-            "model": {"name": "gp_it2pfl", "n_rules": 4},
-        },
+        TrainConfig, ball_frame_config(out / "run", {"name": "gp_it2pfl", "n_rules": 4})
     )
     result = train(config, log=lambda line: None)
     path = out / "model.pt"

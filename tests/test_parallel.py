@@ -103,26 +103,16 @@ def test_closed_loop_seeds_on_ray_equal_serial(local_ray):
 
 
 def test_frames_study_seeds_on_ray_equal_serial_with_a_noisy_lossy_tracker(local_ray, tmp_path):
+    from _context import ball_frame_config
+
     from torch_it2pf.assist.frames_study import closed_loop
     from torch_it2pf.sim import TrackerConfig
     from torch_it2pf.training.config import TrainConfig
     from torch_it2pf.training.overrides import build_config
     from torch_it2pf.training.trainer import train
 
-    config = {
-        "dataset": {"root": str(ROOT / "datasets" / "hand_foot_ball")},
-        "output_dir": str(tmp_path / "run"),
-        "plots": False,
-        "progress": False,
-        "split": {"train_episodes": [0, 1], "test_episodes": [4]},
-        "input": ["action[leader_x,leader_y,leader_z]"],
-        "output": ["action[follower_x,follower_y,follower_z]"],
-        "context": {"start": {"source": "observation.object_pose[x,y]"}},
-        "frames": {
-            "object": {"origin": ["context.start[x,y]"], "input": ["action[leader_x,leader_y]"]}
-        },
-        "model": {"name": "gp_it2pfl", "n_rules": 2, "gp_observations": 32, "gp_iterations": 5},
-    }
+    small = {"name": "gp_it2pfl", "n_rules": 2, "gp_observations": 32, "gp_iterations": 5}
+    config = ball_frame_config(tmp_path / "run", small)
     model = train(build_config(TrainConfig, config), log=lambda line: None).model
     tracking = TrackerConfig(noise=0.002, latency=0.02, dropout=0.05)
     seeds = [3001, 3002]
