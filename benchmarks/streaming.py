@@ -51,8 +51,12 @@ from model import bench_model, benchmark_data
 from torch_it2pf.clustering import fcm_membership
 from torch_it2pf.clustering.grade import fcm_grades_from_exponent
 from torch_it2pf.export import build_predictor, export_model
-from torch_it2pf.export.exported_program import compile_package, export_program, load_package
-from torch_it2pf.export.exporter import LOW_RANK_TOLERANCE
+from torch_it2pf.export.exported_program import (
+    export_package,
+    export_program,
+    load_package,
+    load_program,
+)
 from torch_it2pf.linalg import rbf_kernel
 from torch_it2pf.models._vertex_reduction import reduce_vertices
 from torch_it2pf.registry import MODEL_NAMES
@@ -152,31 +156,14 @@ def load_export(model, path: Path, **options):
     return torch.jit.load(str(path))
 
 
-class ProgramStepper:
-    """``step(x_t, state) -> (y, state)`` of a ``torch.export`` streaming-step program (or its
-    AOTInductor package: ``call(x_t, mean, cov, started)`` returning the same outputs)."""
-
-    def __init__(self, call) -> None:
-        self.module = call
-
-    def step(self, x_t, state):
-        mean, cov, started = state
-        y, _, _, _, _, mean, cov = self.module(x_t, mean, cov, started)
-        return y, (mean, cov, torch.ones_like(started))
-
-
 def side_by_side_rows(modules: dict, x, repeats, warmup):
     """Batch-1 ``step`` of several exported modules interleaved in one process (one thread,
     inference mode): the headline comparison against the network. A ``torch.export`` program
-    (:class:`ProgramStepper`) shares the TorchScript predictor's state layout."""
-    calls = {}
-    for name, module in modules.items():
-        state = (
-            module.init_state(1)
-            if not isinstance(module, ProgramStepper)
-            else modules["gp_it2pfl script exact (low_rank=False)"].init_state(1)
-        )
-        calls[name] = stepper(module.step, x, state)
+    or AOTInductor package steps through its :class:`CompiledStep` (the TorchScript
+    predictor's state layout)."""
+    calls = {
+        name: stepper(module.step, x, module.init_state(1)) for name, module in modules.items()
+    }
     with torch.inference_mode():
         timings = interleaved(calls, repeats, warmup)
     return [
@@ -337,16 +324,14 @@ def main() -> None:
             fuzzy.membership.chol.shape[-1]
         )
         programs = {}
-        low = {"low_rank": True, "tolerance": LOW_RANK_TOLERANCE}
-        for label, extra in ((" exact", {}), (f" low-rank (r={rank})", low)):
+        for label, low_rank in ((" exact", False), (f" low-rank (r={rank})", True)):
             path = Path(folder) / f"program{len(programs)}.pt2"
-            program = export_program(fuzzy, path, **extra)
-            programs[f"gp_it2pfl{label} torch.export"] = ProgramStepper(
-                torch.export.load(str(path)).module()
-            )
-            if not args.quick and shutil.which("c++"):  # AOTInductor: about a minute each
-                package = compile_package(program, Path(folder) / f"aoti{len(programs)}.pt2")
-                programs[f"gp_it2pfl{label} AOTInductor"] = ProgramStepper(load_package(package))
+            export_program(fuzzy, path, low_rank=low_rank)
+            programs[f"gp_it2pfl{label} torch.export"] = load_program(path)
+            if not args.quick and shutil.which("c++"):  # AOTInductor: seconds to a minute each
+                package = Path(folder) / f"aoti{len(programs)}.pt2"
+                export_package(fuzzy, package, low_rank=low_rank)
+                programs[f"gp_it2pfl{label} AOTInductor"] = load_package(package)
     side = side_by_side_rows(
         {
             "neural_network script": exported["neural_network"],

@@ -1,19 +1,25 @@
-"""it2pf-export: write the TorchScript predictor of a fitted checkpoint (``docs/deployment.md``).
+"""it2pf-export: write the deployable predictor of a fitted checkpoint (``docs/deployment.md``).
 
 ``it2pf-export CKPT OUT.pt`` loads any checkpoint written by a registry model's ``save``
 (GP-IT2PFL, its ablations, the neural network, GP regression), scripts its predictor
 (:func:`torch_it2pf.export.export_model`), saves it, reloads the file and checks that its batch
 ``forward`` and its streaming ``step`` reproduce the eager model on probe trajectories within
-``--tolerance`` (exit status 1 if not). Errors (missing or invalid checkpoint, a model holding NaN,
-unwritable output) print ``error: ...`` and exit with status 2. The file is written under a
-temporary name and renamed to ``OUT.pt`` only once it passed the check, so a failed export leaves
-no file and an earlier ``OUT.pt`` untouched.
+``--tolerance`` (exit status 1 if not). For GP-IT2PFL and its ablations ``--format program``
+writes the streaming step as a ``torch.export`` program and ``--format aoti`` as an AOTInductor
+package (compiled ahead of time, about a minute, a C++ compiler needed; the fastest batch-1
+step), both for a static ``--batch`` of streams and checked the same way on their ``step``
+(:mod:`torch_it2pf.export.exported_program`). Errors (missing or invalid checkpoint, a model
+holding NaN, a format the model has not, unwritable output) print ``error: ...`` and exit with
+status 2. The file is written under a temporary name and renamed to ``OUT`` only once it passed
+the check, so a failed export leaves no file and an earlier ``OUT`` untouched.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,7 +28,15 @@ import torch
 from torch_it2pf._validation import check_at_least
 from torch_it2pf.cli._errors import one_line
 from torch_it2pf.export import export_model
-from torch_it2pf.export.verify import check_parity, probe_inputs
+from torch_it2pf.export.exported_program import (
+    CompiledStep,
+    export_package,
+    export_program,
+    load_package,
+    load_program,
+)
+from torch_it2pf.export.verify import check_parity, check_step_parity, probe_inputs
+from torch_it2pf.models import GPIT2PFL
 from torch_it2pf.registry import load_model
 from torch_it2pf.training.command_line import parse_args
 
@@ -35,8 +49,11 @@ class ExportConfig:
 
     Attributes:
         checkpoint: checkpoint directory (a model's save), the first bare argument.
-        output: TorchScript file to write, e.g. model.pt, the second bare argument.
-        freeze: torch.jit.freeze the module (buffers become constants).
+        output: file to write, e.g. model.pt (TorchScript) or step.pt2, the second bare argument.
+        format: torchscript (every model), program (torch.export) or aoti (AOTInductor
+            package): the last two GP-IT2PFL and its ablations, the streaming step only.
+        batch: program / aoti: the static number of streams a step takes.
+        freeze: torchscript: torch.jit.freeze the module (buffers become constants).
         verify: check parity against the eager model (--no-verify skips it).
         tolerance: largest allowed |exported - eager| in output units.
         probe_steps: samples per probe trajectory of the parity check (>= 3).
@@ -48,6 +65,8 @@ class ExportConfig:
 
     checkpoint: str = ""
     output: str = ""
+    format: str = "torchscript"
+    batch: int = 1
     freeze: bool = False
     verify: bool = True
     tolerance: float = 1e-5
@@ -59,11 +78,21 @@ class ExportConfig:
     def __post_init__(self) -> None:
         check_at_least("--probe-steps", self.probe_steps, 3)
         check_at_least("--threads", self.threads, 1)
+        check_at_least("--batch", self.batch, 1)
+        if self.format not in FORMATS:
+            raise ValueError(f"--format must be one of {', '.join(FORMATS)}, got {self.format!r}")
+        if self.freeze and self.format != "torchscript":
+            raise ValueError("--freeze applies to --format torchscript")
+        if self.batch != 1 and self.format == "torchscript":
+            raise ValueError("--batch applies to --format program and aoti (TorchScript takes any)")
         if self.low_rank and self.exact:
             raise ValueError("--low-rank and --exact exclude each other")
         if not self.checkpoint or not self.output:
             raise ValueError("give the checkpoint and the file to write: it2pf-export CKPT OUT.pt")
 
+
+#: The formats of ``--format``.
+FORMATS = ("torchscript", "program", "aoti")
 
 _BOUNDS = {
     "metadata": "from the checkpoint's metadata (workspace_bounds)",
@@ -72,22 +101,81 @@ _BOUNDS = {
 }
 
 
-def _summary(module: torch.jit.ScriptModule, path: Path) -> str:
+def _summary(facts: dict, path: Path, methods: str) -> str:
+    """What was written: ``facts`` the export's metadata (attribute names as in
+    :class:`~torch_it2pf.export.base.Predictor`)."""
     lines = [
-        f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB): {module.model_name}, "
-        f"{module.n_inputs} -> {module.n_outputs}, {module.dtype_name}, "
-        f"{module.fps:g} fps, torch-it2pf {module.package_version}",
-        f"  inputs  {module.input_features or '-'} {module.input_names}",
-        f"  outputs {module.output_features or '-'} {module.output_names}",
-        f"  workspace bounds: {_BOUNDS.get(module.bounds_source, module.bounds_source)}",
+        f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB): {facts['model_name']}, "
+        f"{facts['n_inputs']} -> {facts['n_outputs']}, {facts['dtype_name']}, "
+        f"{facts['fps']:g} fps, torch-it2pf {facts['package_version']}",
+        f"  inputs  {facts['input_features'] or '-'} {facts['input_names']}",
+        f"  outputs {facts['output_features'] or '-'} {facts['output_names']}",
+        f"  workspace bounds: {_BOUNDS.get(facts['bounds_source'], facts['bounds_source'])}",
+        methods,
     ]
-    if hasattr(module, "n_rules"):
-        lines.append(
-            f"  {module.n_rules} rules, membership {module.membership}, type reducer "
-            f"{module.type_reducer}; methods forward, forward_details, init_state, "
-            "step, step_details"
+    return "\n".join(line for line in lines if line)
+
+
+@dataclass
+class _Written:
+    """An export written to its temporary file: ``check(probes (batch, T, n))`` gives its
+    deviation from the eager model; ``facts`` and ``methods`` describe it."""
+
+    check: Callable[[torch.Tensor], dict[str, float]]
+    batch: int
+    facts: dict
+    methods: str
+
+
+def _torchscript(args: ExportConfig, model, temp: Path, low_rank: bool | None) -> _Written:
+    export_model(model, temp, freeze=args.freeze, low_rank=low_rank)
+    loaded = torch.jit.load(str(temp))
+    names = (
+        "model_name",
+        "n_inputs",
+        "n_outputs",
+        "dtype_name",
+        "fps",
+        "package_version",
+        "input_features",
+        "input_names",
+        "output_features",
+        "output_names",
+        "bounds_source",
+    )
+    methods = ""
+    if hasattr(loaded, "n_rules"):
+        methods = (
+            f"  {loaded.n_rules} rules, membership {loaded.membership}, type reducer "
+            f"{loaded.type_reducer}; methods forward, forward_details, init_state, step, "
+            "step_details"
         )
-    return "\n".join(lines)
+    facts = {name: getattr(loaded, name) for name in names}
+    return _Written(lambda x: check_parity(model, loaded, x), 2, facts, methods)
+
+
+def _streaming_step(args: ExportConfig, model, temp: Path, low_rank: bool | None) -> _Written:
+    if not isinstance(model, GPIT2PFL):
+        raise ValueError(
+            f"--format {args.format} writes GP-IT2PFL (or an ablation) only; this checkpoint "
+            f"holds a {type(model).__name__}: use --format torchscript"
+        )
+    loaded: CompiledStep
+    if args.format == "aoti":
+        if shutil.which("c++") is None and shutil.which("g++") is None:
+            raise ValueError("--format aoti compiles C++: no c++ or g++ on PATH")
+        export_package(model, temp, batch=args.batch, low_rank=low_rank)
+        loaded = load_package(temp)
+    else:
+        export_program(model, temp, batch=args.batch, low_rank=low_rank)
+        loaded = load_program(temp)
+    meta = loaded.metadata
+    methods = (
+        f"  {meta['n_rules']} rules, GP variance {meta['gp_variance']}; a step of "
+        f"{meta['batch']} stream(s) (static): (x_t, mean, cov, started) -> (y, y_l, y_r, lower, "
+        "upper, mean, cov)"
+    )
+    return _Written(lambda x: check_step_parity(model, loaded, x), args.batch, meta, methods)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -101,25 +189,25 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {one_line(err)}", file=sys.stderr)
         return 2
     output = Path(args.output)
-    temp = output.with_name(f".{output.name}.tmp-{os.getpid()}")
+    temp = output.with_name(f".{output.stem}.tmp-{os.getpid()}{output.suffix}")
     try:
         torch.set_num_threads(args.threads)
         if output.is_dir():
             raise ValueError(f"{output} is a directory; give the file to write")
+        if args.format == "aoti" and output.suffix != ".pt2":
+            raise ValueError(f"an AOTInductor package is a .pt2 file, got {output.name}")
         model = load_model(args.checkpoint)
         low_rank = False if args.exact else (True if args.low_rank else None)
-        export_model(model, temp, freeze=args.freeze, low_rank=low_rank)
-        loaded = torch.jit.load(str(temp))
-        deviation = (
-            check_parity(model, loaded, probe_inputs(model, steps=args.probe_steps))
-            if args.verify
-            else None
-        )
+        write = _torchscript if args.format == "torchscript" else _streaming_step
+        written = write(args, model, temp, low_rank)
+        probes = probe_inputs(model, batch=written.batch, steps=args.probe_steps)
+        deviation = written.check(probes) if args.verify else None
+        parts = ", ".join(f"{k} {v:.2e}" for k, v in (deviation or {}).items())
         if deviation is not None and not max(deviation.values()) <= args.tolerance:
             print(
                 f"error: the export deviates from the eager model by "
-                f"{max(deviation.values()):.3g} > --tolerance {args.tolerance:g} (forward "
-                f"{deviation['forward']:.2e}, step {deviation['step']:.2e}); nothing written",
+                f"{max(deviation.values()):.3g} > --tolerance {args.tolerance:g} ({parts}); "
+                "nothing written",
                 file=sys.stderr,
             )
             return 1
@@ -129,11 +217,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     finally:
         temp.unlink(missing_ok=True)
-    print(_summary(loaded, output))
+    print(_summary(written.facts, output, written.methods))
     if deviation is not None:
         print(
-            f"  parity with the eager model on 2 x {args.probe_steps} probe samples: max |diff| "
-            f"forward {deviation['forward']:.2e}, step {deviation['step']:.2e}"
+            f"  parity with the eager model on {written.batch} x {args.probe_steps} probe samples: "
+            f"max |diff| {parts}"
         )
     return 0
 

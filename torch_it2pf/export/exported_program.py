@@ -1,9 +1,9 @@
-"""GP-IT2PFL's streaming step as a ``torch.export`` ``ExportedProgram``: the second format.
+"""GP-IT2PFL's streaming step as a ``torch.export`` program and an AOTInductor package.
 
-TorchScript (:mod:`torch_it2pf.export.fuzzy`) stays the mission's format; this one is for
-runtimes built on ``torch.export`` (``torch.export.load``, AOTInductor packages). The program is
-the same inference module, :class:`~torch_it2pf.models.FuzzyInference`, around one batch-``B``
-step with static shapes and no data-dependent branches:
+TorchScript (:mod:`torch_it2pf.export.fuzzy`) stays the mission's format; these are for
+runtimes built on ``torch.export`` and for the fastest batch-1 step (``benchmarks/SPEED.md``).
+The program is the same inference module, :class:`~torch_it2pf.models.FuzzyInference`, around
+one batch-``B`` step with static shapes and no data-dependent branches:
 
     (x_t (B, n), mean (B, n, 3), cov (B, n, 3, 3), started (B,) bool)
         -> (y, y_l, y_r (B, p), lower, upper (B, l), mean, cov)
@@ -13,15 +13,22 @@ TorchScript ``step`` does; the inputs are not validated (the TorchScript predict
 data-dependent control flow), so feed finite ``x_t`` of the model's dtype. The state is the
 TorchScript predictor's, ``started`` is True after the first step.
 
-:func:`compile_package` compiles the program ahead of time with AOTInductor (a C++ compiler is
-needed to compile, only torch to load: :func:`load_package`); Inductor fuses the step's small
-elementwise operations, which is where TorchScript spends most of its time at batch 1
-(``benchmarks/streaming.py``).
+:func:`export_program` saves the program (``torch.export.load`` reads it) and
+:func:`export_package` compiles it ahead of time with AOTInductor into a package (a C++
+compiler is needed to compile, only torch to load). Inductor fuses the step's small elementwise
+operations, which is where TorchScript spends most of its time at batch 1. Both files carry the
+metadata of the TorchScript export as one JSON string (:func:`step_metadata`): the program as
+its extra file ``metadata.json``, the package under the key ``torch_it2pf`` of its AOTInductor
+metadata (C++: ``AOTIModelPackageLoader::get_metadata()``). :func:`load_program` and
+:func:`load_package` give both the TorchScript predictor's ``init_state`` / ``step`` in Python.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
+import json
+import math
 from pathlib import Path
 
 import torch
@@ -29,7 +36,24 @@ from torch import Tensor, nn
 
 from torch_it2pf.models.inference import low_rank_inference
 
-__all__ = ["StreamingStep", "compile_package", "export_program", "load_package"]
+from .exporter import choose_gp_variance, export_metadata, write_replacing
+
+__all__ = [
+    "METADATA_KEY",
+    "CompiledStep",
+    "StreamingStep",
+    "compile_package",
+    "export_package",
+    "export_program",
+    "load_package",
+    "load_program",
+    "step_metadata",
+]
+
+#: Key of the JSON metadata in the package's AOTInductor metadata and name of the program's
+#: extra file.
+METADATA_KEY = "torch_it2pf"
+_PROGRAM_EXTRA = "metadata.json"
 
 
 class StreamingStep(nn.Module):
@@ -56,50 +80,182 @@ class StreamingStep(nn.Module):
         return y, y_l, y_r, lower, upper, mean, cov
 
 
+def step_metadata(model, batch: int, rank: int) -> dict:
+    """What the program and the package record (JSON-friendly): the TorchScript export's
+    metadata (:class:`~torch_it2pf.export._metadata.ExportMetadata`; unknown bounds as null,
+    ``source`` the model's name, config and metadata) plus the step's layout.
+
+    Args:
+        model: the fitted model.
+        batch: the static number of streams ``B``.
+        rank: the GP variance's rank (``m``: exact, 0: type-1).
+    """
+    meta = dataclasses.asdict(export_metadata(model))
+    for name in ("input_lower", "input_upper", "workspace_lower", "workspace_upper"):
+        meta[name] = [value if math.isfinite(value) else None for value in meta[name]]
+    meta["source"] = json.loads(meta.pop("source_json"))
+    core = model.inference()
+    m = int(core.gp.chol.shape[-1]) if core.use_gp else 0
+    return {
+        **meta,
+        "torch_version": torch.__version__,
+        "dt": float(model.dt),
+        "batch": batch,
+        "n_inputs": int(model.n_inputs),
+        "n_outputs": int(model.n_outputs),
+        "n_rules": int(core.n_rules),
+        "dtype_name": str(core.input_mean.dtype).removeprefix("torch."),
+        "gp_variance": "exact" if rank == m else f"low-rank, r = {rank} of m = {m}",
+        "inputs": ["x_t (B, n)", "mean (B, n, 3)", "cov (B, n, 3, 3)", "started (B,) bool"],
+        "outputs": [
+            "y (B, p)",
+            "y_l (B, p)",
+            "y_r (B, p)",
+            "lower (B, l)",
+            "upper (B, l)",
+            "mean (B, n, 3)",
+            "cov (B, n, 3, 3)",
+        ],
+    }
+
+
+def _program(
+    model, batch: int, low_rank: bool | None, probes: Tensor | None, tolerance: float
+) -> tuple[torch.export.ExportedProgram, int]:
+    if batch < 1:
+        raise ValueError(f"batch must be >= 1, got {batch}")
+    core = copy.deepcopy(model.inference())  # the low-rank option must not change the model
+    if low_rank and probes is not None:
+        rank = low_rank_inference(core, probes, tolerance)
+    else:
+        rank = choose_gp_variance(core, low_rank)
+    mean, cov, started = core.init_state(batch)
+    example = (mean.new_zeros(batch, core.n_inputs), mean, cov, started)
+    with torch.no_grad():
+        program = torch.export.export(StreamingStep(core).eval(), example)
+    return program, rank
+
+
 def export_program(
     model,
     path: str | Path | None = None,
     *,
     batch: int = 1,
-    low_rank: bool = False,
+    low_rank: bool | None = None,
     probes: Tensor | None = None,
     tolerance: float = 1e-12,
 ) -> torch.export.ExportedProgram:
     """``torch.export`` of a fitted GP-IT2PFL's batch-``batch`` streaming step.
 
     Args:
-        model: a fitted :class:`~torch_it2pf.models.GPIT2PFL`.
-        path: where to ``torch.export.save`` the program (``.pt2``), or None.
+        model: a fitted :class:`~torch_it2pf.models.GPIT2PFL` (or ablation).
+        path: where to ``torch.export.save`` the program (``.pt2``) with its metadata, or None.
         batch: the static number of streams ``B``.
-        low_rank: export with the opt-in low-rank GP variance
-            (:func:`~torch_it2pf.models.inference.low_rank_inference`).
-        probes: ``(M, n)`` filtered z-scores the low rank is fitted on (default the GP's
-            observation inputs).
-        tolerance: the low-rank variance tolerance at the probes.
+        low_rank: the GP variance, as for the TorchScript export
+            (:func:`~torch_it2pf.export.exporter.choose_gp_variance`; default: low rank where
+            it is accurate).
+        probes: with ``low_rank=True``: ``(M, n)`` filtered z-scores the low rank is fitted on
+            (:func:`~torch_it2pf.models.inference.low_rank_inference`), at ``tolerance``.
+        tolerance: the low-rank variance tolerance at ``probes``.
 
     Returns:
         The program; ``program.module()(x_t, mean, cov, started)`` runs it.
     """
-    if batch < 1:
-        raise ValueError(f"batch must be >= 1, got {batch}")
-    core = copy.deepcopy(model.inference())  # the low-rank option must not change the model
-    if low_rank:
-        low_rank_inference(core, probes, tolerance)
-    mean, cov, started = core.init_state(batch)
-    example = (mean.new_zeros(batch, core.n_inputs), mean, cov, started)
-    with torch.no_grad():
-        program = torch.export.export(StreamingStep(core).eval(), example)
+    program, rank = _program(model, batch, low_rank, probes, tolerance)
     if path is not None:
-        torch.export.save(program, str(path))
+        extra = {_PROGRAM_EXTRA: json.dumps(step_metadata(model, batch, rank))}
+        write_replacing(lambda temp: torch.export.save(program, str(temp), extra_files=extra), path)
     return program
 
 
-def compile_package(program: torch.export.ExportedProgram, path: str | Path) -> Path:
-    """AOTInductor package (``.pt2``) of ``program`` at ``path`` (about a minute on a CPU)."""
-    return Path(torch._inductor.aoti_compile_and_package(program, package_path=str(path)))
+def compile_package(
+    program: torch.export.ExportedProgram, path: str | Path, metadata: dict
+) -> Path:
+    """AOTInductor package (``.pt2``) of ``program`` at ``path`` (about a minute on a CPU),
+    with ``metadata`` (:func:`step_metadata`) as JSON under :data:`METADATA_KEY`."""
+    configs = {"aot_inductor.metadata": {METADATA_KEY: json.dumps(metadata)}}
+    return write_replacing(
+        lambda temp: torch._inductor.aoti_compile_and_package(
+            program, package_path=str(temp), inductor_configs=configs
+        ),
+        path,
+    )
 
 
-def load_package(path: str | Path):
-    """The compiled step of :func:`compile_package`: ``step(x_t, mean, cov, started)`` returns
-    the program's outputs as a list."""
-    return torch._inductor.aoti_load_package(str(path))
+def export_package(
+    model, path: str | Path, *, batch: int = 1, low_rank: bool | None = None
+) -> Path:
+    """AOTInductor package of a fitted GP-IT2PFL's streaming step with its metadata
+    (:func:`export_program`, then :func:`compile_package`); ``low_rank`` as there."""
+    program, rank = _program(model, batch, low_rank, None, 0.0)
+    return compile_package(program, path, step_metadata(model, batch, rank))
+
+
+class CompiledStep:
+    """A saved streaming step (program or package) with the TorchScript predictor's streaming
+    interface: ``init_state(batch)``, ``step(x_t, state) -> (y_t, state)`` and
+    ``step_details(x_t, state) -> (y_t, y_l, y_r, lower, upper, state)``; ``metadata`` is the
+    file's :func:`step_metadata`. The batch is the file's static ``B``.
+
+    Args:
+        call: ``call(x_t, mean, cov, started)`` returning the program's seven outputs.
+        metadata: the file's metadata.
+    """
+
+    def __init__(self, call, metadata: dict) -> None:
+        self.call = call
+        self.metadata = metadata
+        self.batch = int(metadata["batch"])
+        self.n_inputs = int(metadata["n_inputs"])
+        self.dtype = getattr(torch, metadata["dtype_name"])
+
+    def init_state(self, batch: int) -> tuple[Tensor, Tensor, Tensor]:
+        """State of ``batch`` streams (the file's ``B``) before their first sample."""
+        if batch != self.batch:
+            raise ValueError(f"this file steps batch {self.batch} (static), not {batch}")
+        n = self.n_inputs
+        return (
+            torch.zeros(batch, n, 3, dtype=self.dtype),
+            torch.zeros(batch, n, 3, 3, dtype=self.dtype),
+            torch.zeros(batch, dtype=torch.bool),
+        )
+
+    def step_details(
+        self, x_t: Tensor, state: tuple[Tensor, Tensor, Tensor]
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, tuple[Tensor, Tensor, Tensor]]:
+        """One step: ``(y_t, y_l, y_r)`` ``(B, p)``, ``(lower, upper)`` ``(B, l)``, the state."""
+        y, y_l, y_r, lower, upper, mean, cov = self.call(x_t, *state)
+        return y, y_l, y_r, lower, upper, (mean, cov, torch.ones_like(state[2]))
+
+    def step(
+        self, x_t: Tensor, state: tuple[Tensor, Tensor, Tensor]
+    ) -> tuple[Tensor, tuple[Tensor, Tensor, Tensor]]:
+        """One streaming step ``x_t (B, n) -> y_t (B, p)``."""
+        out = self.step_details(x_t, state)
+        return out[0], out[5]
+
+
+def load_program(path: str | Path) -> CompiledStep:
+    """The program saved by :func:`export_program`, ready to step.
+
+    Raises:
+        ValueError: the file carries no torch-it2pf metadata.
+    """
+    extra = {_PROGRAM_EXTRA: ""}
+    program = torch.export.load(str(path), extra_files=extra)
+    if not extra[_PROGRAM_EXTRA]:
+        raise ValueError(f"{path} has no {_PROGRAM_EXTRA}; write it with export_program")
+    return CompiledStep(program.module(), json.loads(extra[_PROGRAM_EXTRA]))
+
+
+def load_package(path: str | Path) -> CompiledStep:
+    """The package of :func:`export_package` (or :func:`compile_package`), ready to step.
+
+    Raises:
+        ValueError: the package carries no torch-it2pf metadata.
+    """
+    compiled = torch._inductor.aoti_load_package(str(path))
+    metadata = compiled.get_metadata()
+    if METADATA_KEY not in metadata:
+        raise ValueError(f"{path} has no {METADATA_KEY!r} metadata; write it with export_package")
+    return CompiledStep(compiled, json.loads(metadata[METADATA_KEY]))

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import cast
 
@@ -25,12 +26,21 @@ from torch_it2pf.models import GPIT2PFL
 from torch_it2pf.models.inference import FuzzyInference, low_rank_inference
 from torch_it2pf.registry import load_model, model_name
 
-from ._metadata import collect_metadata
+from ._metadata import ExportMetadata, collect_metadata
 from .base import Predictor
 from .baselines import GPRegressionPredictor, NeuralNetworkPredictor
 from .fuzzy import FuzzyPredictor
 
-__all__ = ["EXPORTABLE", "build_predictor", "export_checkpoint", "export_model", "metadata_of"]
+__all__ = [
+    "EXPORTABLE",
+    "build_predictor",
+    "choose_gp_variance",
+    "export_checkpoint",
+    "export_metadata",
+    "export_model",
+    "metadata_of",
+    "write_replacing",
+]
 
 # bounds a model does not know are infinite by design
 _UNBOUNDED = frozenset({"input_lower", "input_upper", "workspace_lower", "workspace_upper"})
@@ -46,17 +56,22 @@ _METHODS = ("forward", "init_state", "step")
 _DETAIL_METHODS = ("forward_details", "step_details")
 
 
-def build_predictor(model: nn.Module) -> Predictor:
-    """The eager, scriptable predictor of a fitted model (see :mod:`torch_it2pf.export.base`).
+def _predictor_class(model: nn.Module) -> type[Predictor]:
+    predictor_class = next((p for m, p in _PREDICTORS if isinstance(model, m)), None)
+    if predictor_class is None:
+        names = ", ".join(m.__name__ for m in EXPORTABLE)
+        raise ValueError(f"cannot export a {type(model).__name__}; exportable models: {names}")
+    return predictor_class
+
+
+def export_metadata(model: nn.Module) -> ExportMetadata:
+    """What every exported format records about a fitted model and its data.
 
     Raises:
         ValueError: if the model is not fitted, of a kind that cannot be exported, or its
             metadata is malformed.
     """
-    predictor_class = next((p for m, p in _PREDICTORS if isinstance(model, m)), None)
-    if predictor_class is None:
-        names = ", ".join(m.__name__ for m in EXPORTABLE)
-        raise ValueError(f"cannot export a {type(model).__name__}; exportable models: {names}")
+    _predictor_class(model)
     if getattr(model, "n_inputs", None) is None:
         raise ValueError(f"{type(model).__name__} is not fitted; fit or load it before export")
     config = model.config
@@ -65,7 +80,7 @@ def build_predictor(model: nn.Module) -> Predictor:
     if isinstance(model, NeuralNetworkRegressor):
         low = model.target_min.tolist()
         target_range = (low, (model.target_min + model.target_span).tolist())
-    meta = collect_metadata(
+    return collect_metadata(
         model_name(model),
         config,
         dict(model.metadata),
@@ -74,7 +89,15 @@ def build_predictor(model: nn.Module) -> Predictor:
         model.dt,
         target_range,
     )
-    return predictor_class(model, meta).eval()
+
+
+def build_predictor(model: nn.Module) -> Predictor:
+    """The eager, scriptable predictor of a fitted model (see :mod:`torch_it2pf.export.base`).
+
+    Raises:
+        ValueError: as :func:`export_metadata`.
+    """
+    return _predictor_class(model)(model, export_metadata(model)).eval()
 
 
 #: Largest GP-variance error of the default low-rank export at the GP's observation inputs.
@@ -84,14 +107,31 @@ LOW_RANK_TOLERANCE = 1e-14
 LOW_RANK_CHECK = 1e-8
 
 
-def _low_rank_if_accurate(core: FuzzyInference, required: bool) -> int:
-    """Switches ``core`` to the low-rank GP variance (eq 18-19) when it pays and is accurate.
+def choose_gp_variance(core: FuzzyInference, low_rank: bool | None) -> int:
+    """How an exported inference module evaluates the GP variance (eq 18-19), in place.
+
+    Args:
+        core: the module to export (a copy, never the model's own).
+        low_rank: None: the low-rank projection (:func:`low_rank_inference` at
+            :data:`LOW_RANK_TOLERANCE`) where it pays and its firing bounds agree with the exact
+            ones to :data:`LOW_RANK_CHECK` at the GP's observation inputs and at them scaled by
+            1.5 (a shell just outside the data), else the exact solve; False: exact; True: low
+            rank without the check.
 
     Returns:
-        The rank kept; ``m`` when the exact solve stays (no saving, or, unless ``required``,
-        a firing-bound difference above :data:`LOW_RANK_CHECK` at the check points).
+        The rank kept; ``m`` where the exact solve stays, 0 for a type-1 model.
+
+    Raises:
+        ValueError: ``low_rank=True`` for a model without GP memberships.
     """
+    if not core.use_gp:
+        if low_rank:
+            raise ValueError("low_rank applies to GP-IT2PFL models with GP memberships")
+        return 0
     gp = cast(CachedGPPosterior, core.gp)
+    m = int(cast(Tensor, gp.chol).shape[-1])
+    if low_rank is False:
+        return m
     inputs, inv_lengthscale = cast(Tensor, gp.inputs), cast(Tensor, gp.inv_lengthscale)
     points = inputs[0] / inv_lengthscale[0]  # (m, n) observation inputs, z units
     points = torch.cat([points, 1.5 * points])
@@ -100,9 +140,9 @@ def _low_rank_if_accurate(core: FuzzyInference, required: bool) -> int:
         rank = low_rank_inference(core, tolerance=LOW_RANK_TOLERANCE)
         approx = core.firing(points)
     error = max(float((a - b).abs().max()) for a, b in zip(exact, approx, strict=True))
-    if not required and error > LOW_RANK_CHECK:
+    if low_rank is None and error > LOW_RANK_CHECK:
         exact_variance(gp)
-        return int(cast(Tensor, gp.chol).shape[-1])
+        return m
     return rank
 
 
@@ -121,14 +161,12 @@ def export_model(
         freeze: apply ``torch.jit.freeze`` (buffers become constants; the metadata attributes
             and the interface methods are preserved). It brings no measurable gain on the
             streaming step (``benchmarks/streaming.py``), so it is off by default.
-        low_rank: how a GP-IT2PFL export evaluates the GP variance. None (default): by a
-            low-rank projection (:func:`~torch_it2pf.models.inference.low_rank_inference`,
-            variance tolerance :data:`LOW_RANK_TOLERANCE`: rank about 50 of 256, the step
-            about 1.6x faster, predictions within about 1e-11 of the exact export on data and
-            1e-9 three standard deviations out; ``benchmarks/SPEED.md``) where its
-            firing bounds agree with the exact ones to :data:`LOW_RANK_CHECK`, else exactly;
-            False: exactly (the eager model's numbers to rounding); True: low rank without
-            the check (a ``ValueError`` for a model without GP memberships).
+        low_rank: how a GP-IT2PFL export evaluates the GP variance
+            (:func:`choose_gp_variance`). None (default): by a low-rank projection where it
+            is accurate (rank about 50 of 256, the step about 1.6x faster, predictions within
+            about 1e-11 of the exact export on data and 1e-9 three standard deviations out;
+            ``benchmarks/SPEED.md``), else exactly; False: exactly (the eager model's numbers
+            to rounding); True: low rank without the check.
 
     Returns:
         The scripted module (as saved).
@@ -138,12 +176,10 @@ def export_model(
             to a temporary sibling and renamed into place, so a failed export leaves no file.
     """
     predictor = build_predictor(model)
-    core = predictor.core if isinstance(predictor, FuzzyPredictor) else None
-    gp_model = isinstance(core, FuzzyInference) and core.use_gp
-    if low_rank and not gp_model:
+    if isinstance(predictor, FuzzyPredictor):
+        choose_gp_variance(cast(FuzzyInference, predictor.core), low_rank)
+    elif low_rank:
         raise ValueError("low_rank applies to GP-IT2PFL models with GP memberships")
-    if isinstance(core, FuzzyInference) and gp_model and low_rank is not False:
-        _low_rank_if_accurate(core, required=bool(low_rank))
     # a deployed module computes no gradients: outputs of its steps must not require grad
     predictor.requires_grad_(False)
     bad = sorted(
@@ -163,17 +199,23 @@ def export_model(
         attributes = [*Predictor.__annotations__, *type(predictor).METADATA_ATTRIBUTES]
         buffers = [name for name, _ in predictor.named_buffers() if "." not in name]
         scripted = torch.jit.freeze(scripted, preserved_attrs=[*methods[1:], *attributes, *buffers])
+    extra = {"metadata.json": predictor.metadata_json.encode()}
+    write_replacing(lambda temp: torch.jit.save(scripted, str(temp), _extra_files=extra), path)
+    return scripted
+
+
+def write_replacing(write: Callable[[Path], object], path: str | Path) -> Path:
+    """Runs ``write(temporary sibling of path)`` and renames the result to ``path``, so a failed
+    write leaves no file and an earlier one untouched; the temporary name keeps the suffix."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    temp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    temp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
     try:
-        torch.jit.save(
-            scripted, str(temp), _extra_files={"metadata.json": predictor.metadata_json.encode()}
-        )
+        write(temp)
         os.replace(temp, path)
     finally:
         temp.unlink(missing_ok=True)
-    return scripted
+    return path
 
 
 def export_checkpoint(

@@ -3,7 +3,7 @@
 The reference is the eager model run one sequence at a time, ``predict(x[b], dt, causal=True)``
 for GP-IT2PFL (derivative filter restarted at the start of each sequence) and ``predict(x[b], dt)``
 for the baselines; :func:`check_parity` compares the exported ``forward`` and a ``step`` loop with
-it.
+it, :func:`check_step_parity` the ``step`` loop of an export that has no batch ``forward``.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-__all__ = ["check_parity", "eager_forward", "probe_inputs"]
+__all__ = ["check_parity", "check_step_parity", "eager_forward", "probe_inputs"]
 
 
 @torch.no_grad()
@@ -43,6 +43,16 @@ def probe_inputs(model: nn.Module, batch: int = 2, steps: int = 200, seed: int =
     return (mean + std * 0.5 * waves.to(mean.dtype)).to(mean.dtype)
 
 
+def _streamed(exported, x: Tensor) -> Tensor:
+    """``init_state`` then ``step`` over the ``T`` samples of ``x (B, T, n)``: ``(B, T, p)``."""
+    state = exported.init_state(x.shape[0])
+    steps = []
+    for t in range(x.shape[1]):
+        y_t, state = exported.step(x[:, t], state)
+        steps.append(y_t)
+    return torch.stack(steps, dim=1)
+
+
 @torch.no_grad()
 def check_parity(model: nn.Module, exported: torch.jit.ScriptModule, x: Tensor) -> dict[str, float]:
     """Largest absolute deviation of the export from the eager model on ``x (B, T, n)``.
@@ -52,14 +62,15 @@ def check_parity(model: nn.Module, exported: torch.jit.ScriptModule, x: Tensor) 
         ``forward`` and for ``init_state`` + ``step`` over the ``T`` samples.
     """
     reference = eager_forward(model, x)
-    batch_out = exported(x)
-    state = exported.init_state(x.shape[0])
-    steps = []
-    for t in range(x.shape[1]):
-        y_t, state = exported.step(x[:, t], state)
-        steps.append(y_t)
-    streamed = torch.stack(steps, dim=1)
     return {
-        "forward": float((batch_out - reference).abs().max()),
-        "step": float((streamed - reference).abs().max()),
+        "forward": float((exported(x) - reference).abs().max()),
+        "step": float((_streamed(exported, x) - reference).abs().max()),
     }
+
+
+@torch.no_grad()
+def check_step_parity(model: nn.Module, exported, x: Tensor) -> dict[str, float]:
+    """:func:`check_parity` for an export that only steps (``init_state`` / ``step``, e.g. a
+    :class:`~torch_it2pf.export.exported_program.CompiledStep`): ``{"step": ...}``."""
+    reference = eager_forward(model, x)
+    return {"step": float((_streamed(exported, x) - reference).abs().max())}
