@@ -1,5 +1,8 @@
 """An assisted episode of a model with a task frame and a context feature, through the exported
-TorchScript file, with a noisy, late and lossy tracker (issue 14.1 and its tests)."""
+TorchScript file (and the torch.export program of its step), with a noisy, late and lossy
+tracker (issue 14.1 and its tests)."""
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,6 +12,7 @@ from _context import ball_frame_config
 from torch_it2pf.assist import Assistant, SafetyConfig, StreamingPredictor, calibrate, run_episode
 from torch_it2pf.assist.data import training_inputs
 from torch_it2pf.export import export_model
+from torch_it2pf.export.exported_program import export_program, load_exported
 from torch_it2pf.sim import PoseTracker, TrackerConfig, make_env, make_operator
 from torch_it2pf.training.config import TrainConfig
 from torch_it2pf.training.overrides import build_config
@@ -27,7 +31,8 @@ def run(tmp_path_factory):
     result = train(config, log=lambda line: None)
     path = out / "model.pt"
     export_model(result.model, path)
-    return result.model, torch.jit.load(str(path))
+    export_program(result.model, out / "step.pt2")
+    return result.model, torch.jit.load(str(path)), load_exported(out / "step.pt2")
 
 
 def _episode(model):
@@ -51,7 +56,7 @@ def _episode(model):
 
 
 def test_exported_file_names_the_frame_and_context_and_drives_like_the_eager_model(run):
-    eager, exported = run
+    eager, exported, _ = run
     ep_x, asst_x, origins, env = _episode(exported)
     assert asst_x.predictor.exported
     assert asst_x.predictor.metadata["frames"]["object"]["origin_spec"] == ["context.start[x,y]"]
@@ -68,8 +73,7 @@ def test_exported_file_names_the_frame_and_context_and_drives_like_the_eager_mod
 
 
 def test_a_live_object_input_holds_through_dropouts_and_the_episode_continues(run):
-    eager, _ = run
-    predictor = StreamingPredictor(eager)
+    predictor = StreamingPredictor(run[0])
     predictor.metadata = {
         **predictor.metadata,
         "input_spec": ["action[leader_x,leader_y]", "observation.object_pose[z]"],
@@ -90,3 +94,14 @@ def test_the_lerobot_teleoperator_refuses_a_model_with_frames(run):
 
     with pytest.raises(ValueError, match="no tracker"):
         BimanualAssist(StreamingPredictor(run[1]), ["j1"], ["j1"], "left_", "right_", [0.0], None)
+
+
+def test_the_exported_program_drives_like_the_torchscript_file(run):
+    _, exported, program = run
+    ep_x, _, _, _ = _episode(exported)
+    ep_p, asst_p, _, _ = _episode(program)
+    assert asst_p.predictor.kind == "torch.export program"
+    assert asst_p.predictor.metadata["frames"]["object"]["origin_spec"] == ["context.start[x,y]"]
+    np.testing.assert_allclose(ep_p.follower_command, ep_x.follower_command, atol=1e-9)
+    with pytest.raises(ValueError, match="not a file it2pf-export writes"):
+        load_exported(Path(__file__).parent / "_context.py")

@@ -169,6 +169,29 @@ def test_assisted_teleoperator_names_what_the_robot_cannot_give(checkpoint):
         BimanualAssist(predictor, JOINTS, JOINTS, "leader_", "follower_", [0.0] * 6, SafetyConfig())
 
 
+def test_the_teleoperator_loads_every_exported_format(checkpoint, tmp_path):
+    from lerobot_teleoperator_it2pf import load_predictor
+
+    from torch_it2pf.export.exported_program import export_program
+
+    ckpt, scripted = checkpoint
+    export_program(load_model(ckpt), tmp_path / "step.pt2")
+    program, reference = load_predictor(tmp_path / "step.pt2"), load_predictor(scripted)
+    assert (program.kind, reference.kind) == ("torch.export program", "TorchScript")
+    x = np.stack([np.linspace(-0.2, 0.2, 7) + 0.01 * t for t in range(5)])
+    program.reset()
+    reference.reset()
+    for row in x:
+        got, expected = program.step(row), reference.step(row)
+        np.testing.assert_allclose(got.y, expected.y, rtol=0, atol=1e-12)
+        assert got.distance == pytest.approx(expected.distance, abs=1e-12)
+        assert got.width == pytest.approx(expected.width, abs=1e-12)
+    for a, b in zip(program.scores(x), reference.scores(x), strict=True):  # calibration's
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="not a file it2pf-export writes"):
+        load_predictor(Path(__file__))
+
+
 SO101 = (
     "shoulder_pan.pos",
     "shoulder_lift.pos",

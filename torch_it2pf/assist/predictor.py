@@ -1,11 +1,13 @@
-"""One causal prediction stream of a fitted model, eager or TorchScript-exported, in NumPy.
+"""One causal prediction stream of a fitted model, eager or exported, in NumPy.
 
 :class:`StreamingPredictor` wraps any model of the registry (``GPIT2PFL`` and its ablations, the
-baselines) or a module written by :func:`torch_it2pf.export.export_model`, and gives per control
-step the prediction with the two safety scores of :mod:`torch_it2pf.assist.monitor`:
+baselines) or a file ``it2pf-export`` wrote (:func:`~torch_it2pf.export.exported_program.
+load_exported`: a TorchScript module, or a GP-IT2PFL streaming step as a ``torch.export``
+program or AOTInductor package), and gives per control step the prediction with the two safety
+scores of :mod:`torch_it2pf.assist.monitor`:
 
 * GP-IT2PFL, eager or exported: ``step_details`` gives the type-reduced interval (eq 21-22)
-  with the prediction (both run the model's one inference module);
+  with the prediction (all run the model's one inference module);
 * baselines (eager or exported): ``step``; no interval (width NaN).
 """
 
@@ -20,6 +22,7 @@ import torch
 from torch import nn
 
 from torch_it2pf.assist.monitor import grade_weighted_distance, interval_width, zscore_distance
+from torch_it2pf.export.exported_program import CompiledStep
 from torch_it2pf.protocol import Regressor
 
 __all__ = ["StepResult", "StreamingPredictor"]
@@ -37,20 +40,25 @@ class StreamingPredictor:
     """Streams a fitted model one sample at a time (batch of one).
 
     Args:
-        model: a fitted registry model, or a ``torch.jit.ScriptModule`` exported from one.
+        model: a fitted registry model, a ``torch.jit.ScriptModule`` exported from one, or a
+            :class:`~torch_it2pf.export.exported_program.CompiledStep` (batch 1).
 
     Attributes:
         n_inputs, n_outputs: widths ``n``, ``p``.
         dt: the fitted sample time (s).
         metadata: the model's ``metadata`` dict (feature names, workspace, dataset, split).
         has_interval: whether the model gives a type-reduced interval.
-        exported: whether ``model`` is a TorchScript module.
+        exported: whether ``model`` is an exported file's module.
+        kind: ``eager``, ``TorchScript``, ``torch.export program`` or ``AOTInductor package``.
     """
 
-    def __init__(self, model: nn.Module) -> None:
+    def __init__(self, model: nn.Module | CompiledStep) -> None:
         self.model = model
-        self.exported = isinstance(model, torch.jit.ScriptModule)
-        if self.exported:
+        self.exported = isinstance(model, torch.jit.ScriptModule | CompiledStep)
+        self.kind = "TorchScript" if isinstance(model, torch.jit.ScriptModule) else "eager"
+        if isinstance(model, CompiledStep):
+            self._init_compiled(model)
+        elif isinstance(model, torch.jit.ScriptModule):
             self._init_exported(model)
         elif isinstance(model, Regressor):
             model._require_fitted()
@@ -69,7 +77,7 @@ class StreamingPredictor:
         else:
             raise ValueError(
                 f"model must be a fitted GPIT2PFL, a baseline regressor or an "
-                f"exported TorchScript module, got {type(model).__name__}"
+                f"exported module (load_exported), got {type(model).__name__}"
             )
         self._state = None
 
@@ -89,6 +97,24 @@ class StreamingPredictor:
         if self.has_interval:
             self._centers, self._chi = module.centers, float(module.chi)
             self._scale = module.output_scale
+
+    def _init_compiled(self, step: CompiledStep) -> None:
+        meta = step.metadata
+        if step.batch != 1:
+            raise ValueError(
+                f"the exported step takes {step.batch} streams; export it with --batch 1"
+            )
+        self.kind = {"program": "torch.export program", "aoti": "AOTInductor package"}[step.kind]
+        self.n_inputs, self.n_outputs = int(meta["n_inputs"]), int(meta["n_outputs"])
+        self.dt = float(meta["dt"])
+        self.metadata = dict(meta["source"].get("metadata", {}))
+        self.has_interval = True
+        self._dtype = step.dtype
+        self._mean, self._std, self._centers, self._scale = (
+            torch.tensor(meta[name], dtype=step.dtype)
+            for name in ("input_mean", "input_std", "centers", "output_scale")
+        )
+        self._chi = float(meta["chi"])
 
     def reset(self) -> None:
         """Start a new stream (the derivative filter restarts at the next sample)."""
@@ -142,7 +168,13 @@ class StreamingPredictor:
         distance = self._distance(xt).double().numpy()
         if not self.has_interval:
             return distance, np.full(distance.shape, np.nan)
-        if self.exported:
+        if isinstance(self.model, CompiledStep):  # a step only: the episode sample by sample
+            state, ends = self.model.init_state(1), []
+            for row in xt:
+                _, y_l, y_r, _, _, state = self.model.step_details(row.unsqueeze(0), state)
+                ends.append(torch.cat([y_l, y_r]))
+            y_l, y_r = torch.stack(ends).unbind(1)
+        elif self.exported:
             _, y_l, y_r, _, _ = self.model.forward_details(xt.unsqueeze(0))
             y_l, y_r = y_l[0], y_r[0]
         else:

@@ -7,13 +7,13 @@ Example::
 
 Episode ``i`` runs a fresh environment and operator both seeded ``--seed + i``; pick seeds that
 did not record the training data (the shipped datasets were recorded with seed 0). The model
-(eager from ``--checkpoint``, or the TorchScript file of ``--exported``) streams at 100 Hz on the
-leader signal its metadata names; the safety layer (on unless ``--no-safety``) is calibrated on
-the training inputs of the dataset recorded in that metadata. ``--reference`` runs the operator's
-own second limb instead, for comparison. Object and goal poses the checkpoint reads (context
-features, a frame origin, live poses) come from a tracker with ``--tracker-noise`` (mm),
-``--tracker-latency`` (ms) and ``--tracker-dropout`` (probability per step); a missing reading
-holds the follower, it never aborts the episode.
+(eager from ``--checkpoint``, or the file of ``--exported`` in any format it2pf-export writes)
+streams at 100 Hz on the leader signal its metadata names; the safety layer (on unless
+``--no-safety``) is calibrated on the training inputs of the dataset recorded in that metadata.
+``--reference`` runs the operator's own second limb instead, for comparison. Object and goal
+poses the checkpoint reads (context features, a frame origin, live poses) come from a tracker
+with ``--tracker-noise`` (mm), ``--tracker-latency`` (ms) and ``--tracker-dropout`` (probability
+per step); a missing reading holds the follower, it never aborts the episode.
 """
 
 from __future__ import annotations
@@ -41,7 +41,8 @@ class AssistConfig:
     Attributes:
         task: one of the simulated tasks (ball, block, conveyor, peg_transfer).
         checkpoint: model directory written by a model's save.
-        exported: TorchScript file from it2pf-export (used instead of the eager checkpoint).
+        exported: file from it2pf-export (TorchScript, or a GP-IT2PFL step as a batch-1
+            program or AOTInductor package), used instead of the eager checkpoint.
         reference: drive the follower by the operator's own second limb (no model).
         episodes: episodes to run (>= 1); episode i is seeded seed + i.
         seed: seed of episode 0.
@@ -93,18 +94,17 @@ def _assistant_factory(args: AssistConfig):
     """``(describe, build(env) -> Assistant | None)`` from the arguments."""
     if args.reference:
         return "reference (scripted second limb)", lambda env, seed: None
-    import torch
 
     from torch_it2pf.assist import Assistant, SafetyConfig, StreamingPredictor, calibrate
     from torch_it2pf.assist.data import training_inputs
+    from torch_it2pf.export.exported_program import load_exported
     from torch_it2pf.registry import load_model
 
     if args.exported is not None:
-        model = torch.jit.load(args.exported)
+        predictor = StreamingPredictor(load_exported(args.exported))
     else:
         assert args.checkpoint is not None  # AssistConfig checks one of them is given
-        model = load_model(args.checkpoint)
-    predictor = StreamingPredictor(model)
+        predictor = StreamingPredictor(load_model(args.checkpoint))
     config = None
     calibration = None
     if args.safety:
@@ -117,16 +117,13 @@ def _assistant_factory(args: AssistConfig):
             )
         config = SafetyConfig(**fields)
         calibration = calibrate(predictor, training_inputs(predictor.metadata))
-    name = predictor.metadata.get("model_name", type(model).__name__)
+    name = predictor.metadata.get("model_name", type(predictor.model).__name__)
     from torch_it2pf.sim import PoseTracker, TrackerConfig
 
     tracking = TrackerConfig(
         args.tracker_noise * 1e-3, args.tracker_latency * 1e-3, args.tracker_dropout
     )
-    describe = (
-        f"{name}, {'TorchScript' if predictor.exported else 'eager'}, safety "
-        f"{'off' if config is None else 'on'}"
-    )
+    describe = f"{name}, {predictor.kind}, safety {'off' if config is None else 'on'}"
     metadata = predictor.metadata
     if metadata.get("frames") or metadata.get("context"):
         describe += (

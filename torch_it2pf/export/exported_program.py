@@ -20,7 +20,8 @@ operations, which is where TorchScript spends most of its time at batch 1. Both 
 metadata of the TorchScript export as one JSON string (:func:`step_metadata`): the program as
 its extra file ``metadata.json``, the package under the key ``torch_it2pf`` of its AOTInductor
 metadata (C++: ``AOTIModelPackageLoader::get_metadata()``). :func:`load_program` and
-:func:`load_package` give both the TorchScript predictor's ``init_state`` / ``step`` in Python.
+:func:`load_package` give both the TorchScript predictor's ``init_state`` / ``step`` in Python,
+:func:`load_exported` any of the three formats (what ``it2pf-assist --exported`` reads).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import copy
 import dataclasses
 import json
 import math
+import zipfile
 from pathlib import Path
 
 import torch
@@ -45,6 +47,7 @@ __all__ = [
     "compile_package",
     "export_package",
     "export_program",
+    "load_exported",
     "load_package",
     "load_program",
     "step_metadata",
@@ -83,7 +86,8 @@ class StreamingStep(nn.Module):
 def step_metadata(model, batch: int, rank: int) -> dict:
     """What the program and the package record (JSON-friendly): the TorchScript export's
     metadata (:class:`~torch_it2pf.export._metadata.ExportMetadata`; unknown bounds as null,
-    ``source`` the model's name, config and metadata) plus the step's layout.
+    ``source`` the model's name, config and metadata) plus the step's layout and what a safety
+    monitor reads (input z-score, output scale, rule centres ``(l, n)``, ``chi``).
 
     Args:
         model: the fitted model.
@@ -106,6 +110,13 @@ def step_metadata(model, batch: int, rank: int) -> dict:
         "n_rules": int(core.n_rules),
         "dtype_name": str(core.input_mean.dtype).removeprefix("torch."),
         "gp_variance": "exact" if rank == m else f"low-rank, r = {rank} of m = {m}",
+        # what a safety monitor reads (the TorchScript predictor's buffers of these names)
+        "input_mean": core.input_mean.tolist(),
+        "input_std": core.input_std.tolist(),
+        "output_shift": core.output_shift.tolist(),
+        "output_scale": core.output_scale.tolist(),
+        "centers": core.centers.tolist(),
+        "chi": float(core.chi),
         "inputs": ["x_t (B, n)", "mean (B, n, 3)", "cov (B, n, 3, 3)", "started (B,) bool"],
         "outputs": [
             "y (B, p)",
@@ -200,11 +211,13 @@ class CompiledStep:
     Args:
         call: ``call(x_t, mean, cov, started)`` returning the program's seven outputs.
         metadata: the file's metadata.
+        kind: ``"program"`` or ``"aoti"``.
     """
 
-    def __init__(self, call, metadata: dict) -> None:
+    def __init__(self, call, metadata: dict, kind: str) -> None:
         self.call = call
         self.metadata = metadata
+        self.kind = kind
         self.batch = int(metadata["batch"])
         self.n_inputs = int(metadata["n_inputs"])
         self.dtype = getattr(torch, metadata["dtype_name"])
@@ -245,7 +258,7 @@ def load_program(path: str | Path) -> CompiledStep:
     program = torch.export.load(str(path), extra_files=extra)
     if not extra[_PROGRAM_EXTRA]:
         raise ValueError(f"{path} has no {_PROGRAM_EXTRA}; write it with export_program")
-    return CompiledStep(program.module(), json.loads(extra[_PROGRAM_EXTRA]))
+    return CompiledStep(program.module(), json.loads(extra[_PROGRAM_EXTRA]), "program")
 
 
 def load_package(path: str | Path) -> CompiledStep:
@@ -258,4 +271,27 @@ def load_package(path: str | Path) -> CompiledStep:
     metadata = compiled.get_metadata()
     if METADATA_KEY not in metadata:
         raise ValueError(f"{path} has no {METADATA_KEY!r} metadata; write it with export_package")
-    return CompiledStep(compiled, json.loads(metadata[METADATA_KEY]))
+    return CompiledStep(compiled, json.loads(metadata[METADATA_KEY]), "aoti")
+
+
+def load_exported(path: str | Path) -> torch.jit.ScriptModule | CompiledStep:
+    """Any file ``it2pf-export`` writes: a TorchScript module (``torch.jit.load``), a program
+    (:func:`load_program`) or a package (:func:`load_package`), told apart by their contents.
+
+    Raises:
+        ValueError: ``path`` is none of them.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            entries = {"/".join(name.split("/")[1:3]) for name in archive.namelist()}
+    except (zipfile.BadZipFile, IsADirectoryError) as err:
+        raise ValueError(f"{path} is not a file it2pf-export writes: {err}") from err
+    if any(entry.startswith("data/aotinductor") for entry in entries):
+        return load_package(path)
+    if "models/model.json" in entries:
+        return load_program(path)
+    if any(entry.startswith("code/") for entry in entries):
+        return torch.jit.load(str(path))
+    raise ValueError(
+        f"{path} is neither a TorchScript file nor a torch.export program or AOTInductor package"
+    )

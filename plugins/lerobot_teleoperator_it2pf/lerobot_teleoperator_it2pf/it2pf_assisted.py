@@ -25,16 +25,15 @@ logger = logging.getLogger(__name__)
 
 
 def load_predictor(path: str | Path):
-    """A :class:`~torch_it2pf.assist.StreamingPredictor` of a checkpoint directory or an
-    exported TorchScript file.
+    """A :class:`~torch_it2pf.assist.StreamingPredictor` of a checkpoint directory or a file
+    it2pf-export wrote (TorchScript, or a GP-IT2PFL step as a program or AOTInductor package).
 
     Raises:
         ValueError: if ``path`` does not exist or is not a model.
     """
-    import torch
-
     from torch_it2pf import load_model
     from torch_it2pf.assist import StreamingPredictor
+    from torch_it2pf.export.exported_program import load_exported
 
     path = Path(path)
     if not path.exists():
@@ -42,7 +41,7 @@ def load_predictor(path: str | Path):
             f"model {path} does not exist: give a checkpoint directory "
             "(it2pf-train) or a TorchScript file (it2pf-export)"
         )
-    model = torch.jit.load(str(path)) if path.is_file() else load_model(path)
+    model = load_exported(path) if path.is_file() else load_model(path)
     return StreamingPredictor(model)
 
 
