@@ -8,13 +8,14 @@ This script measures, in one process with one thread under ``torch.inference_mod
 * the cost of one small elementwise operation inside a scripted function (the slope between
   chains of 10 and 50 additions on a ``(1, 3)`` tensor);
 * a lower bound for a TorchScript step of the default model's sizes (n = p = 3 inputs and
-  outputs, l = 8 rules, m = 256 GP observations, a rank-47 variance projection, 256 type-reduction
-  vertices): the derivative filter, input saturation, regressor, FCM grade, GP band, vertex type
-  reduction and output saturation written as one function with fewer operations than the
-  exported step (the z-score folded into one ``addcmul``, the FCM distances and the GP kernel
-  exponent from one product, no input or state checks, no stream-start branch), on random
-  buffers of those shapes; and the same chain with the kernel evaluated at 100 or 48 inducing
-  points per rule instead of the 256 observations (what an inducing-point membership could save).
+  outputs, l = 8 rules, m = 256 GP observations, a rank-47 variance projection, 256
+  type-reduction vertices): the derivative filter (the model's own module), input saturation,
+  regressor, FCM grade, GP band, vertex type reduction and output saturation written as one
+  function with fewer operations than the exported step (the z-score folded into one
+  ``addcmul``, the FCM distances and the GP kernel exponent from one product, no input or state
+  checks, no stream-start branch), on random buffers of those shapes; and the same chain with
+  the kernel evaluated at 100 or 48 inducing points per rule instead of the 256 observations
+  (what an inducing-point membership could save).
 
 The chain is not a model (its buffers are random; it checks nothing): it is what the interpreter
 charges for the computation, so a TorchScript export cannot be much faster than it here.
@@ -27,6 +28,8 @@ from typing import Final
 import torch
 from _common import base_parser, parse_args, print_table, save_results, time_call
 from torch import Tensor, nn
+
+from torch_it2pf.filtering import DerivativeFilter
 
 F64 = torch.float64
 N_IN, N_OUT, RULES, RANK = 3, 3, 8, 47
@@ -73,11 +76,7 @@ class MinimalStep(nn.Module):
         buffers = {
             "shift": rand(N_IN),
             "inv_std": rand(N_IN) + 1,
-            "filter_weight": rand(14, 11),
             "ones": torch.ones(1, 1, dtype=F64),
-            "cov_index": torch.randint(5, 11, (9,), generator=generator),
-            "gate": torch.tensor(1e4, dtype=F64),
-            "zero": torch.zeros((), dtype=F64),
             "kin_lower": -rand(N_IN, 3) - 1,
             "kin_upper": rand(N_IN, 3) + 1,
             "kin_margin": rand(N_IN, 3) + 0.1,
@@ -100,6 +99,7 @@ class MinimalStep(nn.Module):
         for name, value in buffers.items():
             self.register_buffer(name, value)
         self.points = kernel_points
+        self.derivative_filter = DerivativeFilter(0.01, gate=100.0)  # the model's own filter
         self.n_in, self.n_out, self.rules, self.rank = N_IN, N_OUT, RULES, RANK
 
     @torch.jit.export
@@ -107,21 +107,8 @@ class MinimalStep(nn.Module):
         self, x: Tensor, state: tuple[Tensor, Tensor, Tensor]
     ) -> tuple[Tensor, tuple[Tensor, Tensor, Tensor]]:
         mean, cov, started = state
-        z = torch.addcmul(self.shift, x, self.inv_std).reshape(-1, 1)
-        rows = [mean.reshape(-1, 3), cov.reshape(-1, 9), z, self.ones.expand_as(z)]
-        predicted = torch.cat(rows, -1).mm(self.filter_weight)
-        s = predicted.narrow(-1, 3, 1)
-        block = predicted.narrow(-1, 4, 4)
-        ratios = block / s
-        accept = (ratios * block).narrow(-1, 0, 1) <= self.gate
-        ratios = torch.where(accept, ratios, self.zero)
-        mean = torch.addcmul(
-            predicted.narrow(-1, 0, 3), block.narrow(-1, 1, 3), ratios.narrow(-1, 0, 1)
-        )
-        gain = ratios.narrow(-1, 1, 3)
-        outer = (gain.unsqueeze(-1) * gain.unsqueeze(-2)).view(-1, 9)
-        cov = torch.addcmul(predicted.index_select(-1, self.cov_index), outer, s, value=-1.0)
-        mean, cov = mean.view(1, self.n_in, 3), cov.view(1, self.n_in, 3, 3)
+        z = torch.addcmul(self.shift, x, self.inv_std)
+        mean, cov = self.derivative_filter.advance(z, mean, cov)[3:]
         inside = torch.clamp(mean, self.kin_lower, self.kin_upper)
         kin = torch.addcmul(inside, self.kin_margin, torch.tanh((mean - inside) / self.kin_margin))
         rules = nn.functional.linear(kin.reshape(1, -1), self.rule_weight, self.rule_bias)
