@@ -10,8 +10,10 @@ Sections:
 * the GP membership hyperparameter fit alone (8 rules, m = 256 observations, the default
   config's), which does not grow with N: GPyTorch's ``ExactMarginalLogLikelihood`` with autograd
   and Adam (the reference the fit used to call), the plain-torch closed-form gradient with the
-  same Adam iterations (the default now), with a quarter, half and twice the steps, and L-BFGS
-  (``optimizer="lbfgs"``), with the marginal log-likelihood each reaches.
+  same Adam iterations (the default now), the same in float32 (``gp_fit_float32``), with a
+  quarter, half and twice the steps, and L-BFGS (``optimizer="lbfgs"``), with the marginal
+  log-likelihood each reaches (in float64);
+* the whole fit again with ``GPIT2PFLConfig(gp_fit_float32=True)`` for N up to 1e5.
 
 Runs single-threaded unless ``--threads`` says otherwise.
 
@@ -20,6 +22,7 @@ Run: ``python benchmarks/fit.py [--quick] [--threads N] [--max-n N]``.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import os
@@ -125,6 +128,7 @@ def membership_rows(n_iter: int, m: int) -> list[dict]:
     # likelihood sooner (it is not converged; L-BFGS converges to sigma^2 ~ 0)
     runs = [("gpytorch + autograd, adam", "gpytorch", n_iter)]
     runs += [("closed-form gradient, adam", "adam", n_iter)]
+    runs += [("closed-form gradient, adam, float32 iterations", "adam32", n_iter)]
     runs += [
         (f"closed-form gradient, adam, {k} steps", "adam", k)
         for k in sorted({max(1, n_iter // 4), max(1, n_iter // 2), 2 * n_iter})
@@ -138,7 +142,14 @@ def membership_rows(n_iter: int, m: int) -> list[dict]:
         if optimizer == "gpytorch":
             gpytorch_adam(gp, steps)
         else:
-            gp.fit(z_filtered, z_measured, n_observations=m, n_iter=steps, optimizer=optimizer)
+            gp.fit(
+                z_filtered,
+                z_measured,
+                n_observations=m,
+                n_iter=steps,
+                optimizer=optimizer.removesuffix("32"),
+                fit_float32=optimizer.endswith("32"),
+            )
         seconds = time.perf_counter() - start
         mll = gp.marginal_log_likelihood()
         with torch.no_grad():
@@ -194,18 +205,20 @@ def main() -> None:
         f"\nGP-IT2PFL fit time against N (s), {torch.get_num_threads()} thread(s); "
         f"log-log slope of the total {slope:.2f}"
     )
-    print_table(
-        fits,
-        [
-            ("n", "N", "d"),
-            ("total_s", "total", ".2f"),
-            ("filter_s", "filter", ".2f"),
-            ("fcm_s", "FCM", ".2f"),
-            ("gp_s", "GP membership", ".2f"),
-            ("rls_s", "RLS", ".2f"),
-            ("other_s", "other", ".2f"),
-        ],
-    )
+    columns = [
+        ("n", "N", "d"),
+        ("total_s", "total", ".2f"),
+        ("filter_s", "filter", ".2f"),
+        ("fcm_s", "FCM", ".2f"),
+        ("gp_s", "GP membership", ".2f"),
+        ("rls_s", "RLS", ".2f"),
+        ("other_s", "other", ".2f"),
+    ]
+    print_table(fits, columns)
+    fast = dataclasses.replace(config, gp_fit_float32=True)
+    fits_float32 = [timed_fit(n, fast) for n in sizes if n <= 100_000]
+    print("\nThe same with gp_fit_float32=True (the GP iterations in float32)")
+    print_table(fits_float32, columns)
     membership = membership_rows(n_iter, m)
     print(f"\nGP membership hyperparameter fit ({n_iter} iterations at most, m = {m})")
     print_table(
@@ -224,6 +237,7 @@ def main() -> None:
         "fit",
         {
             "fit_time": fits,
+            "fit_time_gp_fit_float32": fits_float32,
             "loglog_slope": slope,
             "membership_fit": membership,
             "load_average": load,

@@ -237,6 +237,40 @@ def test_lbfgs_reaches_at_least_the_adam_likelihood():
         GPMembership(centers, chi=2.0).fit(clean, measured, optimizer="sgd")
 
 
+def test_float32_iterations_reach_the_float64_fit_and_fall_back_when_a_factor_fails(monkeypatch):
+    """gp_fit_float32: the same likelihood to 1e-6 and hyperparameters to 1e-4 (a float32
+    trajectory of the same Adam steps), kept in float64; a failing float32 Cholesky factor
+    makes the fit run in float64, bit for bit the plain fit."""
+    from torch_it2pf.membership import gp_membership
+
+    centers, clean, measured = _blobs(7)
+
+    def fit(**kwargs):
+        gp = GPMembership(centers, chi=2.0)
+        return gp.fit(clean, measured, n_observations=80, n_iter=60, **kwargs)
+
+    plain, fast = fit(), fit(fit_float32=True)
+    assert fast.raw_outputscale.dtype == torch.float64
+    with torch.no_grad():
+        gap = (fast.marginal_log_likelihood() - plain.marginal_log_likelihood()).abs().max()
+        assert float(gap) < 1e-6
+        for name in ("outputscale", "lengthscale"):
+            a, b = getattr(fast, name), getattr(plain, name)
+            torch.testing.assert_close(a, b, rtol=1e-4, atol=0)
+            assert not torch.equal(a, b)  # it did iterate in float32
+    original = gp_membership._negative_mll
+
+    def fails_in_float32(sqdist, *args, **kwargs):
+        if sqdist.dtype == torch.float32:
+            raise torch.linalg.LinAlgError("not positive-definite")
+        return original(sqdist, *args, **kwargs)
+
+    monkeypatch.setattr(gp_membership, "_negative_mll", fails_in_float32)
+    retried = fit(fit_float32=True)
+    for name in ("raw_outputscale", "raw_lengthscale", "raw_noise_std"):
+        assert torch.equal(getattr(retried, name), getattr(plain, name))
+
+
 def test_low_rank_variance_is_within_its_tolerance_at_the_probes():
     from torch_it2pf.membership.cached_posterior import CachedGPPosterior, low_rank_variance
 

@@ -1,5 +1,6 @@
 """GP-IT2PFL end to end: fit/predict, streaming = causal batch, checkpoints, input validation."""
 
+import dataclasses
 import json
 
 import pytest
@@ -223,6 +224,18 @@ def test_lbfgs_membership_fit_is_a_config_choice(data):
     )
     with pytest.raises(ValueError, match="gp_optimizer"):
         GPIT2PFLConfig(gp_optimizer="sgd")
+
+
+def test_float32_gp_iterations_predict_like_the_float64_fit(data):
+    train, test = data.split(test_episodes=[3])
+    config = GPIT2PFLConfig(gp_observations=64, gp_iterations=20)
+    plain = GPIT2PFL(config).fit(train.x, train.y, DT, train.episode_index)
+    fast = GPIT2PFL(dataclasses.replace(config, gp_fit_float32=True))
+    fast.fit(train.x, train.y, DT, train.episode_index)
+    y, y_fast = (m.predict(test.x, DT) for m in (plain, fast))
+    assert y_fast.dtype == torch.float64
+    torch.testing.assert_close(y_fast, y, rtol=0, atol=1e-6 * float(y.abs().max()))
+    assert GPIT2PFLConfig.from_dict(fast.config.to_dict()).gp_fit_float32
 
 
 @pytest.mark.parametrize("spike", [1000.0, 1e150])

@@ -108,6 +108,45 @@ def _negative_mll(
     return loss, [grad_outputscale, grad_lengthscale, grad_noise]
 
 
+@torch.no_grad()
+def _maximise_mll(
+    sqdist: Tensor,
+    residual: Tensor,
+    raws: list[Tensor],
+    learn_noise: bool,
+    n_iter: int,
+    lr: float,
+    optimizer: str,
+) -> list[Tensor]:
+    """The raw hyperparameters ``raws`` (updated in place and returned) after ``optimizer``
+    on :func:`_negative_mll` (the noise only with ``learn_noise``), all in their dtype."""
+    learned = raws if learn_noise else raws[:2]
+
+    def closure() -> Tensor:
+        loss, grads = _negative_mll(sqdist, residual, *raws)
+        for raw, grad in zip(learned, grads, strict=False):
+            raw.grad = grad
+        return loss.sum()
+
+    if optimizer == "adam":
+        adam = torch.optim.Adam(learned, lr=lr)
+        for _ in range(n_iter):
+            closure()
+            adam.step()
+    else:
+        lbfgs = torch.optim.LBFGS(
+            learned,
+            lr=1.0,
+            max_iter=n_iter,
+            history_size=20,
+            tolerance_grad=1e-9,
+            tolerance_change=1e-12,
+            line_search_fn="strong_wolfe",
+        )
+        lbfgs.step(closure)
+    return raws
+
+
 class GPMembership(MembershipLayer):
     """Interval type-2 membership functions of ``l`` rules from a batched GP (eq 15-20).
 
@@ -204,6 +243,7 @@ class GPMembership(MembershipLayer):
         n_iter: int = 100,
         lr: float = 0.05,
         optimizer: str = "adam",
+        fit_float32: bool = False,
     ) -> GPMembership:
         """Draws the m observations (eq 17) and fits the hyperparameters by marginal likelihood.
 
@@ -221,6 +261,7 @@ class GPMembership(MembershipLayer):
             optimizer: one of :data:`GP_OPTIMIZERS`; ``adam`` (default) reproduces the fitted
                 models of earlier releases, ``lbfgs`` reaches the likelihood's optimum in a
                 fraction of the time (``benchmarks/fit.py``).
+            fit_float32: iterate in float32 (``GPIT2PFLConfig.gp_fit_float32``).
         """
         if z_filtered.shape != z_measured.shape or z_filtered.dim() != 2:
             raise ValueError(
@@ -239,7 +280,7 @@ class GPMembership(MembershipLayer):
             self.train_x = z_filtered[index].detach().clone()
             self.observed_x = z_measured[index].detach().clone()
         if learn_hyperparameters:
-            self._fit_marginal_likelihood(learn_noise, n_iter, lr, optimizer)
+            self._fit_marginal_likelihood(learn_noise, n_iter, lr, optimizer, fit_float32)
         self.refresh()
         return self
 
@@ -252,7 +293,12 @@ class GPMembership(MembershipLayer):
         return self.prior(self.observed_x).transpose(0, 1)
 
     def _fit_marginal_likelihood(
-        self, learn_noise: bool, n_iter: int, lr: float, optimizer: str = "adam"
+        self,
+        learn_noise: bool,
+        n_iter: int,
+        lr: float,
+        optimizer: str = "adam",
+        fit_float32: bool = False,
     ) -> None:
         """Maximises the batched exact marginal likelihood over the raw hyperparameters.
 
@@ -260,7 +306,8 @@ class GPMembership(MembershipLayer):
         (per rule, divided by m; the same raw parameters: softplus, noise floored at 1e-4)
         with its gradient in closed form (:func:`_negative_mll`): the same iterations as through
         GPyTorch and autograd, several times faster; ``tests/test_membership.py`` checks the
-        two against each other.
+        two against each other. With ``fit_float32`` the iterations run in float32 and, should a
+        float32 Cholesky factor fail, again in the model's dtype.
         """
         if optimizer not in GP_OPTIMIZERS:
             raise ValueError(
@@ -274,32 +321,26 @@ class GPMembership(MembershipLayer):
                 inverse_softplus(self.lengthscale.detach()).clone(),
                 inverse_softplus(self.noise_std.detach().pow(2) - NOISE_FLOOR).clone(),
             ]
-        learned = raws if learn_noise else raws[:2]
-
-        def closure() -> Tensor:
-            loss, grads = _negative_mll(sqdist, residual, *raws)
-            for raw, grad in zip(learned, grads, strict=False):
-                raw.grad = grad
-            return loss.sum()
-
-        with torch.no_grad():
-            if optimizer == "adam":
-                adam = torch.optim.Adam(learned, lr=lr)
-                for _ in range(n_iter):
-                    closure()
-                    adam.step()
-            else:
-                lbfgs = torch.optim.LBFGS(
-                    learned,
-                    lr=1.0,
-                    max_iter=n_iter,
-                    history_size=20,
-                    tolerance_grad=1e-9,
-                    tolerance_change=1e-12,
-                    line_search_fn="strong_wolfe",
+        dtypes = [residual.dtype]
+        if fit_float32 and residual.dtype != torch.float32:
+            dtypes.insert(0, torch.float32)
+        for dtype in dtypes:
+            try:
+                fitted = _maximise_mll(
+                    sqdist.to(dtype),
+                    residual.to(dtype),
+                    [raw.to(dtype) for raw in raws],
+                    learn_noise,
+                    n_iter,
+                    lr,
+                    optimizer,
                 )
-                lbfgs.step(closure)
-            raw_os, raw_ell, raw_noise = raws
+                break
+            except torch.linalg.LinAlgError:
+                if dtype == dtypes[-1]:
+                    raise
+        with torch.no_grad():
+            raw_os, raw_ell, raw_noise = (raw.to(residual.dtype) for raw in fitted)
             self.raw_outputscale.copy_(inverse_softplus(F.softplus(raw_os)))
             self.raw_lengthscale.copy_(inverse_softplus(F.softplus(raw_ell)))
             noise_std = (F.softplus(raw_noise) + NOISE_FLOOR).sqrt()

@@ -45,6 +45,12 @@ class GPIT2PFLConfig:
         gp_optimizer: ``adam`` (``gp_iterations`` steps, the default and the paper preset) or
             ``lbfgs`` (about 3x faster; it reaches a higher likelihood, which on the shipped data
             drives the kernel variance and so the footprint of uncertainty to nearly zero).
+        gp_fit_float32: run the marginal-likelihood iterations (their Cholesky factors and
+            inverses, most of a fit's time) in float32 and keep the result in the model's dtype:
+            about half the membership fit's time, the same likelihood to about 1e-6 and
+            hyperparameters to about 1e-5 relative (``benchmarks/fit.py``); if a float32
+            factor fails (an ill-conditioned kernel), the fit runs again in the model's dtype.
+            Off by default, so that fits reproduce the recorded results to rounding.
         beta0: base forgetting factor of eq 14, in (0, 1].
         beta_star: innovation sensitivity of eq 14 (>= 0; 0 gives plain RLS).
         rls_delta: RLS prior covariance scale, P0 = delta * I.
@@ -94,6 +100,7 @@ class GPIT2PFLConfig:
     gp_observations: int = 256
     gp_iterations: int = 100
     gp_optimizer: str = "adam"
+    gp_fit_float32: bool = False
     beta0: float = 0.999
     beta_star: float = 0.0
     rls_delta: float = 1e3

@@ -297,6 +297,7 @@ class GPIT2PFL(nn.Module):
             learn_noise=cfg.learn_noise,
             n_iter=cfg.gp_iterations,
             optimizer=cfg.gp_optimizer,
+            fit_float32=cfg.gp_fit_float32,
         )
 
     def consequents(self) -> Tensor:
