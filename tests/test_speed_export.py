@@ -17,7 +17,7 @@ from torch_it2pf.export.exported_program import (
     load_package,
     load_program,
 )
-from torch_it2pf.export.verify import probe_inputs
+from torch_it2pf.export.verify import check_step_parity, probe_inputs
 from torch_it2pf.models.inference import low_rank_inference
 from torch_it2pf.registry import make_model
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
@@ -131,3 +131,15 @@ def test_aot_inductor_package_from_the_cli_equals_the_program(fitted, checkpoint
         for a, b in zip(got[:5], expected[:5], strict=True):
             torch.testing.assert_close(a, b, rtol=0, atol=1e-12)
         state = expected[5]
+
+
+def test_a_type1_ablation_exports_its_step(fitted, tmp_path):
+    data, _ = fitted
+    model = make_model("type1_pfl", n_rules=4).fit(data.x, data.y, data.dt, data.episode_index)
+    export_program(model, tmp_path / "type1.pt2")
+    step = load_program(tmp_path / "type1.pt2")
+    assert step.metadata["gp_variance"] == "none (type-1 memberships)"
+    x = probe_inputs(model, batch=1, steps=30, seed=5)
+    assert check_step_parity(model, step, x)["step"] < 1e-12
+    with pytest.raises(ValueError, match="low_rank applies to GP-IT2PFL"):
+        export_program(model, low_rank=True)

@@ -100,6 +100,7 @@ def step_metadata(model, batch: int, rank: int) -> dict:
     meta["source"] = json.loads(meta.pop("source_json"))
     core = model.inference()
     m = int(core.gp.chol.shape[-1]) if core.use_gp else 0
+    variance = "exact" if rank == m else f"low-rank, r = {rank} of m = {m}"
     return {
         **meta,
         "torch_version": torch.__version__,
@@ -109,7 +110,7 @@ def step_metadata(model, batch: int, rank: int) -> dict:
         "n_outputs": int(model.n_outputs),
         "n_rules": int(core.n_rules),
         "dtype_name": str(core.input_mean.dtype).removeprefix("torch."),
-        "gp_variance": "exact" if rank == m else f"low-rank, r = {rank} of m = {m}",
+        "gp_variance": variance if core.use_gp else "none (type-1 memberships)",
         # what a safety monitor reads (the TorchScript predictor's buffers of these names)
         "input_mean": core.input_mean.tolist(),
         "input_std": core.input_std.tolist(),
