@@ -143,3 +143,25 @@ def test_a_type1_ablation_exports_its_step(fitted, tmp_path):
     assert check_step_parity(model, step, x)["step"] < 1e-12
     with pytest.raises(ValueError, match="low_rank applies to GP-IT2PFL"):
         export_program(model, low_rank=True)
+
+
+@pytest.mark.parametrize(
+    "options",
+    [{"type_reducer": "soft", "temperature": 0.1}, {"n_rules": 10}],
+    ids=["soft reducer (a tuned model)", "more rules than vertex enumeration takes"],
+)
+def test_the_sort_based_reducers_export_too(fitted, options, tmp_path):
+    data, _ = fitted
+    config = GPIT2PFLConfig(gp_observations=64, gp_iterations=10, **options)
+    model = GPIT2PFL(config).fit(data.x, data.y, data.dt, data.episode_index)
+    export_program(model, tmp_path / "step.pt2", batch=2)
+    x = probe_inputs(model, batch=2, steps=30, seed=6)
+    assert check_step_parity(model, load_program(tmp_path / "step.pt2"), x)["step"] < 1e-12
+
+
+def test_an_iterative_reducer_is_refused_with_its_name(fitted):
+    data, _ = fitted
+    config = GPIT2PFLConfig(gp_observations=64, gp_iterations=10, type_reducer="km")
+    model = GPIT2PFL(config).fit(data.x, data.y, data.dt, data.episode_index)
+    with pytest.raises(ValueError, match="this model uses 'km': export it as TorchScript"):
+        export_program(model)

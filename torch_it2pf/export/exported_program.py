@@ -8,10 +8,11 @@ one batch-``B`` step with static shapes and no data-dependent branches:
     (x_t (B, n), mean (B, n, 3), cov (B, n, 3, 3), started (B,) bool)
         -> (y, y_l, y_r (B, p), lower, upper (B, l), mean, cov)
 
-A stream that has not started (``started`` False) restarts its filter on ``x_t``, as the
-TorchScript ``step`` does; the inputs are not validated (the TorchScript predictor's checks need
-data-dependent control flow), so feed finite ``x_t`` of the model's dtype. The state is the
-TorchScript predictor's, ``started`` is True after the first step.
+The exact and the soft type reducer export (KM and EKM iterate a data-dependent number of
+times: TorchScript only). A stream that has not started (``started`` False) restarts its filter
+on ``x_t``, as the TorchScript ``step`` does; the inputs are not validated (the TorchScript
+predictor's checks need data-dependent control flow), so feed finite ``x_t`` of the model's
+dtype. The state is the TorchScript predictor's, ``started`` is True after the first step.
 
 :func:`export_program` saves the program (``torch.export.load`` reads it) and
 :func:`export_package` compiles it ahead of time with AOTInductor into a package (a C++
@@ -136,6 +137,12 @@ def _program(
 ) -> tuple[torch.export.ExportedProgram, int]:
     if batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
+    reducer = model.config.type_reducer
+    if reducer not in ("exact", "soft"):
+        raise ValueError(
+            f"the torch.export formats need a type reducer without data-dependent iterations "
+            f"(exact or soft); this model uses {reducer!r}: export it as TorchScript"
+        )
     core = copy.deepcopy(model.inference())  # the low-rank option must not change the model
     if low_rank and probes is not None:
         rank = low_rank_inference(core, probes, tolerance)

@@ -40,10 +40,10 @@ def sort_rules(y: Tensor, w_lower: Tensor, w_upper: Tensor) -> tuple[Tensor, Ten
         ``(y_sorted, w_lower_sorted, w_upper_sorted)``, each ``(*batch, R)``, ``y`` ascending.
     """
     y, w_lower, w_upper = torch.broadcast_tensors(y, w_lower, w_upper)
+    # no data-dependent branch (the torch.export formats trace this): rows that fire keep theirs
     fires = (w_upper > 0).any(dim=-1, keepdim=True)
-    if not bool(fires.all()):
-        w_lower = torch.where(fires, w_lower, 1.0)
-        w_upper = torch.where(fires, w_upper, 1.0)
+    w_lower = torch.where(fires, w_lower, 1.0)
+    w_upper = torch.where(fires, w_upper, 1.0)
     y_sorted, order = torch.sort(y, dim=-1)
     return y_sorted, w_lower.gather(-1, order), w_upper.gather(-1, order)
 
