@@ -126,16 +126,16 @@ def membership_rows(n_iter: int, m: int) -> list[dict]:
     # the default's Adam steps against a quarter, half and twice as many: the likelihood keeps
     # rising with the steps while sigma^2 shrinks, so no stopping rule reaches the default's
     # likelihood sooner (it is not converged; L-BFGS converges to sigma^2 ~ 0)
-    runs = [("gpytorch + autograd, adam", "gpytorch", n_iter)]
-    runs += [("closed-form gradient, adam", "adam", n_iter)]
-    runs += [("closed-form gradient, adam, float32 iterations", "adam32", n_iter)]
+    runs = [("gpytorch + autograd, adam", "gpytorch", n_iter, False)]
+    runs += [("closed-form gradient, adam", "adam", n_iter, False)]
+    runs += [("closed-form gradient, adam, float32 iterations", "adam", n_iter, True)]
     runs += [
-        (f"closed-form gradient, adam, {k} steps", "adam", k)
+        (f"closed-form gradient, adam, {k} steps", "adam", k, False)
         for k in sorted({max(1, n_iter // 4), max(1, n_iter // 2), 2 * n_iter})
     ]
-    runs += [("closed-form gradient, lbfgs", "lbfgs", n_iter)]
+    runs += [("closed-form gradient, lbfgs", "lbfgs", n_iter, False)]
     rows = []
-    for label, optimizer, steps in runs:
+    for label, optimizer, steps, float32 in runs:
         gp = GPMembership(centers, chi)
         gp.fit(z_filtered, z_measured, n_observations=m, learn_hyperparameters=False)
         start = time.perf_counter()
@@ -147,8 +147,8 @@ def membership_rows(n_iter: int, m: int) -> list[dict]:
                 z_measured,
                 n_observations=m,
                 n_iter=steps,
-                optimizer=optimizer.removesuffix("32"),
-                fit_float32=optimizer.endswith("32"),
+                optimizer=optimizer,
+                fit_float32=float32,
             )
         seconds = time.perf_counter() - start
         mll = gp.marginal_log_likelihood()

@@ -16,7 +16,6 @@ the check, so a failed export leaves no file and an earlier ``OUT`` untouched.
 
 from __future__ import annotations
 
-import os
 import shutil
 import sys
 from collections.abc import Callable
@@ -35,6 +34,7 @@ from torch_it2pf.export.exported_program import (
     load_package,
     load_program,
 )
+from torch_it2pf.export.exporter import write_replacing
 from torch_it2pf.export.verify import check_parity, check_step_parity, probe_inputs
 from torch_it2pf.models import GPIT2PFL
 from torch_it2pf.registry import load_model
@@ -101,9 +101,25 @@ _BOUNDS = {
 }
 
 
+#: The export's facts the summary prints (the TorchScript predictor's attribute names, the keys
+#: of a program's or package's metadata).
+_FACTS = (
+    "model_name",
+    "n_inputs",
+    "n_outputs",
+    "dtype_name",
+    "fps",
+    "package_version",
+    "input_features",
+    "input_names",
+    "output_features",
+    "output_names",
+    "bounds_source",
+)
+
+
 def _summary(facts: dict, path: Path, methods: str) -> str:
-    """What was written: ``facts`` the export's metadata (attribute names as in
-    :class:`~torch_it2pf.export.base.Predictor`)."""
+    """What was written: ``facts`` holds :data:`_FACTS`."""
     lines = [
         f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB): {facts['model_name']}, "
         f"{facts['n_inputs']} -> {facts['n_outputs']}, {facts['dtype_name']}, "
@@ -130,19 +146,6 @@ class _Written:
 def _torchscript(args: ExportConfig, model, temp: Path, low_rank: bool | None) -> _Written:
     export_model(model, temp, freeze=args.freeze, low_rank=low_rank)
     loaded = torch.jit.load(str(temp))
-    names = (
-        "model_name",
-        "n_inputs",
-        "n_outputs",
-        "dtype_name",
-        "fps",
-        "package_version",
-        "input_features",
-        "input_names",
-        "output_features",
-        "output_names",
-        "bounds_source",
-    )
     methods = ""
     if hasattr(loaded, "n_rules"):
         methods = (
@@ -150,7 +153,7 @@ def _torchscript(args: ExportConfig, model, temp: Path, low_rank: bool | None) -
             f"{loaded.type_reducer}; methods forward, forward_details, init_state, step, "
             "step_details"
         )
-    facts = {name: getattr(loaded, name) for name in names}
+    facts = {name: getattr(loaded, name) for name in _FACTS}
     return _Written(lambda x: check_parity(model, loaded, x), 2, facts, methods)
 
 
@@ -178,6 +181,14 @@ def _streaming_step(args: ExportConfig, model, temp: Path, low_rank: bool | None
     return _Written(lambda x: check_step_parity(model, loaded, x), args.batch, meta, methods)
 
 
+class _Deviates(Exception):
+    """The written file failed the parity check (exit status 1)."""
+
+
+def _listed(deviation: dict[str, float]) -> str:
+    return ", ".join(f"{name} {value:.2e}" for name, value in deviation.items())
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -189,7 +200,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {one_line(err)}", file=sys.stderr)
         return 2
     output = Path(args.output)
-    temp = output.with_name(f".{output.stem}.tmp-{os.getpid()}{output.suffix}")
+    written: _Written | None = None
+    deviation: dict[str, float] | None = None
+
+    def write_checked(model, temp: Path) -> None:
+        nonlocal written, deviation
+        low_rank = False if args.exact else (True if args.low_rank else None)
+        write = _torchscript if args.format == "torchscript" else _streaming_step
+        written = write(args, model, temp, low_rank)
+        probes = probe_inputs(model, batch=written.batch, steps=args.probe_steps)
+        deviation = written.check(probes) if args.verify else None
+        if deviation is not None and not max(deviation.values()) <= args.tolerance:
+            raise _Deviates(
+                f"the export deviates from the eager model by {max(deviation.values()):.3g} > "
+                f"--tolerance {args.tolerance:g} ({_listed(deviation)}); nothing written"
+            )
+
     try:
         torch.set_num_threads(args.threads)
         if output.is_dir():
@@ -197,31 +223,20 @@ def main(argv: list[str] | None = None) -> int:
         if args.format == "aoti" and output.suffix != ".pt2":
             raise ValueError(f"an AOTInductor package is a .pt2 file, got {output.name}")
         model = load_model(args.checkpoint)
-        low_rank = False if args.exact else (True if args.low_rank else None)
-        write = _torchscript if args.format == "torchscript" else _streaming_step
-        written = write(args, model, temp, low_rank)
-        probes = probe_inputs(model, batch=written.batch, steps=args.probe_steps)
-        deviation = written.check(probes) if args.verify else None
-        parts = ", ".join(f"{k} {v:.2e}" for k, v in (deviation or {}).items())
-        if deviation is not None and not max(deviation.values()) <= args.tolerance:
-            print(
-                f"error: the export deviates from the eager model by "
-                f"{max(deviation.values()):.3g} > --tolerance {args.tolerance:g} ({parts}); "
-                "nothing written",
-                file=sys.stderr,
-            )
-            return 1
-        os.replace(temp, output)
+        # renamed into place only once it passed the check
+        write_replacing(lambda temp: write_checked(model, temp), output)
+    except _Deviates as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     except (ValueError, OSError, RuntimeError) as err:  # torch.jit.Error is a RuntimeError
         print(f"error: {one_line(err)}", file=sys.stderr)
         return 2
-    finally:
-        temp.unlink(missing_ok=True)
+    assert written is not None
     print(_summary(written.facts, output, written.methods))
     if deviation is not None:
         print(
             f"  parity with the eager model on {written.batch} x {args.probe_steps} probe samples: "
-            f"max |diff| {parts}"
+            f"max |diff| {_listed(deviation)}"
         )
     return 0
 

@@ -33,13 +33,14 @@ import json
 import math
 import zipfile
 from pathlib import Path
+from typing import cast
 
 import torch
 from torch import Tensor, nn
 
-from torch_it2pf.models.inference import low_rank_inference
+from torch_it2pf.models.inference import FuzzyInference, low_rank_inference
 
-from .exporter import choose_gp_variance, export_metadata, write_replacing
+from .exporter import METADATA_FILE, choose_gp_variance, export_metadata, write_replacing
 
 __all__ = [
     "METADATA_KEY",
@@ -54,10 +55,9 @@ __all__ = [
     "step_metadata",
 ]
 
-#: Key of the JSON metadata in the package's AOTInductor metadata and name of the program's
-#: extra file.
+#: Key of the JSON metadata in the package's AOTInductor metadata (the program keeps it in its
+#: extra file :data:`~torch_it2pf.export.exporter.METADATA_FILE`, as the TorchScript file does).
 METADATA_KEY = "torch_it2pf"
-_PROGRAM_EXTRA = "metadata.json"
 
 
 class StreamingStep(nn.Module):
@@ -84,7 +84,7 @@ class StreamingStep(nn.Module):
         return y, y_l, y_r, lower, upper, mean, cov
 
 
-def step_metadata(model, batch: int, rank: int) -> dict:
+def step_metadata(model, core: FuzzyInference, batch: int, rank: int) -> dict:
     """What the program and the package record (JSON-friendly): the TorchScript export's
     metadata (:class:`~torch_it2pf.export._metadata.ExportMetadata`; unknown bounds as null,
     ``source`` the model's name, config and metadata) plus the step's layout and what a safety
@@ -92,6 +92,7 @@ def step_metadata(model, batch: int, rank: int) -> dict:
 
     Args:
         model: the fitted model.
+        core: its exported inference module (a :class:`~torch_it2pf.models.FuzzyInference`).
         batch: the static number of streams ``B``.
         rank: the GP variance's rank (``m``: exact, 0: type-1).
     """
@@ -99,8 +100,7 @@ def step_metadata(model, batch: int, rank: int) -> dict:
     for name in ("input_lower", "input_upper", "workspace_lower", "workspace_upper"):
         meta[name] = [value if math.isfinite(value) else None for value in meta[name]]
     meta["source"] = json.loads(meta.pop("source_json"))
-    core = model.inference()
-    m = int(core.gp.chol.shape[-1]) if core.use_gp else 0
+    m = int(cast(Tensor, core.gp.chol).shape[-1]) if core.use_gp else 0
     variance = "exact" if rank == m else f"low-rank, r = {rank} of m = {m}"
     return {
         **meta,
@@ -133,8 +133,13 @@ def step_metadata(model, batch: int, rank: int) -> dict:
 
 
 def _program(
-    model, batch: int, low_rank: bool | None, probes: Tensor | None, tolerance: float
-) -> tuple[torch.export.ExportedProgram, int]:
+    model,
+    batch: int,
+    low_rank: bool | None,
+    probes: Tensor | None = None,
+    tolerance: float = 1e-12,
+) -> tuple[torch.export.ExportedProgram, dict]:
+    """The step's program and its :func:`step_metadata` (arguments as :func:`export_program`)."""
     if batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
     reducer = model.config.type_reducer
@@ -152,7 +157,7 @@ def _program(
     example = (mean.new_zeros(batch, core.n_inputs), mean, cov, started)
     with torch.no_grad():
         program = torch.export.export(StreamingStep(core).eval(), example)
-    return program, rank
+    return program, step_metadata(model, core, batch, rank)
 
 
 def export_program(
@@ -180,9 +185,9 @@ def export_program(
     Returns:
         The program; ``program.module()(x_t, mean, cov, started)`` runs it.
     """
-    program, rank = _program(model, batch, low_rank, probes, tolerance)
+    program, metadata = _program(model, batch, low_rank, probes, tolerance)
     if path is not None:
-        extra = {_PROGRAM_EXTRA: json.dumps(step_metadata(model, batch, rank))}
+        extra = {METADATA_FILE: json.dumps(metadata)}
         write_replacing(lambda temp: torch.export.save(program, str(temp), extra_files=extra), path)
     return program
 
@@ -206,8 +211,8 @@ def export_package(
 ) -> Path:
     """AOTInductor package of a fitted GP-IT2PFL's streaming step with its metadata
     (:func:`export_program`, then :func:`compile_package`); ``low_rank`` as there."""
-    program, rank = _program(model, batch, low_rank, None, 0.0)
-    return compile_package(program, path, step_metadata(model, batch, rank))
+    program, metadata = _program(model, batch, low_rank)
+    return compile_package(program, path, metadata)
 
 
 class CompiledStep:
@@ -262,11 +267,11 @@ def load_program(path: str | Path) -> CompiledStep:
     Raises:
         ValueError: the file carries no torch-it2pf metadata.
     """
-    extra = {_PROGRAM_EXTRA: ""}
+    extra = {METADATA_FILE: ""}
     program = torch.export.load(str(path), extra_files=extra)
-    if not extra[_PROGRAM_EXTRA]:
-        raise ValueError(f"{path} has no {_PROGRAM_EXTRA}; write it with export_program")
-    return CompiledStep(program.module(), json.loads(extra[_PROGRAM_EXTRA]), "program")
+    if not extra[METADATA_FILE]:
+        raise ValueError(f"{path} has no {METADATA_FILE}; write it with export_program")
+    return CompiledStep(program.module(), json.loads(extra[METADATA_FILE]), "program")
 
 
 def load_package(path: str | Path) -> CompiledStep:

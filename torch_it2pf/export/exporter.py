@@ -33,6 +33,7 @@ from .fuzzy import FuzzyPredictor
 
 __all__ = [
     "EXPORTABLE",
+    "METADATA_FILE",
     "build_predictor",
     "choose_gp_variance",
     "export_checkpoint",
@@ -99,6 +100,9 @@ def build_predictor(model: nn.Module) -> Predictor:
     """
     return _predictor_class(model)(model, export_metadata(model)).eval()
 
+
+#: Name of the extra file with the model's config and metadata in an exported file.
+METADATA_FILE = "metadata.json"
 
 #: Largest GP-variance error of the default low-rank export at the GP's observation inputs.
 LOW_RANK_TOLERANCE = 1e-14
@@ -199,7 +203,7 @@ def export_model(
         attributes = [*Predictor.__annotations__, *type(predictor).METADATA_ATTRIBUTES]
         buffers = [name for name, _ in predictor.named_buffers() if "." not in name]
         scripted = torch.jit.freeze(scripted, preserved_attrs=[*methods[1:], *attributes, *buffers])
-    extra = {"metadata.json": predictor.metadata_json.encode()}
+    extra = {METADATA_FILE: predictor.metadata_json.encode()}
     write_replacing(lambda temp: torch.jit.save(scripted, str(temp), _extra_files=extra), path)
     return scripted
 
@@ -235,6 +239,6 @@ def export_checkpoint(
 
 def metadata_of(path: str | Path) -> dict:
     """The ``metadata.json`` saved with an exported file (model name, config, metadata)."""
-    extra = {"metadata.json": ""}
+    extra = {METADATA_FILE: ""}
     torch.jit.load(str(path), _extra_files=extra)
-    return json.loads(extra["metadata.json"])
+    return json.loads(extra[METADATA_FILE])

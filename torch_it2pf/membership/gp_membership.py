@@ -321,24 +321,20 @@ class GPMembership(MembershipLayer):
                 inverse_softplus(self.lengthscale.detach()).clone(),
                 inverse_softplus(self.noise_std.detach().pow(2) - NOISE_FLOOR).clone(),
             ]
-        dtypes = [residual.dtype]
+
+        def maximise(dtype: torch.dtype) -> list[Tensor]:
+            start = [raw.to(dtype) for raw in raws]  # copies unless the dtype is theirs
+            return _maximise_mll(
+                sqdist.to(dtype), residual.to(dtype), start, learn_noise, n_iter, lr, optimizer
+            )
+
         if fit_float32 and residual.dtype != torch.float32:
-            dtypes.insert(0, torch.float32)
-        for dtype in dtypes:
             try:
-                fitted = _maximise_mll(
-                    sqdist.to(dtype),
-                    residual.to(dtype),
-                    [raw.to(dtype) for raw in raws],
-                    learn_noise,
-                    n_iter,
-                    lr,
-                    optimizer,
-                )
-                break
-            except torch.linalg.LinAlgError:
-                if dtype == dtypes[-1]:
-                    raise
+                fitted = maximise(torch.float32)
+            except torch.linalg.LinAlgError:  # an ill-conditioned kernel: the model's dtype
+                fitted = maximise(residual.dtype)
+        else:
+            fitted = maximise(residual.dtype)
         with torch.no_grad():
             raw_os, raw_ell, raw_noise = (raw.to(residual.dtype) for raw in fitted)
             self.raw_outputscale.copy_(inverse_softplus(F.softplus(raw_os)))
