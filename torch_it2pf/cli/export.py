@@ -6,8 +6,8 @@
 ``forward`` and its streaming ``step`` reproduce the eager model on probe trajectories within
 ``--tolerance`` (exit status 1 if not). For GP-IT2PFL and its ablations ``--format program``
 writes the streaming step as a ``torch.export`` program and ``--format aoti`` as an AOTInductor
-package (compiled ahead of time in 13-19 s on a 2-core CPU, a C++ compiler needed; the fastest batch-1
-step), both for a static ``--batch`` of streams and checked the same way on their ``step``
+package (compiled ahead of time, 13-19 s on a 2-core CPU, a C++ compiler needed; the fastest
+batch-1 step), both for a static ``--batch`` of streams and checked the same way on their ``step``
 (:mod:`torch_it2pf.export.exported_program`). Errors (missing or invalid checkpoint, a model
 holding NaN, a format the model has not, unwritable output) print ``error: ...`` and exit with
 status 2. The file is written under a temporary name and renamed to ``OUT`` only once it passed

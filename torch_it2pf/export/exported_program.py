@@ -195,7 +195,7 @@ def export_program(
 def compile_package(
     program: torch.export.ExportedProgram, path: str | Path, metadata: dict
 ) -> Path:
-    """AOTInductor package (``.pt2``) of ``program`` at ``path`` (13-19 s on the project's 2-core CPU),
+    """AOTInductor package (``.pt2``) of ``program`` at ``path`` (13-19 s on a 2-core CPU),
     with ``metadata`` (:func:`step_metadata`) as JSON under :data:`METADATA_KEY`."""
     configs = {"aot_inductor.metadata": {METADATA_KEY: json.dumps(metadata)}}
     return write_replacing(
