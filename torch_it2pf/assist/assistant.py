@@ -8,9 +8,11 @@ StreamingPredictor`), writes the prediction into the follower's target (componen
 not predict keep the follower's start pose) and passes it through the
 :class:`~torch_it2pf.assist.safety.SafetyLayer`, if any. Object and goal poses (live inputs,
 context features, a frame origin) come from a :class:`~torch_it2pf.sim.tracker.PoseTracker`;
-context features are latched as the element-wise mean of the episode's first ``context_samples``
-complete readings (the object is at rest then; the mean lowers tracker noise). Until then, and
-whenever a needed reading is missing, the prediction is NaN and the safety layer holds.
+``start`` context features are latched as the element-wise mean of the episode's first
+``context_samples`` complete readings (the object is at rest then; the mean lowers tracker noise);
+``rest`` ones follow their :class:`~torch_it2pf.data.context.ContextLatch` on every reading. Until
+every context has a value, and whenever a needed reading is missing, the prediction is NaN and
+the safety layer holds.
 """
 
 from __future__ import annotations
@@ -62,8 +64,9 @@ def workspace_bounds(
     components to the training targets' range widened by ``margin`` times that range.
 
     A model with frames has its training range in the frames: a framed output is narrowed by
-    that range shifted by its origin in ``origin (k,)`` when that is a context value (constant
-    for the episode), else (``origin`` None: not known yet, or a live origin) not at all."""
+    that range shifted by its origin in ``origin (k,)`` when that is a ``start`` context value
+    (constant for the episode), else (``origin`` None: not known yet, a live origin or a ``rest``
+    context) not at all."""
     low, high = (np.asarray(b, dtype=np.float64).copy() for b in env.workspace["follower"])
     recorded = training_workspace(metadata, n_outputs)
     if recorded is not None:
@@ -96,7 +99,7 @@ class Assistant:
         tracker: where object and goal poses come from (default: exact, at once).
         frame_bounds: ``(env, metadata, margin)`` to narrow the safety box by the training range
             shifted by a constant frame origin once it is known (:meth:`build` sets it).
-        context_samples: readings averaged into each context value (>= 1).
+        context_samples: readings averaged into each ``start`` context value (>= 1).
 
     Attributes:
         last: the last step's :class:`~torch_it2pf.assist.predictor.StepResult`.
@@ -118,6 +121,8 @@ class Assistant:
         self.predictor, self.signals, self.safety = predictor, signals, safety
         self.context_samples = int(context_samples)
         self._readings: list[dict[str, np.ndarray]] = []
+        self._start: dict[str, np.ndarray] | None = None
+        self._latches = signals.context_latches()
         self.tracker = PoseTracker() if tracker is None else tracker
         self.last: StepResult | None = None
         self.raw_target: np.ndarray | None = None
@@ -185,19 +190,29 @@ class Assistant:
         if self.safety is not None:
             self.safety.reset(self._default)
         self.last, self.raw_target, self.context = None, None, None
-        self._readings = []
+        self._readings, self._start = [], None
+        for latch in self._latches.values():
+            latch.reset()
         for clock in self._clocks:
             clock.reset()
 
-    def _latch_context(self, leader_target, obs, readings) -> None:
-        value = self.signals.read_context(obs, readings, leader_target)
-        if value is not None:
-            self._readings.append(value)
-        if len(self._readings) < self.context_samples:
+    def _update_context(self, leader_target, obs, readings) -> None:
+        values = self.signals.read_context(obs, readings, leader_target)
+        rest = {name: latch.update(values.pop(name)) for name, latch in self._latches.items()}
+        if self._start is None:
+            readable = {k: v for k, v in values.items() if v is not None}
+            if len(readable) == len(values):
+                self._readings.append(readable)
+            if len(self._readings) >= self.context_samples:
+                self._start = {k: np.mean([r[k] for r in self._readings], axis=0) for k in values}
+        latched = {k: v for k, v in rest.items() if v is not None}
+        if self._start is None or len(latched) < len(rest):
             return
-        self.context = {k: np.mean([r[k] for r in self._readings], axis=0) for k in value}
+        first = self.context is None
+        self.context = {**self._start, **latched}
         if (
-            self.safety is None
+            not first
+            or self.safety is None
             or self._frame_bounds is None
             or not any(self.signals.constant_origin)
         ):
@@ -218,8 +233,8 @@ class Assistant:
         if self._default is None:
             raise RuntimeError("call reset(obs) before the first step")
         readings = self.tracker(obs) if self.signals.needs_tracker else None
-        if self.context is None:
-            self._latch_context(leader_target, obs, readings)
+        if self.context is None or self._latches:
+            self._update_context(leader_target, obs, readings)
         origin = self.signals.origin_value(leader_target, obs, readings, self.context)
         clocks = self.signals.tick_clocks(self._clocks, leader_target, obs, readings)
         x = self.signals.model_input(leader_target, obs, readings, self.context, origin, clocks)

@@ -9,8 +9,9 @@ LeRobot features it was fitted on (:mod:`torch_it2pf.data.recording`): ``input_s
   interface reads); ``observation.leader_ee`` elements ``<c>``: its measured pose;
 * ``observation.object_pose`` / ``observation.goal_pose``: the tracker's live reading
   (:mod:`torch_it2pf.sim.tracker`); a live object pose is the causal-confusion trap (README);
-* ``context.NAME``: the context's source read once, at the moment the checkpoint names
-  (``start``: the first reading of the episode), then held;
+* ``context.NAME``: the context's source read at the moments the checkpoint names
+  (``start``: the first reading of the episode, then held; ``rest``: the last still window of
+  readings, :class:`~torch_it2pf.data.context.ContextLatch`);
 * ``clock.NAME``: a phase clock (:mod:`torch_it2pf.data.clock`) run by the loop from its own
   steps and, for a ``dwell`` clock, the leader's samples.
 
@@ -27,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from torch_it2pf.data.clock import CLOCK_PREFIX, ClockState, PhaseClock
-from torch_it2pf.data.context import CONTEXT_PREFIX
+from torch_it2pf.data.context import CONTEXT_PREFIX, ContextFeature, ContextLatch
 from torch_it2pf.data.selection import resolve_selection
 
 __all__ = ["INPUT_SOURCES", "LIVE_TRACKED", "OUTPUT_KEYS", "SignalMap", "loop_features"]
@@ -130,7 +131,8 @@ class SignalMap:
         follower_dim: length of the follower's target.
         output_key: the LeRobot feature the outputs come from.
         blocks: every input block ``(source, indices)`` in input order (default: the first).
-        context: ``(name, source, indices)`` of each context feature, read once per episode.
+        context: ``(name, source, indices, feature)`` of each context feature (``feature``: its
+            :class:`~torch_it2pf.data.context.ContextFeature`, which names the moment).
         origin: the frames' origin blocks, concatenated into one origin vector (``()``: none).
         frame_inputs, frame_outputs: ``(column, origin position)`` of every shifted input /
             output column.
@@ -144,7 +146,7 @@ class SignalMap:
     follower_dim: int
     output_key: str = "action"
     blocks: tuple[Block, ...] = field(default=())
-    context: tuple[tuple[str, str, tuple[int, ...]], ...] = field(default=())
+    context: tuple[tuple[str, str, tuple[int, ...], ContextFeature], ...] = field(default=())
     origin: tuple[Block, ...] = field(default=())
     frame_inputs: tuple[tuple[int, int], ...] = field(default=())
     frame_outputs: tuple[tuple[int, int], ...] = field(default=())
@@ -186,7 +188,7 @@ class SignalMap:
         for name, record in context.items():
             sel = resolve_selection(record["source"], table)[0]
             source, index = _block(sel.key, sel.names, target_names, {}, "input")
-            ctx.append((name, source, index))
+            ctx.append((name, source, index, ContextFeature.from_record(name, record, table)))
         clocks = []
         for name, record in clock_records.items():
             clock = PhaseClock.from_record(name, record, table)
@@ -224,13 +226,14 @@ class SignalMap:
     @property
     def needs_tracker(self) -> bool:
         """Whether an input, context or origin is read from the tracker."""
-        sources = [s for s, _ in self.blocks + self.origin] + [s for _, s, _ in self.context]
+        sources = [s for s, _ in self.blocks + self.origin] + [s for _, s, _, _ in self.context]
         return any(s.startswith("tracked:") for s in sources)
 
     @property
     def constant_origin(self) -> tuple[bool, ...]:
-        """Per origin position: whether it is a context value (fixed for the episode)."""
-        return tuple(s.startswith("context:") for s, idx in self.origin for _ in idx)
+        """Per origin position: whether it is a ``start`` context value (fixed for the episode)."""
+        fixed = {f"context:{name}" for name, _, _, f in self.context if f.at == "start"}
+        return tuple(s in fixed for s, idx in self.origin for _ in idx)
 
     @property
     def live_object(self) -> bool:
@@ -242,15 +245,16 @@ class SignalMap:
         obs: dict[str, np.ndarray],
         readings: dict | None,
         leader_target: np.ndarray | None = None,
-    ) -> dict[str, np.ndarray] | None:
-        """Every context feature's value now, or None if one is not readable this step."""
-        out = {}
-        for name, source, index in self.context:
-            value = self._read(source, index, leader_target, obs, readings, {})
-            if value is None:
-                return None
-            out[name] = value
-        return out
+    ) -> dict[str, np.ndarray | None]:
+        """Every context feature's source reading now (None where not readable this step)."""
+        return {
+            name: self._read(source, index, leader_target, obs, readings, {})
+            for name, source, index, _ in self.context
+        }
+
+    def context_latches(self) -> dict[str, ContextLatch]:
+        """One running value per ``rest`` context feature (``start`` ones are latched once)."""
+        return {name: f.latch() for name, _, _, f in self.context if f.at == "rest"}
 
     def clock_states(self, dt: float) -> list[ClockState]:
         """One running clock per phase clock, in :attr:`clocks` order."""

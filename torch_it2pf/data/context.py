@@ -1,11 +1,23 @@
 """Per-episode context features and task frames: what a model may know besides the leader limb.
 
-A **context feature** ``context.NAME`` is a recorded feature read at a defined moment of each
-episode and held for the rest of it, e.g. the object's placement ``observation.object_pose[x,y]``
-at the episode's start (``at = "start"``), or the goal ``observation.goal_pose``. In the closed
-loop it is read once from the tracker (:mod:`torch_it2pf.sim.tracker`), so the model cannot
-follow what the leader does to the object afterwards (the causal-confusion trap of a live object
-pose as input: README, "Task frames and context").
+A **context feature** ``context.NAME`` is a recorded feature read at defined moments of each
+episode and held in between, e.g. the object's placement ``observation.object_pose[x,y]`` or the
+goal ``observation.goal_pose``. In the closed loop it comes from the tracker
+(:mod:`torch_it2pf.sim.tracker`). The moment ``at`` is
+
+* ``start``: the episode's first frame, held for the whole episode, so the model cannot follow
+  what the leader does to the object afterwards (the causal-confusion trap of a live object pose
+  as input: README, "Task frames and context");
+* ``rest``: the last time the source stood still, for a task that puts an object down and picks
+  it up again. A frame is still when the means of the two halves of the last ``rest_window``
+  readings differ by at most ``rest_tolerance`` on every element; the value is then the mean of
+  that window, and it is held while the source moves (carried, pushed) or a reading is missing.
+  Until the first still window the value is the first reading. A held object that stops moving
+  counts as at rest, so a pose is latched when the plates squeeze it before the lift, not while
+  it is carried.
+
+The same :class:`ContextLatch` runs over the recorded frames in training and over the tracker's
+readings in the loop, so both see the same rule.
 
 A **task frame** shifts selected input and output columns by an origin: a context feature (the
 start-of-episode object frame) or a live input (the leader's own command, which turns the
@@ -22,38 +34,118 @@ import numpy as np
 
 from torch_it2pf.data.selection import ColumnSelection, resolve_selection, select_columns
 
-__all__ = ["CONTEXT_PREFIX", "MOMENTS", "ContextFeature", "TaskFrame"]
+__all__ = [
+    "CONTEXT_PREFIX",
+    "DEFAULT_REST_TOLERANCE",
+    "DEFAULT_REST_WINDOW",
+    "MOMENTS",
+    "ContextFeature",
+    "ContextLatch",
+    "TaskFrame",
+]
 
 CONTEXT_PREFIX = "context."
-MOMENTS = ("start",)
+MOMENTS = ("start", "rest")
+DEFAULT_REST_WINDOW = 20  # frames: 0.2 s at 100 Hz
+DEFAULT_REST_TOLERANCE = 0.002  # source units (m): 2 cm/s between the half-window means
+
+
+class ContextLatch:
+    """One episode's context value (module docstring): :meth:`reset`, then :meth:`update` per frame.
+
+    Args:
+        at: ``start`` or ``rest``.
+        window: ``rest``: readings per stillness test (even, >= 2).
+        tolerance: ``rest``: largest difference of the half-window means, ``> 0``.
+    """
+
+    def __init__(
+        self, at: str, window: int = DEFAULT_REST_WINDOW, tolerance: float = DEFAULT_REST_TOLERANCE
+    ) -> None:
+        self.at, self.window, self.tolerance = at, int(window), float(tolerance)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start an episode: the next readable :meth:`update` sets the value."""
+        self.value: np.ndarray | None = None
+        self._recent: list[np.ndarray] = []
+
+    def update(self, x: np.ndarray | None) -> np.ndarray | None:
+        """The value ``(k,)`` after the reading ``x (k,)`` (None or non-finite: missing); None
+        until the first reading."""
+        if x is None or not np.all(np.isfinite(x)):
+            return self.value
+        x = np.array(x, dtype=np.float64)
+        if self.value is None:
+            self.value = x
+        if self.at != "rest":
+            return self.value
+        self._recent.append(x)
+        if len(self._recent) > self.window:
+            del self._recent[0]
+        if len(self._recent) == self.window:
+            recent = np.stack(self._recent)
+            half = self.window // 2
+            if np.all(np.abs(recent[half:].mean(0) - recent[:half].mean(0)) <= self.tolerance):
+                self.value = recent.mean(0)
+        return self.value
 
 
 class ContextFeature:
-    """A recorded feature read at one moment of each episode, held for the episode.
+    """A recorded feature read at defined moments of each episode, held in between.
 
     Args:
         name: the feature is selected as ``context.NAME`` (no ``.``, ``[``, ``]`` or ``,``).
         source: selection spec of one recorded feature, e.g. ``observation.object_pose[x,y]``.
-        at: the moment it is read; ``"start"``: the episode's first frame.
+        at: the moment it is read (module docstring): ``start`` or ``rest``.
         features: the dataset's feature table to resolve ``source`` against.
+        rest_window: ``rest``: frames per stillness test (even, >= 2).
+        rest_tolerance: ``rest``: largest difference of the half-window means (source units).
 
     Raises:
-        ValueError: on a bad name, an unknown moment or a source that is not one feature.
+        ValueError: on a bad name, moment, window or tolerance, or a source that is not one
+            feature.
     """
 
-    def __init__(self, name: str, source: str, at: str, features: dict[str, dict]) -> None:
+    def __init__(
+        self,
+        name: str,
+        source: str,
+        at: str,
+        features: dict[str, dict],
+        rest_window: int = DEFAULT_REST_WINDOW,
+        rest_tolerance: float = DEFAULT_REST_TOLERANCE,
+    ) -> None:
         if not name or any(c in name for c in ".[],"):
             raise ValueError(
                 f"context name {name!r} must be non-empty, without '.', '[', ']' or ','"
             )
         if at not in MOMENTS:
             raise ValueError(f"context {name!r}: at must be one of {list(MOMENTS)}, got {at!r}")
+        if int(rest_window) != rest_window or rest_window < 2 or rest_window % 2:
+            raise ValueError(
+                f"context {name!r}: rest_window must be an even number of frames >= 2,"
+                f" got {rest_window}"
+            )
+        if not rest_tolerance > 0:
+            raise ValueError(f"context {name!r}: rest_tolerance must be > 0, got {rest_tolerance}")
+        self.rest_window, self.rest_tolerance = int(rest_window), float(rest_tolerance)
         selections = resolve_selection(source, features)
         if len(selections) != 1 or selections[0].key.startswith(CONTEXT_PREFIX):
             raise ValueError(
                 f"context {name!r}: source must select one recorded feature, got {source!r}"
             )
         self.name, self.at, self.selection = name, at, selections[0]
+
+    @classmethod
+    def from_record(cls, name: str, record: dict, features: dict[str, dict]) -> ContextFeature:
+        """The context a checkpoint's metadata records (inverse of :meth:`to_dict`)."""
+        kept = {k: record[k] for k in ("rest_window", "rest_tolerance") if k in record}
+        return cls(name, record["source"], record.get("at", "start"), features, **kept)
+
+    def latch(self) -> ContextLatch:
+        """A running value for the closed loop."""
+        return ContextLatch(self.at, self.rest_window, self.rest_tolerance)
 
     @property
     def key(self) -> str:
@@ -69,7 +161,7 @@ class ContextFeature:
         }
 
     def compute(self, columns: dict[str, np.ndarray], episodes: Sequence) -> np.ndarray:
-        """``(N, k)``: every row holds its episode's value at ``at``.
+        """``(N, k)``: every row holds its episode's value at that frame, run causally.
 
         Args:
             columns: ``{key: (N, size)}`` arrays of every dataset row.
@@ -77,8 +169,16 @@ class ContextFeature:
         """
         values = select_columns(columns, [self.selection])
         out = np.full_like(values, np.nan)
+        latch = self.latch()
         for seg in episodes:
-            out[seg.start : seg.stop] = values[seg.start]
+            if self.at == "start":
+                out[seg.start : seg.stop] = values[seg.start]
+                continue
+            latch.reset()
+            for row in range(seg.start, seg.stop):
+                value = latch.update(values[row])
+                if value is not None:
+                    out[row] = value
         return out
 
     def to_dict(self) -> dict:
@@ -88,6 +188,11 @@ class ContextFeature:
             "feature": self.selection.key,
             "names": list(self.selection.names),
             "at": self.at,
+            **(
+                {"rest_window": self.rest_window, "rest_tolerance": self.rest_tolerance}
+                if self.at == "rest"
+                else {}
+            ),
         }
 
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import yaml
 
 from torch_it2pf.data.clock import DEFAULT_CAP, DEFAULT_RADIUS
+from torch_it2pf.data.context import DEFAULT_REST_TOLERANCE, DEFAULT_REST_WINDOW
 from torch_it2pf.data.selection import split_specs
 from torch_it2pf.parallel import RayConfig
 
@@ -74,11 +75,16 @@ class ContextConfig:
 
     Attributes:
         source: selection spec of one recorded feature, e.g. ``observation.object_pose[x,y]``.
-        at: when it is read: ``start`` (the episode's first frame), then held.
+        at: when it is read: ``start`` (the episode's first frame, then held) or ``rest`` (the
+            last time the source stood still, e.g. where an object was last put down).
+        rest_window: ``rest``: frames per stillness test (even).
+        rest_tolerance: ``rest``: largest difference of the two half-window means (source units).
     """
 
     source: str = ""
     at: str = "start"
+    rest_window: int = DEFAULT_REST_WINDOW
+    rest_tolerance: float = DEFAULT_REST_TOLERANCE
 
     def __post_init__(self) -> None:
         if not self.source:

@@ -172,7 +172,7 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
         )
         features[name] = derived[name].spec()
     context = {
-        name: ContextFeature(name, c.source, c.at, source.features)
+        name: ContextFeature(name, c.source, c.at, source.features, c.rest_window, c.rest_tolerance)
         for name, c in config.context.items()
     }
     features.update({c.key: c.spec() for c in context.values()})
@@ -282,7 +282,10 @@ def config_from_metadata(
         k: ForwardKinematicsConfig(**v) for k, v in metadata.get("derived", {}).items()
     }
     context = config.context or {
-        k: ContextConfig(v["source"], v.get("at", "start"))
+        k: ContextConfig(
+            v["source"],
+            **{f: v[f] for f in ("at", "rest_window", "rest_tolerance") if f in v},
+        )
         for k, v in metadata.get("context", {}).items()
     }
     frames = config.frames or {
