@@ -37,7 +37,13 @@ from torch_it2pf.assist.monitor import calibrate
 from torch_it2pf.assist.predictor import StreamingPredictor
 from torch_it2pf.assist.runner import AssistEpisode, run_episode
 from torch_it2pf.assist.safety import SafetyConfig
-from torch_it2pf.data.recording import TASK_TEXT, create_dataset, dataset_features, make_frame
+from torch_it2pf.data.recording import (
+    TASK_TEXT,
+    create_dataset,
+    dataset_features,
+    make_frame,
+    quiet_recording_notices,
+)
 from torch_it2pf.data.source import LeRobotSource
 from torch_it2pf.sim import TASKS, make_env, make_operator
 
@@ -238,6 +244,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _dagger(options: DaggerOptions, argv: list[str]) -> None:
     from torch_it2pf.training.overrides import load_config_file
+
+    quiet_recording_notices()
 
     safety = SafetyConfig(
         **(json.loads(Path(options.safety_config).read_text()) if options.safety_config else {})

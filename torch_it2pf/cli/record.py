@@ -17,7 +17,6 @@ the episode.
 
 from __future__ import annotations
 
-import logging
 import shlex
 import sys
 import time
@@ -31,7 +30,12 @@ import torch
 
 from torch_it2pf._validation import check_at_least, check_choice
 from torch_it2pf.cli._errors import fail
-from torch_it2pf.data.recording import EpisodeStats, create_dataset, write_card
+from torch_it2pf.data.recording import (
+    EpisodeStats,
+    create_dataset,
+    quiet_recording_notices,
+    write_card,
+)
 from torch_it2pf.parallel import RayConfig, parallel_map
 from torch_it2pf.sim.env import CONTROL_DT, TASKS, TeleopEnv, make_env
 from torch_it2pf.sim.episode import Episode, record_episode, record_seeded_episode
@@ -101,22 +105,6 @@ class RecordConfig:
             raise ValueError("--root is required unless --no-save is given")
         if self.save and self.root is not None and Path(self.root).exists():
             raise ValueError(f"--root {self.root} already exists; choose a new directory")
-
-
-class _DropTorchcodecNotice(logging.Filter):
-    """Drops LeRobot's notice that torchcodec cannot load: recording writes no video, and the
-    notice is about 100 lines of FFmpeg loading tracebacks."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        return "torchcodec" not in record.getMessage()
-
-
-def _quiet_third_party() -> None:
-    """Silences what is not the user's business (other warnings stay)."""
-    import datasets
-
-    logging.getLogger("lerobot.utils.import_utils").addFilter(_DropTorchcodecNotice())
-    datasets.disable_progress_bars()  # "Map: 100%" per saved episode
 
 
 def _episodes(args: RecordConfig, env: TeleopEnv) -> Iterator[Episode]:
@@ -205,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         fail(err)
     torch.set_num_threads(args.threads)
-    _quiet_third_party()
+    quiet_recording_notices()
     repo_id = args.repo_id or f"torch-it2pf/{args.task}"
     env = make_env(args.task, args.seed)
     root = Path(args.root) if args.root is not None else None  # RecordConfig: set when saving

@@ -20,6 +20,7 @@ Frame ``t`` holds the observation before action ``t`` (LeRobot convention).
 from __future__ import annotations
 
 import inspect
+import logging
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -40,6 +41,7 @@ __all__ = [
     "dataset_features",
     "episode_frames",
     "make_frame",
+    "quiet_recording_notices",
     "record_columns",
     "write_card",
 ]
@@ -164,6 +166,23 @@ def record_columns(
                     rows.setdefault(key, []).append(value)
     columns = {key: np.stack(values) for key, values in rows.items()}
     return columns, np.concatenate(index), dataset_features(env), stats
+
+
+class _DropTorchcodecNotice(logging.Filter):
+    """Drops LeRobot's notice that torchcodec cannot load: recording writes no video, and the
+    notice is about 100 lines of FFmpeg loading tracebacks."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "torchcodec" not in record.getMessage()
+
+
+def quiet_recording_notices() -> None:
+    """Silences third-party notices that are not the user's business while datasets are written
+    and read (``it2pf-record``, DAgger); other warnings stay."""
+    import datasets
+
+    logging.getLogger("lerobot.utils.import_utils").addFilter(_DropTorchcodecNotice())
+    datasets.disable_progress_bars()  # "Map: 100%" per saved episode
 
 
 def create_dataset(env: TeleopEnv, repo_id: str, root: str | Path):
