@@ -179,10 +179,10 @@ class _DropTorchcodecNotice(logging.Filter):
 def quiet_recording_notices() -> None:
     """Silences third-party notices that are not the user's business while datasets are written
     and read (``it2pf-record``, DAgger); other warnings stay."""
-    import datasets
+    from datasets.utils import disable_progress_bars
 
     logging.getLogger("lerobot.utils.import_utils").addFilter(_DropTorchcodecNotice())
-    datasets.disable_progress_bars()  # "Map: 100%" per saved episode
+    disable_progress_bars()  # "Map: 100%" per saved episode
 
 
 def create_dataset(env: TeleopEnv, repo_id: str, root: str | Path):
