@@ -1,4 +1,4 @@
-"""The ``rest`` context moment (torch_it2pf.data.context.ContextLatch): the source's value in its
+"""The ``rest`` context moment (torch_it2pf.data.context.RestLatch): the source's value in its
 last still window, computed the same way from the recorded frames in training and from the
 tracker's readings in the closed loop."""
 
@@ -10,7 +10,7 @@ from _context import ball_frame_config
 
 from torch_it2pf.assist import Assistant, SafetyConfig, StreamingPredictor, run_episode
 from torch_it2pf.assist.data import load_columns
-from torch_it2pf.data.context import ContextLatch
+from torch_it2pf.data.context import RestLatch
 from torch_it2pf.sim import PoseTracker, TrackerConfig, make_env, make_operator
 from torch_it2pf.training.config import (
     ContextConfig,
@@ -51,7 +51,7 @@ def test_the_latch_equals_a_brute_force_scan_through_motion_pauses_and_dropouts(
     readings: list = list(path)
     for i in rng.choice(len(readings), size=30, replace=False):
         readings[i] = None if i % 2 else np.array([np.nan, 0.0])  # dropouts, a NaN reading
-    latch = ContextLatch("rest", window=10, tolerance=1e-3)
+    latch = RestLatch(window=10, tolerance=1e-3)
     got = [latch.update(r) for r in readings]
     want = _brute_force(readings, 10, 1e-3)
     moved = 0
@@ -63,8 +63,6 @@ def test_the_latch_equals_a_brute_force_scan_through_motion_pauses_and_dropouts(
     assert moved > 100  # the value did follow the pauses
     latch.reset()
     assert latch.update(None) is None
-    start = ContextLatch("start")
-    assert np.array_equal([start.update(p) for p in path[:5]][-1], path[0])
 
 
 @pytest.fixture(scope="module")
@@ -163,7 +161,7 @@ def test_the_loop_latches_what_training_computes_and_holds_through_dropouts(ball
     assert ball_rest_model.metadata["context"]["start"]["at"] == "rest"
     episode, values = _loop(ball_rest_model, TrackerConfig(), 3002, 700)
     object_xy = np.stack([o["object_pose"][:2] for o in episode.observations])
-    latch = ContextLatch("rest")
+    latch = RestLatch()
     want = np.stack([latch.update(p) for p in object_xy])
     np.testing.assert_allclose(np.stack(values), want, rtol=0, atol=1e-12)
     assert np.abs(want - object_xy[0]).max() > 0.01  # the ball was carried and put down

@@ -10,7 +10,7 @@ not predict keep the follower's start pose) and passes it through the
 context features, a frame origin) come from a :class:`~torch_it2pf.sim.tracker.PoseTracker`;
 ``start`` context features are latched as the element-wise mean of the episode's first
 ``context_samples`` complete readings (the object is at rest then; the mean lowers tracker noise);
-``rest`` ones follow their :class:`~torch_it2pf.data.context.ContextLatch` on every reading. Until
+``rest`` ones follow their :class:`~torch_it2pf.data.context.RestLatch` on every reading. Until
 every context has a value, and whenever a needed reading is missing, the prediction is NaN and
 the safety layer holds.
 """

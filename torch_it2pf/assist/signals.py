@@ -11,7 +11,7 @@ LeRobot features it was fitted on (:mod:`torch_it2pf.data.recording`): ``input_s
   (:mod:`torch_it2pf.sim.tracker`); a live object pose is the causal-confusion trap (README);
 * ``context.NAME``: the context's source read at the moments the checkpoint names
   (``start``: the first reading of the episode, then held; ``rest``: the last still window of
-  readings, :class:`~torch_it2pf.data.context.ContextLatch`);
+  readings, :class:`~torch_it2pf.data.context.RestLatch`);
 * ``clock.NAME``: a phase clock (:mod:`torch_it2pf.data.clock`) run by the loop from its own
   steps and, for a ``dwell`` clock, the leader's samples.
 
@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from torch_it2pf.data.clock import CLOCK_PREFIX, ClockState, PhaseClock
-from torch_it2pf.data.context import CONTEXT_PREFIX, ContextFeature, ContextLatch
+from torch_it2pf.data.context import CONTEXT_PREFIX, ContextFeature, RestLatch
 from torch_it2pf.data.selection import resolve_selection
 
 __all__ = ["INPUT_SOURCES", "LIVE_TRACKED", "OUTPUT_KEYS", "SignalMap", "loop_features"]
@@ -252,7 +252,7 @@ class SignalMap:
             for name, source, index, _ in self.context
         }
 
-    def context_latches(self) -> dict[str, ContextLatch]:
+    def context_latches(self) -> dict[str, RestLatch]:
         """One running value per ``rest`` context feature (``start`` ones are latched once)."""
         return {name: f.latch() for name, _, _, f in self.context if f.at == "rest"}
 

@@ -16,7 +16,7 @@ goal ``observation.goal_pose``. In the closed loop it comes from the tracker
   counts as at rest, so a pose is latched when the plates squeeze it before the lift, not while
   it is carried.
 
-The same :class:`ContextLatch` runs over the recorded frames in training and over the tracker's
+The same :class:`RestLatch` runs over the recorded frames in training and over the tracker's
 readings in the loop, so both see the same rule.
 
 A **task frame** shifts selected input and output columns by an origin: a context feature (the
@@ -40,7 +40,7 @@ __all__ = [
     "DEFAULT_REST_WINDOW",
     "MOMENTS",
     "ContextFeature",
-    "ContextLatch",
+    "RestLatch",
     "TaskFrame",
 ]
 
@@ -50,19 +50,19 @@ DEFAULT_REST_WINDOW = 20  # frames: 0.2 s at 100 Hz
 DEFAULT_REST_TOLERANCE = 0.002  # source units (m): 2 cm/s between the half-window means
 
 
-class ContextLatch:
-    """One episode's context value (module docstring): :meth:`reset`, then :meth:`update` per frame.
+class RestLatch:
+    """One episode's ``rest`` context value (module docstring): :meth:`reset`, then :meth:`update`
+    per frame.
 
     Args:
-        at: ``start`` or ``rest``.
-        window: ``rest``: readings per stillness test (even, >= 2).
-        tolerance: ``rest``: largest difference of the half-window means, ``> 0``.
+        window: readings per stillness test (even, >= 2).
+        tolerance: largest difference of the half-window means, ``> 0``.
     """
 
     def __init__(
-        self, at: str, window: int = DEFAULT_REST_WINDOW, tolerance: float = DEFAULT_REST_TOLERANCE
+        self, window: int = DEFAULT_REST_WINDOW, tolerance: float = DEFAULT_REST_TOLERANCE
     ) -> None:
-        self.at, self.window, self.tolerance = at, int(window), float(tolerance)
+        self.window, self.tolerance = int(window), float(tolerance)
         self.reset()
 
     def reset(self) -> None:
@@ -78,8 +78,6 @@ class ContextLatch:
         x = np.array(x, dtype=np.float64)
         if self.value is None:
             self.value = x
-        if self.at != "rest":
-            return self.value
         self._recent.append(x)
         if len(self._recent) > self.window:
             del self._recent[0]
@@ -143,9 +141,9 @@ class ContextFeature:
         kept = {k: record[k] for k in ("rest_window", "rest_tolerance") if k in record}
         return cls(name, record["source"], record.get("at", "start"), features, **kept)
 
-    def latch(self) -> ContextLatch:
-        """A running value for the closed loop."""
-        return ContextLatch(self.at, self.rest_window, self.rest_tolerance)
+    def latch(self) -> RestLatch:
+        """A running ``rest`` value (the closed loop latches a ``start`` value once itself)."""
+        return RestLatch(self.rest_window, self.rest_tolerance)
 
     @property
     def key(self) -> str:
