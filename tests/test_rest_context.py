@@ -54,12 +54,12 @@ def test_the_latch_equals_a_brute_force_scan_through_motion_pauses_and_dropouts(
     latch = RestLatch(window=10, tolerance=1e-3)
     got = [latch.update(r) for r in readings]
     want = _brute_force(readings, 10, 1e-3)
-    moved = 0
     for g, w in zip(got, want, strict=True):
         assert (g is None) == (w is None)
         if g is not None:
             np.testing.assert_allclose(g, w, rtol=0, atol=1e-15)
-            moved += not np.allclose(g, want[0] if want[0] is not None else g)
+    first = next(w for w in want if w is not None)
+    moved = sum(g is not None and not np.allclose(g, first) for g in got)
     assert moved > 100  # the value did follow the pauses
     latch.reset()
     assert latch.update(None) is None

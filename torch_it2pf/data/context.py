@@ -28,6 +28,7 @@ all are named in the checkpoint metadata (``context``, ``frames``).
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 
 import numpy as np
@@ -68,7 +69,7 @@ class RestLatch:
     def reset(self) -> None:
         """Start an episode: the next readable :meth:`update` sets the value."""
         self.value: np.ndarray | None = None
-        self._recent: list[np.ndarray] = []
+        self._recent: deque[np.ndarray] = deque(maxlen=self.window)
 
     def update(self, x: np.ndarray | None) -> np.ndarray | None:
         """The value ``(k,)`` after the reading ``x (k,)`` (None or non-finite: missing); None
@@ -79,8 +80,6 @@ class RestLatch:
         if self.value is None:
             self.value = x
         self._recent.append(x)
-        if len(self._recent) > self.window:
-            del self._recent[0]
         if len(self._recent) == self.window:
             recent = np.stack(self._recent)
             half = self.window // 2
@@ -167,11 +166,12 @@ class ContextFeature:
         """
         values = select_columns(columns, [self.selection])
         out = np.full_like(values, np.nan)
+        if self.at == "start":
+            for seg in episodes:
+                out[seg.start : seg.stop] = values[seg.start]
+            return out
         latch = self.latch()
         for seg in episodes:
-            if self.at == "start":
-                out[seg.start : seg.stop] = values[seg.start]
-                continue
             latch.reset()
             for row in range(seg.start, seg.stop):
                 value = latch.update(values[row])
