@@ -2,7 +2,9 @@
 
 * RLS-DFF: :meth:`torch_it2pf.optim.RLSDFF.fit` (validation included, no autograd recording) over
   N samples for each rule count l and regressor size D (p = 3 outputs, float64); the figure is
-  N / median time, in samples (steps) per second. One extra section times ``fit`` plus
+  N / median time, in samples (steps) per second. Once with forgetting (``beta* = 1``, the
+  recursion) and once without (``beta* = 0``, the model's default, fitted in closed form by
+  weighted least squares). One extra section times ``fit`` plus
   ``backward`` to the hyperparameters for the model's sizes (l = 4, D = 28 and 49).
 * UKF: :meth:`torch_it2pf.filtering.UnscentedKalmanFilter.filter` on the 3-D constant-acceleration
   model (s = 9 states, m = 3 measurements) over T samples of a batch of B sequences; steps per
@@ -52,26 +54,28 @@ def rls_inputs(n: int, n_rules: int, n_features: int, n_outputs: int, seed: int 
 
 def rls_rows(rule_counts, feature_sizes, n, repeats):
     rows = []
-    for n_rules in rule_counts:
-        for n_features in feature_sizes:
-            z, y, w = rls_inputs(n, n_rules, n_features, 3)
-            module = RLSDFF(n_rules, n_features, 3)
+    for beta_star, n_rules, n_features in (
+        (b, l, d) for b in (1.0, 0.0) for l in rule_counts for d in feature_sizes
+    ):
+        z, y, w = rls_inputs(n, n_rules, n_features, 3)
+        module = RLSDFF(n_rules, n_features, 3, beta_star=beta_star)
 
-            def run(module=module, z=z, y=y, w=w):
-                with torch.no_grad():
-                    module.fit(z, y, w)
+        def run(module=module, z=z, y=y, w=w):
+            with torch.no_grad():
+                module.fit(z, y, w)
 
-            timing = time_call(run, repeats=repeats, warmup=2)  # TorchScript profiles twice
-            rows.append(
-                {
-                    "rules": n_rules,
-                    "features": n_features,
-                    "samples": n,
-                    "steps_per_s": n / timing["median_s"],
-                    "us_per_step": 1e6 * timing["median_s"] / n,
-                    **timing,
-                }
-            )
+        timing = time_call(run, repeats=repeats, warmup=2)  # TorchScript profiles twice
+        rows.append(
+            {
+                "beta_star": beta_star,
+                "rules": n_rules,
+                "features": n_features,
+                "samples": n,
+                "steps_per_s": n / timing["median_s"],
+                "us_per_step": 1e6 * timing["median_s"] / n,
+                **timing,
+            }
+        )
     return rows
 
 
@@ -212,10 +216,11 @@ def main() -> None:
 
     load_start = os.getloadavg()[0]
     rls = rls_rows(rule_counts, feature_sizes, rls_n, repeats)
-    print("RLS-DFF fit (no autograd), p = 3, float64")
+    print("RLS-DFF fit (no autograd), p = 3, float64; beta* = 0: the least-squares form")
     print_table(
         rls,
         [
+            ("beta_star", "beta*", "g"),
             ("rules", "l", "d"),
             ("features", "D", "d"),
             ("steps_per_s", "steps/s", ".4g"),

@@ -15,6 +15,7 @@ from torch_it2pf.filtering import (
     estimate_derivatives,
     unscented_transform,
 )
+from torch_it2pf.models.kinematics import episode_bounds, kinematics
 
 F64 = torch.float64
 
@@ -301,6 +302,26 @@ def test_streaming_filter_equals_batch_causal_and_scripts():
     m0, c0 = eager.init_state(x[:, 0])
     m1, c1 = scripted.init_state(x[:, 0])
     torch.testing.assert_close(scripted(x[:, 1], m1, c1), eager(x[:, 1], m0, c0), rtol=0, atol=0)
+
+
+def test_model_kinematics_filters_ragged_episodes_as_one_batch():
+    """All episodes in one padded batch equal the filter run episode by episode, bit for bit:
+    ragged lengths (a long one, several short, a single sample), with a glitch the gate rejects."""
+    lengths = [300, 7, 120, 1, 118, 40]
+    x = torch.randn(sum(lengths), 3, generator=torch.Generator().manual_seed(5), dtype=F64)
+    x = x.cumsum(0) * 0.05
+    x[200, 1] = 1e3
+    episodes = torch.cat([torch.full((n,), e) for e, n in enumerate(lengths)])
+    kwargs = {"process_noise": 300.0, "measurement_noise": 0.02, "gate": 6.0}
+    joint = kinematics(x, 0.01, episodes, causal=True, **kwargs)
+    filt = DerivativeFilter(0.01, **kwargs)
+    bounds = episode_bounds(episodes)
+    single = [filt.filter(x[a:b]) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+    for k in range(3):
+        torch.testing.assert_close(
+            joint[k], torch.cat([part[k] for part in single]), rtol=0, atol=0
+        )
+    assert float(joint.position[200, 1]) < 10.0  # the glitch was gated in the batch too
 
 
 @pytest.mark.parametrize(

@@ -295,34 +295,53 @@ def test_step_rejects_bad_shapes():
         module.step(RLSState(state.H, state.P[:, :2]), *ok)
 
 
-def test_constant_forgetting_shortcut_equals_the_eq14_path():
-    """beta* = 0: the loop skips eq 14's tanh (beta = 1); a beta* that needs a gradient takes
-    the full path, and both give the same H and P bit for bit."""
-    from torch_it2pf.optim._rls_core import rls_dff_fit_loop
+def _ridge_reference(h0, p0, zs, ys, ws):
+    """Weighted ridge regression in 40-digit arithmetic: ``P = (P0^-1 + Z^T W Z)^-1``,
+    ``H^T = P (P0^-1 H0^T + Z^T W Y)`` per rule (mpmath), as float64 arrays."""
+    mpmath = pytest.importorskip("mpmath")
+    mpmath.mp.dps = 40
+    out_h, out_p = [], []
+    for j in range(ws.shape[1]):
+        z, y, w = (mpmath.matrix(a.tolist()) for a in (zs, ys, ws[:, j : j + 1]))
+        info = mpmath.matrix(p0[j].tolist()) ** -1
+        rhs = info * mpmath.matrix(h0[j].T.tolist())
+        for t in range(z.rows):
+            row = z[t, :]
+            info += w[t] * row.T * row
+            rhs += w[t] * row.T * y[t, :]
+        cov = info**-1
+        out_h.append(np.array((cov * rhs).T.tolist(), dtype=float))
+        out_p.append(np.array(cov.tolist(), dtype=float))
+    return np.stack(out_h), np.stack(out_p)
+
+
+def test_least_squares_form_equals_the_recursion_and_a_40_digit_reference():
+    """beta* = 0: the fit loop's QR form of weighted ridge regression against the eq 12-13
+    recursion (taken when beta* needs a gradient) and 40-digit arithmetic; it resumes from a
+    fitted state, keeps an idle rule's state bit for bit, and its P is exactly symmetric."""
+    from torch_it2pf.optim._rls_core import rls_dff_fit_loop, weighted_least_squares
 
     generator = torch.Generator().manual_seed(4)
-    n, rules, width, outputs = 200, 3, 7, 2
-    zs = torch.randn(n, width, generator=generator, dtype=torch.float64)
-    ys = torch.randn(n, outputs, generator=generator, dtype=torch.float64)
-    ws = torch.rand(n, rules, generator=generator, dtype=torch.float64)
-    h = torch.zeros(rules, outputs, width, dtype=torch.float64)
-    p = 100.0 * torch.eye(width, dtype=torch.float64).expand(rules, -1, -1).contiguous()
-    beta0, inv_trace = (
-        torch.tensor(0.99, dtype=torch.float64),
-        torch.tensor(1e-4, dtype=torch.float64),
-    )
+    n, rules, width, outputs = 300, 3, 7, 2
+    zs = torch.randn(n, width, generator=generator, dtype=F64) * torch.logspace(-2, 1, width)
+    ys = zs[:, :2] @ torch.tensor([[1.0, -2.0], [0.5, 3.0]], dtype=F64)
+    ys = ys + 0.1 * torch.randn(n, outputs, generator=generator, dtype=F64)
+    ws = torch.rand(n, rules, generator=generator, dtype=F64)
+    ws[:, 2] = 0.0  # an idle rule
+    h = 0.1 * torch.randn(rules, outputs, width, generator=generator, dtype=F64)
+    p = 100.0 * torch.eye(width, dtype=F64).expand(rules, -1, -1).contiguous()
+    beta0, inv_trace = torch.tensor(0.99, dtype=F64), torch.tensor(1.0 / (100 * width), dtype=F64)
+    zero = torch.zeros((), dtype=F64)
     with torch.no_grad():
-        fast = rls_dff_fit_loop(
-            h, p, zs, ys, ws, beta0, torch.zeros((), dtype=torch.float64), inv_trace
+        first = rls_dff_fit_loop(h, p, zs[:100], ys[:100], ws[:100], beta0, zero, inv_trace)
+        fast = rls_dff_fit_loop(*first, zs[100:], ys[100:], ws[100:], beta0, zero, inv_trace)
+        recursion = rls_dff_fit_loop(
+            h, p, zs, ys, ws, beta0, zero.clone().requires_grad_(), inv_trace
         )
-        full = rls_dff_fit_loop(
-            h,
-            p,
-            zs,
-            ys,
-            ws,
-            beta0,
-            torch.zeros((), dtype=torch.float64, requires_grad=True),
-            inv_trace,
-        )
-    assert torch.equal(fast[0], full[0]) and torch.equal(fast[1], full[1])
+        blocked = weighted_least_squares(h, p, zs, ys, ws, block=7)
+    ref_h, ref_p = _ridge_reference(h.numpy(), p.numpy(), zs.numpy(), ys.numpy(), ws.numpy())
+    for got_h, got_p in (fast, blocked, recursion):  # errors here: 1e-15..3e-14 (P up to 100)
+        np.testing.assert_allclose(got_h.numpy(), ref_h, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(got_p.numpy(), ref_p, rtol=0, atol=1e-12)
+    assert torch.equal(fast[0][2], h[2]) and torch.equal(fast[1][2], p[2])
+    assert torch.equal(fast[1], fast[1].transpose(1, 2))

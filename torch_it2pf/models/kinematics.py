@@ -51,8 +51,8 @@ def kinematics(
 
     Causal mode gives the forward filter's states, what a streaming predictor sees. The model is
     linear, so the UKF equals the Kalman filter (tested); this mode runs the closed-form filter
-    of :class:`~torch_it2pf.filtering.DerivativeFilter` in a scripted loop, about 7x faster than
-    the generic UKF. Offline mode runs the UKF with the RTS smoother and the paper's
+    of :class:`~torch_it2pf.filtering.DerivativeFilter` in a scripted loop over all episodes at
+    once (:func:`_filter_episodes`). Offline mode runs the UKF with the RTS smoother and the paper's
     forward-difference acceleration (:func:`~torch_it2pf.filtering.estimate_derivatives`).
     ``gate`` is the causal filter's innovation gate (:class:`DerivativeFilter`).
     """
@@ -70,7 +70,43 @@ def kinematics(
     filt = _scripted_filter(
         float(dt), float(process_noise), float(measurement_noise), float(gate), z.dtype
     )
-    parts = [
-        filt.filter(z[start:stop]) for start, stop in zip(bounds[:-1], bounds[1:], strict=True)
-    ]
-    return Kinematics(*(torch.cat([part[k] for part in parts]) for k in range(3)))
+    return Kinematics(*_filter_episodes(filt, z, bounds))
+
+
+def _filter_episodes(
+    filt: torch.jit.ScriptModule, z: Tensor, bounds: list[int]
+) -> tuple[Tensor, Tensor, Tensor]:
+    """The causal filter over every episode: ``(N, n)`` position, velocity, acceleration.
+
+    Episodes of similar length are stacked into one ``(E, T_max, n)`` batch, each padded after
+    its end with its last sample, so the filter's loop runs ``T_max`` steps for the whole group
+    instead of once per sample (the rows are filtered independently, and the padding comes after
+    the samples it could affect; the same numbers bit for bit); the padded rows are dropped. A
+    group grows while its padded size stays within twice its samples.
+    """
+    lengths = [stop - start for start, stop in zip(bounds[:-1], bounds[1:], strict=True)]
+    order = sorted(range(len(lengths)), key=lambda e: -lengths[e])
+    groups: list[list[int]] = []
+    samples = 0  # in the last group
+    for episode in order:
+        samples += lengths[episode]
+        if groups and lengths[groups[-1][0]] * (len(groups[-1]) + 1) <= 2 * samples:
+            groups[-1].append(episode)
+        else:
+            groups.append([episode])
+            samples = lengths[episode]
+    parts: dict[int, tuple[Tensor, ...]] = {}
+    for group in groups:
+        longest = lengths[group[0]]
+        batch = z.new_empty(len(group), longest, z.shape[1])
+        for row, episode in enumerate(group):
+            start, length = bounds[episode], lengths[episode]
+            batch[row, :length] = z[start : start + length]
+            batch[row, length:] = z[start + length - 1]
+        filtered = filt.filter(batch)
+        for row, episode in enumerate(group):
+            parts[episode] = tuple(part[row, : lengths[episode]] for part in filtered)
+    position, velocity, acceleration = (
+        torch.cat([parts[episode][k] for episode in range(len(lengths))]) for k in range(3)
+    )
+    return position, velocity, acceleration

@@ -120,7 +120,8 @@ class RLSDFF(nn.Module):
     def fit(
         self, Z: Tensor, y: Tensor, weights: Tensor, *, state: RLSState | None = None
     ) -> RLSState:
-        """Run eq 12-14 over a sequence, all rules at once (compiled TorchScript loop).
+        """Run eq 12-14 over a sequence, all rules at once (compiled TorchScript loop; with
+        ``beta* = 0`` and no gradient recorded, the same estimate by weighted least squares).
 
         Gradients flow to ``raw_beta0``, ``raw_beta_star`` and ``raw_delta`` (and to the inputs);
         the autograd graph grows with N, so differentiate through short sequences.

@@ -7,7 +7,9 @@
 Unlike gradient optimizers it ignores ``.grad``: :meth:`RLSDFFOptimizer.step` takes regressors,
 targets and membership weights and runs the membership-weighted recursion of
 :class:`~torch_it2pf.optim.RLSDFF` (the same compiled core, same weights and trace bound) one
-sample after another, updating the parameter in place. The covariances ``P`` live in the
+sample after another, updating the parameter in place; without forgetting (``beta* = 0``) and
+without a graph to keep, the core computes the same estimate for the whole batch at once by
+weighted least squares (:mod:`torch_it2pf.optim._rls_core`). The covariances ``P`` live in the
 optimizer state, so ``state_dict`` / ``load_state_dict`` continue a stream exactly, and calling
 ``step`` whenever a target arrives keeps adapting online.
 
