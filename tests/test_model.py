@@ -137,6 +137,8 @@ def test_paper_preset_and_overrides():
         "input_margin": None,
         "output_margin": None,
         "innovation_gate": None,
+        "gp_fit_float32": False,
+        "rls_least_squares": False,
     }
     with pytest.raises(ValueError, match="chi must be > 1"):
         GPIT2PFLConfig.paper(chi=0.5)

@@ -345,3 +345,7 @@ def test_least_squares_form_equals_the_recursion_and_a_40_digit_reference():
         np.testing.assert_allclose(got_p.numpy(), ref_p, rtol=0, atol=1e-12)
     assert torch.equal(fast[0][2], h[2]) and torch.equal(fast[1][2], p[2])
     assert torch.equal(fast[1], fast[1].transpose(1, 2))
+    module = RLSDFF(rules, width, outputs, beta_star=0.0, delta=100.0, least_squares=False)
+    with torch.no_grad():
+        plain = module.fit(zs, ys, ws, state=RLSState(h, p))
+    assert torch.equal(plain.H, recursion[0]) and torch.equal(plain.P, recursion[1])

@@ -50,10 +50,15 @@ class GPIT2PFLConfig:
             about half the membership fit's time, the same likelihood to about 1e-6 and
             hyperparameters to about 1e-5 relative (``benchmarks/fit.py``); if a float32
             factor fails (an ill-conditioned kernel), the fit runs again in the model's dtype.
-            Off by default, so that fits reproduce the recorded results to rounding.
+            On by default (predictions move by about 1e-9 of the output scale); off in
+            :meth:`paper`.
         beta0: base forgetting factor of eq 14, in (0, 1].
         beta_star: innovation sensitivity of eq 14 (>= 0; 0 gives plain RLS).
         rls_delta: RLS prior covariance scale, P0 = delta * I.
+        rls_least_squares: with ``beta_star = 0`` fit the consequents in closed form by weighted
+            least squares, the estimate the recursion of eq 12-13 reaches without forgetting
+            (:mod:`torch_it2pf.optim._rls_core`; as accurate or more, predictions within about
+            1e-9 of the recursion's); off in :meth:`paper`, which runs eq 12-13 sample by sample.
         rls_mode: ``local`` (one membership-weighted RLS per rule) or ``global`` (one RLS on
             the blended regressor ``[lambda_1 Z, ..., lambda_l Z]``).
         type_reducer: ``exact``, ``km``, ``ekm`` or ``soft`` (eq 21-22).
@@ -100,10 +105,11 @@ class GPIT2PFLConfig:
     gp_observations: int = 256
     gp_iterations: int = 100
     gp_optimizer: str = "adam"
-    gp_fit_float32: bool = False
+    gp_fit_float32: bool = True
     beta0: float = 0.999
     beta_star: float = 0.0
     rls_delta: float = 1e3
+    rls_least_squares: bool = True
     rls_mode: str = "local"
     type_reducer: str = "exact"
     temperature: float | None = None
@@ -180,8 +186,9 @@ class GPIT2PFLConfig:
 
     @classmethod
     def paper(cls, **overrides) -> GPIT2PFLConfig:
-        """The paper's settings (l = 4 rules, chi = 2, alpha = 1.96, sigma_eps = 0.1) and its
-        unbounded consequents (no input or output saturation, no innovation gate)."""
+        """The paper's settings (l = 4 rules, chi = 2, alpha = 1.96, sigma_eps = 0.1), its
+        unbounded consequents (no input or output saturation, no innovation gate) and its
+        computations as written (float64 GP iterations, RLS sample by sample)."""
         return cls(
             **{
                 "n_rules": 4,
@@ -191,6 +198,8 @@ class GPIT2PFLConfig:
                 "input_margin": None,
                 "output_margin": None,
                 "innovation_gate": None,
+                "gp_fit_float32": False,
+                "rls_least_squares": False,
                 **overrides,
             }
         )

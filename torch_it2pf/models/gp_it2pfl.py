@@ -135,6 +135,7 @@ class GPIT2PFL(nn.Module):
             beta0=cfg.beta0,
             beta_star=cfg.beta_star,
             delta=cfg.rls_delta,
+            least_squares=cfg.rls_least_squares,
             dtype=dtype,
         )
         self.type_reducer = TypeReducer(cfg.type_reducer, cfg.temperature)
@@ -342,6 +343,7 @@ class GPIT2PFL(nn.Module):
                 delta=rls.delta,
                 max_trace_ratio=rls.max_trace_ratio,
                 differentiable=differentiable,
+                least_squares=rls.least_squares,
             )
             for start in range(0, regressors.shape[0], _RLS_CHUNK):
                 stop = start + _RLS_CHUNK

@@ -130,10 +130,11 @@ def rls_dff_fit_loop(
     beta0: Tensor,
     beta_star: Tensor,
     inv_max_trace: Tensor,
+    least_squares: bool = True,
 ) -> tuple[Tensor, Tensor]:
-    """Run :func:`rls_dff_step` over a sequence; :func:`weighted_least_squares` where it gives
-    the recursion's estimate (``beta* = 0``, ``trace(P0) <= max_trace``) and no gradient is asked
-    for (no input requires one).
+    """Run :func:`rls_dff_step` over a sequence; with ``least_squares``,
+    :func:`weighted_least_squares` where it gives the recursion's estimate (``beta* = 0``,
+    ``trace(P0) <= max_trace``) and no gradient is asked for (no input requires one).
 
     Args:
         h: initial ``H``, shape ``(l, p, D)``.
@@ -144,6 +145,7 @@ def rls_dff_fit_loop(
         beta0: eq-14 floor ``beta0``, 0-d.
         beta_star: eq-14 gain ``beta*``, 0-d.
         inv_max_trace: ``1 / max_trace``, 0-d.
+        least_squares: allow the closed form (else always the recursion, sample by sample).
 
     Returns:
         Final ``(H (l, p, D), P (l, D, D))``.
@@ -151,7 +153,7 @@ def rls_dff_fit_loop(
     constant_beta = bool(beta_star == 0.0) and not beta_star.requires_grad
     graph = h.requires_grad or p.requires_grad or zs.requires_grad or ys.requires_grad
     graph = torch.is_grad_enabled() and (graph or ws.requires_grad or inv_max_trace.requires_grad)
-    if constant_beta and not graph:
+    if least_squares and constant_beta and not graph:
         if bool((p.diagonal(0, 1, 2).sum(1) * inv_max_trace <= 1.0).all()):
             return weighted_least_squares(h, p, zs, ys, ws)
     n_steps, n_rules = ws.shape

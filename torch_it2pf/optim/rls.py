@@ -54,6 +54,9 @@ class RLSDFF(nn.Module):
         beta_star: innovation gain of eq 14, ``>= 0`` (0: plain RLS, ``beta = 1``).
         delta: prior covariance scale, ``P0 = delta * I``, ``> 0``.
         max_trace_ratio: trace bound as a multiple of the prior's trace ``delta * D``, ``> 0``.
+        least_squares: with ``beta* = 0``, :meth:`fit` computes the estimate by weighted least
+            squares when no gradient is recorded (the same estimate, :mod:`._rls_core`); False
+            runs the recursion sample by sample.
         dtype: dtype of parameters and stored state.
 
     Buffers ``H`` and ``P`` hold a fitted state (see :meth:`store_state`); initially the prior.
@@ -72,12 +75,14 @@ class RLSDFF(nn.Module):
         beta_star: float = 1.0,
         delta: float = 1000.0,
         max_trace_ratio: float = 1.0,
+        least_squares: bool = True,
         dtype: torch.dtype = torch.float64,
     ):
         super().__init__()
         check_config(n_rules, n_features, n_outputs, beta0, beta_star, delta, max_trace_ratio)
         self.n_rules, self.n_features, self.n_outputs = n_rules, n_features, n_outputs
         self.max_trace_ratio = float(max_trace_ratio)
+        self.least_squares = bool(least_squares)
         logit = torch.logit(torch.tensor(beta0, dtype=torch.float64))  # +inf for beta0 = 1
         self.raw_beta0 = nn.Parameter(logit.to(dtype))
         self.raw_beta_star = nn.Parameter(inverse_softplus(float(beta_star)).to(dtype))
@@ -153,7 +158,9 @@ class RLSDFF(nn.Module):
             raise ValueError(f"state has dtype {state.H.dtype} but Z has {dtype}")
         inv_max_trace = 1.0 / (self.max_trace_ratio * self.n_features * self.delta.to(dtype))
         beta0, beta_star = self.beta0.to(dtype), self.beta_star.to(dtype)
-        h, p = rls_dff_fit_loop(state.H, state.P, Z, y, weights, beta0, beta_star, inv_max_trace)
+        h, p = rls_dff_fit_loop(
+            state.H, state.P, Z, y, weights, beta0, beta_star, inv_max_trace, self.least_squares
+        )
         return RLSState(h, p)
 
     def step(self, state: RLSState, Z: Tensor, y: Tensor, weights: Tensor) -> RLSState:

@@ -86,6 +86,8 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
         delta: prior covariance scale ``P0 = delta I``, ``> 0``; a float or a 0-d tensor.
         max_trace_ratio: trace bound ``trace(P) <= max_trace_ratio * delta * D``, a float > 0.
         differentiable: keep the autograd graph through the steps (see the module docstring).
+        least_squares: with ``beta* = 0`` and no graph kept, fit a batch by weighted least
+            squares (the recursion's estimate; the module docstring); False: the recursion.
         mode: ``"local"`` (each rule its own RLS on ``Z`` weighted by its firing strength,
             ``P (l, D, D)``) or ``"global"`` (one RLS on :func:`global_regressor` ``(N, l D)``
             with unit weights, fitting the blended output; ``P (1, l D, l D)``, the trace bound
@@ -106,6 +108,7 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
         max_trace_ratio: float = 1.0,
         differentiable: bool = False,
         mode: str = "local",
+        least_squares: bool = True,
     ) -> None:
         self._graph: dict[Tensor, RLSState] = {}
         defaults = {
@@ -115,6 +118,7 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
             "max_trace_ratio": max_trace_ratio,
             "differentiable": bool(differentiable),
             "mode": mode,
+            "least_squares": bool(least_squares),
         }
         super().__init__(params, defaults)
 
@@ -267,7 +271,15 @@ class RLSDFFOptimizer(torch.optim.Optimizer):
             n_features = self._fit_shape()[2]
             inv_max_trace = 1.0 / (ratio * n_features * delta)
             h, p = rls_dff_fit_loop(
-                self._to_fit_layout(h), p, zs, ys, ws, beta0, beta_star, inv_max_trace
+                self._to_fit_layout(h),
+                p,
+                zs,
+                ys,
+                ws,
+                beta0,
+                beta_star,
+                inv_max_trace,
+                bool(self.param_groups[0].get("least_squares", True)),
             )
         with torch.no_grad():
             param.copy_(self._to_rule_layout(h.detach()).view_as(param))
