@@ -10,10 +10,12 @@ Sections:
 * the GP membership hyperparameter fit alone (8 rules, m = 256 observations, the default
   config's), which does not grow with N: GPyTorch's ``ExactMarginalLogLikelihood`` with autograd
   and Adam (the reference the fit used to call), the plain-torch closed-form gradient with the
-  same Adam iterations (the default now), the same in float32 (``gp_fit_float32``), with a
+  same Adam iterations in float64, the same in float32 (``gp_fit_float32``, the default), with a
   quarter, half and twice the steps, and L-BFGS (``optimizer="lbfgs"``), with the marginal
   log-likelihood each reaches (in float64);
-* the whole fit again with ``GPIT2PFLConfig(gp_fit_float32=True)`` for N up to 1e5.
+* the whole fit again with each of the default's two fast paths off, for N up to 1e5: the GP
+  iterations in float64 (``gp_fit_float32=False``) and the RLS recursion sample by sample
+  (``rls_least_squares=False``), the computations of ``GPIT2PFLConfig.paper()``.
 
 Runs single-threaded unless ``--threads`` says otherwise.
 
@@ -215,10 +217,15 @@ def main() -> None:
         ("other_s", "other", ".2f"),
     ]
     print_table(fits, columns)
-    fast = dataclasses.replace(config, gp_fit_float32=True)
-    fits_float32 = [timed_fit(n, fast) for n in sizes if n <= 100_000]
-    print("\nThe same with gp_fit_float32=True (the GP iterations in float32)")
-    print_table(fits_float32, columns)
+    variants = {}
+    for key, label, change in (
+        ("gp_float64", "gp_fit_float32=False (the GP iterations in float64)", "gp_fit_float32"),
+        ("rls_recursion", "rls_least_squares=False (RLS sample by sample)", "rls_least_squares"),
+    ):
+        variant = dataclasses.replace(config, **{change: False})
+        variants[key] = [timed_fit(n, variant) for n in sizes if n <= 100_000]
+        print(f"\nThe same with {label}")
+        print_table(variants[key], columns)
     membership = membership_rows(n_iter, m)
     print(f"\nGP membership hyperparameter fit ({n_iter} iterations at most, m = {m})")
     print_table(
@@ -237,7 +244,8 @@ def main() -> None:
         "fit",
         {
             "fit_time": fits,
-            "fit_time_gp_fit_float32": fits_float32,
+            "fit_time_gp_float64": variants["gp_float64"],
+            "fit_time_rls_recursion": variants["rls_recursion"],
             "loglog_slope": slope,
             "membership_fit": membership,
             "load_average": load,

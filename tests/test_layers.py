@@ -251,6 +251,7 @@ def test_the_public_blocks_rebuild_gp_it2pfl(gp_model):
         beta_star=rls.beta_star.detach(),
         delta=rls.delta.detach(),
         max_trace_ratio=rls.max_trace_ratio,
+        least_squares=rls.least_squares,
     )
     optimizer.step(regressors, targets, weights)
     torch.testing.assert_close(layer.consequents.data, model.consequents(), rtol=0, atol=1e-9)
@@ -301,6 +302,7 @@ def test_the_blocks_rebuild_the_ablations(overrides):
         delta=rls.delta.detach(),
         max_trace_ratio=rls.max_trace_ratio,
         mode=config.rls_mode,
+        least_squares=rls.least_squares,
     )
     optimizer.step(layer.regressor(*kin), targets, weights)
     torch.testing.assert_close(layer.consequents.data, model.consequents(), rtol=0, atol=1e-9)
