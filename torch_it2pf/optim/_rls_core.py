@@ -98,6 +98,7 @@ def weighted_least_squares(
     Args:
         h: ``H0 (l, p, D)``; p: ``P0 (l, D, D)``, symmetric positive definite.
         zs: ``(N, D)``; ys: ``(N, p)``; ws: ``(N, l)`` in ``[0, 1]``.
+        block: data rows per QR.
 
     Returns:
         ``(H (l, p, D), P (l, D, D))``.
