@@ -117,6 +117,10 @@ def test_config_validation():
         GPIT2PFLConfig(type_reducer="soft")
     with pytest.raises(ValueError, match="beta0 must be in"):
         GPIT2PFLConfig(beta0=1.5)
+    with pytest.raises(ValueError, match="rls_prior must be one of"):
+        GPIT2PFLConfig(rls_prior="ridge")
+    with pytest.raises(ValueError, match="needs beta_star = 0"):
+        GPIT2PFLConfig(rls_prior="evidence", beta_star=1.0)
     with pytest.raises(ValueError, match="unknown GPIT2PFLConfig fields"):
         GPIT2PFLConfig.from_dict({"n_rulez": 3})
 

@@ -349,3 +349,45 @@ def test_least_squares_form_equals_the_recursion_and_a_40_digit_reference():
     with torch.no_grad():
         plain = module.fit(zs, ys, ws, state=RLSState(h, p))
     assert torch.equal(plain.H, recursion[0]) and torch.equal(plain.P, recursion[1])
+
+
+def test_log_evidence_equals_the_profiled_gaussian_marginal_likelihood():
+    """The eigenbasis formula of optim/evidence.py against the N-dimensional Gaussian: with unit
+    weights, ``log N(y_k | 0, s_k^2 (I + delta Z Z^T))`` at each output's best ``s_k^2``, summed
+    over outputs (torch.distributions), up to one constant; with grades, the same N x N
+    matrices of the whitened data."""
+    from torch_it2pf.optim.evidence import evidence_prior_scale, log_evidence
+
+    gen = torch.Generator().manual_seed(8)
+    n, width, outputs = 30, 4, 2
+    zs = torch.randn(n, width, generator=gen, dtype=F64)
+    ys = zs @ torch.randn(width, outputs, generator=gen, dtype=F64) * 0.3
+    ys = ys + 0.5 * torch.randn(n, outputs, generator=gen, dtype=F64)
+    ws = torch.cat([torch.ones(n, 1, dtype=F64), torch.rand(n, 1, generator=gen, dtype=F64)], 1)
+    deltas = torch.logspace(-3, 2, 11, dtype=F64)
+    got = log_evidence(zs, ys, ws, deltas)  # (2, 11)
+    for rule in range(2):
+        root = ws[:, rule].sqrt().unsqueeze(-1)
+        z, y, count = root * zs, root * ys, float(ws[:, rule].sum())
+        direct = []
+        for delta in deltas:
+            cov = torch.eye(n, dtype=F64) + delta * z @ z.T
+            quad = (y * torch.linalg.solve(cov, y)).sum(0)  # (p,)
+            direct.append(-0.5 * count * quad.log().sum() - 0.5 * outputs * torch.logdet(cov))
+            if rule == 0:  # unit weights: the profiled likelihood itself
+                best = [
+                    torch.distributions.MultivariateNormal(
+                        torch.zeros(n, dtype=F64), q / n * cov
+                    ).log_prob(y[:, k])
+                    for k, q in enumerate(quad)
+                ]
+                const = -0.5 * n * outputs * (math.log(2 * math.pi / n) + 1.0)
+                assert float(sum(best)) == pytest.approx(float(direct[-1]) + const, abs=1e-9)
+        torch.testing.assert_close(got[rule], torch.stack(direct), rtol=0, atol=1e-9)
+    # pure noise chooses the grid's smallest scale (1e3 * 1e-4), a clean linear law a large one
+    noise = torch.randn(n, outputs, generator=gen, dtype=F64)
+    clean = zs @ torch.randn(width, outputs, generator=gen, dtype=F64)
+    clean = clean + 1e-3 * torch.randn(n, outputs, generator=gen, dtype=F64)
+    ones = torch.ones(n, 1, dtype=F64)
+    assert float(evidence_prior_scale(zs, noise, ones, 1e3)) == pytest.approx(0.1)
+    assert float(evidence_prior_scale(zs, clean, ones, 1e3)) > 1.0

@@ -5,12 +5,20 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-__all__ = ["GPIT2PFLConfig", "MEMBERSHIPS", "REGRESSORS", "DERIVATIVE_MODES", "RLS_MODES"]
+__all__ = [
+    "GPIT2PFLConfig",
+    "MEMBERSHIPS",
+    "REGRESSORS",
+    "DERIVATIVE_MODES",
+    "RLS_MODES",
+    "RLS_PRIORS",
+]
 
 MEMBERSHIPS = ("gp", "type1")
 REGRESSORS = ("polynomial", "linear")
 DERIVATIVE_MODES = ("causal", "offline")
 RLS_MODES = ("local", "global")
+RLS_PRIORS = ("fixed", "evidence")
 _TERMS = ("za", "zv", "zz")
 _REDUCERS = ("exact", "km", "ekm", "soft")
 
@@ -59,6 +67,10 @@ class GPIT2PFLConfig:
             least squares, the estimate the recursion of eq 12-13 reaches without forgetting
             (:mod:`torch_it2pf.optim._rls_core`; as accurate or more, predictions within about
             1e-9 of the recursion's); off in :meth:`paper`, which runs eq 12-13 sample by sample.
+        rls_prior: ``fixed`` (``P0 = rls_delta I`` for every rule) or ``evidence`` (each rule's
+            ``P0 = delta_j I`` with ``delta_j`` in ``[1e-4 rls_delta, rls_delta]`` of largest
+            marginal likelihood, :mod:`torch_it2pf.optim.evidence`: a ridge strength chosen
+            from the data; needs ``beta_star = 0``).
         rls_mode: ``local`` (one membership-weighted RLS per rule) or ``global`` (one RLS on
             the blended regressor ``[lambda_1 Z, ..., lambda_l Z]``).
         type_reducer: ``exact``, ``km``, ``ekm`` or ``soft`` (eq 21-22).
@@ -110,6 +122,7 @@ class GPIT2PFLConfig:
     beta_star: float = 0.0
     rls_delta: float = 1e3
     rls_least_squares: bool = True
+    rls_prior: str = "fixed"
     rls_mode: str = "local"
     type_reducer: str = "exact"
     temperature: float | None = None
@@ -150,6 +163,11 @@ class GPIT2PFLConfig:
         _choice(self, "type_reducer", _REDUCERS)
         _choice(self, "derivatives", DERIVATIVE_MODES)
         _choice(self, "rls_mode", RLS_MODES)
+        _choice(self, "rls_prior", RLS_PRIORS)
+        if self.rls_prior == "evidence" and self.beta_star != 0.0:
+            raise ValueError(
+                f"rls_prior='evidence' needs beta_star = 0 (no forgetting), got {self.beta_star}"
+            )
         _choice(self, "gp_optimizer", ("adam", "lbfgs"))
         _choice(self, "dtype", ("float32", "float64"))
         if not 0.0 < self.beta0 <= 1.0:

@@ -48,6 +48,7 @@ from torch_it2pf.models.fallback import fallback_statistics, training_rows, unce
 from torch_it2pf.models.inference import FuzzyInference, inference_tensors
 from torch_it2pf.models.kinematics import Kinematics, kinematics
 from torch_it2pf.optim import RLSDFF, RLSDFFOptimizer, RLSState, global_regressor, split_global
+from torch_it2pf.optim.evidence import evidence_prior_scale
 from torch_it2pf.polynomial import linear_regressor, polynomial_regressor_core
 from torch_it2pf.protocol import Prediction
 from torch_it2pf.type_reduction import TypeReducer
@@ -322,12 +323,20 @@ class GPIT2PFL(nn.Module):
         so they can be tuned). Local mode: rule j's RLS sees every sample weighted by its FCM
         grade. Global mode: one RLS on ``[lambda_1 Z, ..., lambda_l Z]`` with unit weights,
         fitting the blended output. ``differentiable`` keeps the autograd graph through the
-        unrolled recursion (tuning); it grows with N, so plain fits run without it.
+        unrolled recursion (tuning); it grows with N, so plain fits run without it. With
+        ``rls_prior = "evidence"`` each rule's prior scale is chosen by maximum evidence
+        (:mod:`torch_it2pf.optim.evidence`, in ``[1e-4 delta, delta]``; not differentiable).
         """
         if self.config.rls_mode == "global":
             regressors = global_regressor(regressors, weights)
             weights = torch.ones_like(weights[:, :1])
         rls = self.rls
+        if self.config.rls_prior == "evidence":
+            scale = evidence_prior_scale(regressors, targets, weights, float(rls.delta.detach()))
+            eye = torch.eye(rls.n_features, dtype=regressors.dtype, device=regressors.device)
+            prior = RLSState(torch.zeros_like(rls.H), scale.view(-1, 1, 1) * eye)
+            with torch.set_grad_enabled(differentiable):
+                return rls.fit(regressors, targets, weights, state=prior)
         with torch.set_grad_enabled(differentiable):
             consequents = torch.zeros(
                 rls.n_rules,
