@@ -58,15 +58,15 @@ class GPIT2PFLConfig:
             about half the membership fit's time, the same likelihood to about 1e-6 and
             hyperparameters to about 1e-5 relative (``benchmarks/fit.py``); if a float32
             factor fails (an ill-conditioned kernel), the fit runs again in the model's dtype.
-            On by default (predictions move by about 1e-9 of the output scale); off in
+            On by default (the default model's predictions move by about 1e-9); off in
             :meth:`paper`.
         beta0: base forgetting factor of eq 14, in (0, 1].
         beta_star: innovation sensitivity of eq 14 (>= 0; 0 gives plain RLS).
         rls_delta: RLS prior covariance scale, P0 = delta * I.
         rls_least_squares: with ``beta_star = 0`` fit the consequents in closed form by weighted
             least squares, the estimate the recursion of eq 12-13 reaches without forgetting
-            (:mod:`torch_it2pf.optim._rls_core`; as accurate or more, predictions within about
-            1e-9 of the recursion's); off in :meth:`paper`, which runs eq 12-13 sample by sample.
+            (:mod:`torch_it2pf.optim._rls_core`; as accurate or more, the default model's predictions
+            within about 1e-9 of the recursion's); off in :meth:`paper`, which runs eq 12-13 sample by sample.
         rls_prior: ``fixed`` (``P0 = rls_delta I`` for every rule) or ``evidence`` (each rule's
             ``P0 = delta_j I`` with ``delta_j`` in ``[1e-4 rls_delta, rls_delta]`` of largest
             marginal likelihood, :mod:`torch_it2pf.optim.evidence`: a ridge strength chosen
