@@ -65,8 +65,9 @@ class GPIT2PFLConfig:
         rls_delta: RLS prior covariance scale, P0 = delta * I.
         rls_least_squares: with ``beta_star = 0`` fit the consequents in closed form by weighted
             least squares, the estimate the recursion of eq 12-13 reaches without forgetting
-            (:mod:`torch_it2pf.optim._rls_core`; as accurate or more, the default model's predictions
-            within about 1e-9 of the recursion's); off in :meth:`paper`, which runs eq 12-13 sample by sample.
+            (:mod:`torch_it2pf.optim._rls_core`; as accurate or more, the default model's
+            predictions within about 1e-9 of the recursion's); off in :meth:`paper`, which runs
+            eq 12-13 sample by sample.
         rls_prior: ``fixed`` (``P0 = rls_delta I`` for every rule) or ``evidence`` (each rule's
             ``P0 = delta_j I`` with ``delta_j`` in ``[1e-4 rls_delta, rls_delta]`` of largest
             marginal likelihood, :mod:`torch_it2pf.optim.evidence`: a ridge strength chosen
