@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 import math
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 import torch
@@ -70,6 +70,7 @@ class StreamingPredictor:
                 self._mean, self._std = model.input_scaler.mean, model.input_scaler.std
                 core = model.inference()
                 self._centers, self._chi = core.centers, float(core.chi)
+                self._weights = core.antecedent_weights
                 self._scale = model.output_std
             else:
                 n = self.n_inputs
@@ -96,6 +97,9 @@ class StreamingPredictor:
         self._dtype = module.input_mean.dtype
         if self.has_interval:
             self._centers, self._chi = module.centers, float(module.chi)
+            # files exported before antecedent weights: every weight 1
+            ones = torch.ones(self.n_inputs, dtype=cast(torch.Tensor, module.input_mean).dtype)
+            self._weights = getattr(module, "antecedent_weights", ones)
             self._scale = module.output_scale
 
     def _init_compiled(self, step: CompiledStep) -> None:
@@ -115,6 +119,12 @@ class StreamingPredictor:
             for name in ("input_mean", "input_std", "centers", "output_scale")
         )
         self._chi = float(meta["chi"])
+        weights = meta.get("antecedent_weights")  # absent before antecedent weights: all 1
+        self._weights = (
+            torch.ones(self.n_inputs, dtype=step.dtype)
+            if weights is None
+            else torch.tensor(weights, dtype=step.dtype)
+        )
 
     def reset(self) -> None:
         """Start a new stream (the derivative filter restarts at the next sample)."""
@@ -122,7 +132,7 @@ class StreamingPredictor:
 
     def _distance(self, x: torch.Tensor) -> torch.Tensor:
         if self.has_interval:
-            z = (x - self._mean) / self._std
+            z = (x - self._mean) / self._std * self._weights
             return grade_weighted_distance(z, self._centers, self._chi)
         return zscore_distance(x, self._mean, self._std)
 

@@ -88,7 +88,8 @@ def step_metadata(model, core: FuzzyInference, batch: int, rank: int) -> dict:
     """What the program and the package record (JSON-friendly): the TorchScript export's
     metadata (:class:`~torch_it2pf.export._metadata.ExportMetadata`; unknown bounds as null,
     ``source`` the model's name, config and metadata) plus the step's layout and what a safety
-    monitor reads (input z-score, output scale, rule centres ``(l, n)``, ``chi``).
+    monitor reads (input z-score, output scale, rule centres ``(l, n)`` and the antecedent
+    weights ``(n,)`` they are in, ``chi``).
 
     Args:
         model: the fitted model.
@@ -118,6 +119,7 @@ def step_metadata(model, core: FuzzyInference, batch: int, rank: int) -> dict:
         "output_shift": core.output_shift.tolist(),
         "output_scale": core.output_scale.tolist(),
         "centers": core.centers.tolist(),
+        "antecedent_weights": core.antecedent_weights.tolist(),
         "chi": float(core.chi),
         "inputs": ["x_t (B, n)", "mean (B, n, 3)", "cov (B, n, 3, 3)", "started (B,) bool"],
         "outputs": [

@@ -137,7 +137,9 @@ def choose_gp_variance(core: FuzzyInference, low_rank: bool | None) -> int:
     if low_rank is False:
         return m
     inputs, inv_lengthscale = cast(Tensor, gp.inputs), cast(Tensor, gp.inv_lengthscale)
-    points = inputs[0] / inv_lengthscale[0]  # (m, n) observation inputs, z units
+    points = inputs[0] / inv_lengthscale[0]  # (m, n) observation inputs, antecedent units w * z
+    weights = core.antecedent_weights  # back to z-scores (an input of weight 0: z = 0)
+    points = points / torch.where(weights > 0, weights, torch.ones_like(weights))
     points = torch.cat([points, 1.5 * points])
     with torch.no_grad():
         exact = core.firing(points)

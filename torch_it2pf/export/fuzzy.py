@@ -75,8 +75,10 @@ class FuzzyPredictor(Predictor):
             cfg.type_reducer,
         )
         self.chi = float(self.core.chi)
-        # the rule centres (l, n) in z-score units, for a safety monitor's distance score
+        # the rule centres (l, n) in the antecedents' weighted z-score units w * z, and w (n,),
+        # for a safety monitor's distance score
         self.register_buffer("centers", self.core.centers.clone())
+        self.register_buffer("antecedent_weights", self.core.antecedent_weights.clone())
         self.input_margin = float(cfg.input_margin or 0.0)
         self.output_margin = float(cfg.output_margin or 0.0)
         self.state_names = ["mean", "cov", "started"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 __all__ = [
@@ -91,6 +92,12 @@ class GPIT2PFLConfig:
             consequents anywhere (the paper).
         output_margin: the type-reduced interval saturates smoothly beyond the training
             output range widened by this fraction of its span; ``None``: unbounded (paper).
+        antecedent_weights: one weight per input (in input order) on its z-score in the rule
+            antecedents only: FCM (eq 1-5), the grades (eq 6) and the GP memberships (eq 15-19)
+            see ``w * z``, the consequents (eq 11) the unweighted ``z``. A weight of 0 leaves an
+            input out of the antecedents (it selects no rule but still enters every rule's
+            polynomial), a weight above 1 partitions along it more finely; ``None``: every
+            weight 1 (the paper). See ``docs/design.md``, "Antecedent weights".
         fallback_quantile: the footprint of uncertainty moves the prediction: where the GP
             posterior variance of the firing rules exceeds its level on this quantile of the
             training frames, the interval (and so the crisp output) blends towards the rules'
@@ -134,6 +141,7 @@ class GPIT2PFLConfig:
     scale_outputs: bool = True
     input_margin: float | None = 0.25
     output_margin: float | None = 0.1
+    antecedent_weights: tuple[float, ...] | None = None
     fallback_quantile: float | None = None
     seed: int = 0
     dtype: str = "float64"
@@ -141,6 +149,8 @@ class GPIT2PFLConfig:
 
     def __post_init__(self) -> None:
         self.terms = tuple(self.terms)
+        if self.antecedent_weights is not None:
+            self.antecedent_weights = _antecedent_weights(self.antecedent_weights)
         if self.n_rules is not None and self.n_rules < 1:
             raise ValueError(f"n_rules must be >= 1 or None, got {self.n_rules}")
         _positive(
@@ -232,6 +242,8 @@ class GPIT2PFLConfig:
         """A JSON-friendly dict (tuples become lists)."""
         out = dataclasses.asdict(self)
         out["terms"] = list(self.terms)
+        if self.antecedent_weights is not None:
+            out["antecedent_weights"] = list(self.antecedent_weights)
         return out
 
     @classmethod
@@ -242,6 +254,27 @@ class GPIT2PFLConfig:
         if unknown:
             raise ValueError(f"unknown GPIT2PFLConfig fields {unknown}; valid: {sorted(known)}")
         return cls(**data)
+
+
+def _antecedent_weights(weights: object) -> tuple[float, ...]:
+    """``weights`` as a tuple of finite floats >= 0, at least one of them > 0."""
+    if isinstance(weights, str) or not hasattr(weights, "__iter__"):
+        raise ValueError(f"antecedent_weights must be a list of numbers, got {weights!r}")
+    try:
+        values = tuple(float(w) for w in weights)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise ValueError(f"antecedent_weights must be a list of numbers, got {weights!r}") from None
+    bad = [w for w in values if not math.isfinite(w) or w < 0.0]
+    if not values or bad:
+        raise ValueError(
+            f"antecedent_weights must be finite and >= 0 (one per input), got {list(values)}"
+        )
+    if not any(w > 0.0 for w in values):
+        raise ValueError(
+            "antecedent_weights are all 0: at least one input must select the rules, got "
+            f"{list(values)}"
+        )
+    return values
 
 
 def _positive(config: GPIT2PFLConfig, *names: str) -> None:

@@ -115,6 +115,9 @@ class GPIT2PFL(nn.Module):
         self.register_buffer("output_lower", torch.zeros(p, dtype=dtype))
         self.register_buffer("output_upper", torch.zeros(p, dtype=dtype))
         self.register_buffer("output_margin", torch.ones(p, dtype=dtype))
+        if cfg.antecedent_weights is not None:  # checked against n by _weighted
+            weights = torch.tensor(cfg.antecedent_weights, dtype=dtype)
+            self.register_buffer("antecedent_weights", weights)
         if cfg.fallback_quantile is not None:  # models/fallback.py: c_j and u_q
             self.register_buffer("fallback_means", torch.zeros(l, p, dtype=dtype))
             self.register_buffer("fallback_reference", torch.zeros((), dtype=dtype))
@@ -175,14 +178,27 @@ class GPIT2PFL(nn.Module):
             kin.position, kin.velocity, kin.acceleration, cfg.degree, cfg.bias, list(cfg.terms)
         )
 
+    def antecedent(self, z: Tensor) -> Tensor:
+        """z-scores ``(N, n)`` as the rule antecedents see them: ``w * z`` with the config's
+        ``antecedent_weights`` (``z`` itself without them). FCM centres and GP observations
+        live in this space."""
+        if self.config.antecedent_weights is None:
+            return z
+        return z * self.get_buffer("antecedent_weights")
+
     def firing_interval(
         self, z_filtered: Tensor, refactorize: bool = False
     ) -> tuple[Tensor, Tensor]:
         """LMF and UMF ``(N, l)`` at filtered z-scores (eq 19); equal for the type-1 ablation."""
+        a = self.antecedent(z_filtered)
         if self.config.membership == "type1":
-            grade = self.membership.prior(z_filtered)
+            grade = self.membership.prior(a)
             return grade, grade
-        return self.membership(z_filtered, refactorize=refactorize)
+        return self.membership(a, refactorize=refactorize)
+
+    def grades(self, z_filtered: Tensor) -> Tensor:
+        """Type-1 FCM grades ``(N, l)`` at filtered z-scores (eq 6): the RLS weights."""
+        return self.membership.prior(self.antecedent(z_filtered))
 
     # ------------------------------------------------------------------ fitting
     def fit(self, x: object, y: object, dt: float, episode_index: object = None) -> Self:
@@ -210,7 +226,7 @@ class GPIT2PFL(nn.Module):
             scaler = ZScore(n, dtype=self.dtype_).fit(x_t)
             z = scaler.transform(x_t)
             kin = self._kinematics(z, dt, episodes, causal=cfg.derivatives == "causal")
-            centers = self._cluster(kin.position)
+            centers = self._cluster(self._weighted(kin.position))
             bar.set_postfix_str(f"{centers.shape[0]} rules")
             bar.update()
             # the type-1 ablation has no GP: no observations, no cached factors to store
@@ -219,17 +235,29 @@ class GPIT2PFL(nn.Module):
             self.input_scaler.load_state_dict(scaler.state_dict())
             self.membership.centers.copy_(centers)
             self._fit_output_scaling(y_t)
-            self._fit_membership(kin.position, z)
+            self._fit_membership(self.antecedent(kin.position), self.antecedent(z))
             bar.update()
             regressors = self.regressor(kin)
             targets = (y_t - self.output_mean) / self.output_std
             self._fit_support(kin, targets)
-            weights = self.membership.prior(kin.position)
+            weights = self.grades(kin.position)
             bar.update()
             self.rls.store_state(self._fit_consequents(regressors, targets, weights, bar))
-            self._fit_fallback(kin.position, targets, weights)
+            self._fit_fallback(self.antecedent(kin.position), targets, weights)
             bar.update()
         return self
+
+    def _weighted(self, z: Tensor) -> Tensor:
+        """``w * z`` before the model is allocated (the weights' count is checked there)."""
+        weights = self.config.antecedent_weights
+        if weights is None:
+            return z
+        if len(weights) != z.shape[1]:
+            raise ValueError(
+                f"antecedent_weights has {len(weights)} entries for {z.shape[1]} inputs: give "
+                "one weight per input column, in input order"
+            )
+        return z * torch.tensor(weights, dtype=z.dtype, device=z.device)
 
     def _cluster(self, z: Tensor) -> Tensor:
         cfg = self.config
@@ -273,13 +301,14 @@ class GPIT2PFL(nn.Module):
         self.output_upper.copy_(upper)
         self.output_margin.copy_(width)
 
-    def _fit_fallback(self, z: Tensor, targets: Tensor, prior: Tensor) -> None:
-        """The fallback's rule means and reference uncertainty (models/fallback.py)."""
+    def _fit_fallback(self, a: Tensor, targets: Tensor, prior: Tensor) -> None:
+        """The fallback's rule means and reference uncertainty (models/fallback.py), from the
+        antecedent-space positions ``a (N, n)``."""
         quantile = self.config.fallback_quantile
         if quantile is None:
             return
-        rows = training_rows(z.shape[0])
-        _, std = self.membership.posterior(z[rows])
+        rows = training_rows(a.shape[0])
+        _, std = self.membership.posterior(a[rows])
         level = uncertainty(prior[rows], std.square() / self.membership.outputscale)
         means, reference = fallback_statistics(prior, targets, level.squeeze(-1), quantile)
         self.get_buffer("fallback_means").copy_(means)

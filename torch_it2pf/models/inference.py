@@ -11,7 +11,8 @@ Per block of rows (chosen so that the ``(l, m, rows)`` GP kernel stays in cache)
 1. consequent inputs ``(z, v, a)`` saturated at the training support when ``input_margin`` is
    set (:mod:`torch_it2pf.models.bounds`), the regressor ``Z_i`` (eq 11) and every rule output
    ``Z_i H`` as one product with ``H`` laid out ``(D, p l)``;
-2. firing interval: FCM grade (eq 6) and the GP posterior band (eq 18-19) from cached factors;
+2. firing interval: FCM grade (eq 6) and the GP posterior band (eq 18-19) from cached factors,
+   both at the antecedent-weighted position ``w * z`` when ``antecedent_weights`` is set;
 3. type reduction (eq 21-22): vertex enumeration for small blocks of at most 8 rules (the
    streaming step), the library reducer otherwise; with ``fallback_quantile`` the interval moves
    towards the rules' training means where the GP variance exceeds its training level
@@ -150,6 +151,10 @@ def inference_tensors(
         "rule_shift": shift.unsqueeze(-1),
         "rule_scale": scale.unsqueeze(-1),
         "centers": gp.centers,
+        # (n,): w of the antecedents' w * z (ones without antecedent_weights; not applied then)
+        "antecedent_weights": model.get_buffer("antecedent_weights")
+        if cfg.antecedent_weights is not None
+        else gp.centers.new_ones(gp.centers.shape[-1]),
         "chi": gp.chi.reshape(()),
         "fcm_exponent": (-1.0 / (gp.chi - 1.0)).reshape(()),
         "consequents": weights,
@@ -194,6 +199,7 @@ class FuzzyInference(nn.Module):
     degree: Final[int]
     bias: Final[bool]
     saturate_inputs: Final[bool]
+    weighted_antecedents: Final[bool]
     guard_outputs: Final[bool]
     fallback: Final[bool]
     block_rows: Final[int]
@@ -203,6 +209,7 @@ class FuzzyInference(nn.Module):
     # the buffers (inference_tensors, vertex_matrix), typed for the type checker
     affine_bias: Tensor
     affine_weights: Tensor
+    antecedent_weights: Tensor
     centers: Tensor
     chi: Tensor
     consequents: Tensor
@@ -234,6 +241,7 @@ class FuzzyInference(nn.Module):
         self.method = cfg.type_reducer
         self.terms, self.degree, self.bias = list(cfg.terms), int(cfg.degree), bool(cfg.bias)
         self.saturate_inputs = cfg.input_margin is not None
+        self.weighted_antecedents = cfg.antecedent_weights is not None
         self.guard_outputs = cfg.output_margin is not None
         self.fallback = cfg.fallback_quantile is not None
         with torch.no_grad():
@@ -284,7 +292,9 @@ class FuzzyInference(nn.Module):
 
     def _grades(self, pos: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """FCM grades ``(N, l)``, ``[LMF; UMF]`` ``(2, N, l)`` and the GP variance ``(N, l)``
-        (type-1: the grades as both bounds and as the variance)."""
+        (type-1: the grades as both bounds and as the variance) at filtered z-scores ``pos``."""
+        if self.weighted_antecedents:
+            pos = pos * self.antecedent_weights
         prior = fcm_grades_from_exponent(pos, self.centers, self.fcm_exponent)
         if not self.use_gp:
             return prior, prior.expand(2, -1, -1), prior

@@ -37,9 +37,9 @@ def plot_membership(
     kin = model.features(x, dt)
     with torch.no_grad():
         lower, upper = model.firing_interval(kin.position)
-        prior = model.membership.prior(kin.position)
+        prior = model.grades(kin.position)
         mean = (
-            model.membership.posterior(kin.position)[0]
+            model.membership.posterior(model.antecedent(kin.position))[0]
             if model.config.membership == "gp"
             else prior
         )

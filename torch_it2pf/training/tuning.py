@@ -212,7 +212,7 @@ def config_updates(model: GPIT2PFL) -> dict[str, float | list[float]]:
 
 
 def _consequents(model: GPIT2PFL, position: Tensor, regressors: Tensor, targets: Tensor) -> Tensor:
-    weights = model.membership.prior(position)
+    weights = model.grades(position)
     state = model._fit_consequents(regressors, targets, weights, differentiable=True)
     if model.config.rls_mode == "global":
         return split_global(state.H, model.n_rules)
@@ -260,6 +260,6 @@ def refit_consequents(model: GPIT2PFL, kin: Kinematics, y: object) -> GPIT2PFL:
     targets = (
         _targets(model, y, kin.position.shape[0], "y") - model.output_mean
     ) / model.output_std
-    weights = model.membership.prior(kin.position)
+    weights = model.grades(kin.position)
     model.rls.store_state(model._fit_consequents(model.regressor(kin), targets, weights))
     return model
