@@ -6,11 +6,15 @@ import numpy as np
 import pytest
 import torch
 
+from torch_it2pf.assist.frames_study import _leader_only_model
 from torch_it2pf.assist.predictor import StreamingPredictor
 from torch_it2pf.clustering import fuzzy_c_means
 from torch_it2pf.export import export_model
 from torch_it2pf.models import GPIT2PFL, GPIT2PFLConfig
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
+from torch_it2pf.training.config import TrainConfig
+from torch_it2pf.training.overrides import build_config
+from torch_it2pf.training.trainer import weights_by_name
 
 WEIGHTS = (1.0, 0.0, 3.0)
 
@@ -136,3 +140,34 @@ def test_config_round_trips_the_weights():
     again = GPIT2PFLConfig.from_dict(config.to_dict())
     assert again == config
     assert GPIT2PFLConfig.paper().antecedent_weights is None
+
+
+def test_weights_by_input_name_resolve_in_input_order():
+    names = ["leader_x", "leader_roll", "clock.wait.seconds"]
+    assert weights_by_name({"clock.wait.seconds": 3, "leader_roll": 0}, names) == [1.0, 0, 3]
+    with pytest.raises(ValueError, match=r"names \['roll'\], not input columns"):
+        weights_by_name({"roll": 0}, names)
+    with pytest.raises(ValueError, match="name several input columns"):
+        weights_by_name({"x": 0}, ["x", "y", "x"])
+
+
+def _train_config(weights: object) -> TrainConfig:
+    model = {"name": "gp_it2pfl", "antecedent_weights": weights}
+    data = {"dataset": {"root": "d"}, "input": ["a"], "output": ["b"], "model": model}
+    return build_config(TrainConfig, data)
+
+
+@pytest.mark.parametrize("given", [{"leader_roll": 0}, '{"leader_roll": 0}'])
+def test_train_config_takes_weights_by_name(given):
+    assert _train_config(given).model.params["antecedent_weights"] == {"leader_roll": 0.0}
+    with pytest.raises(ValueError, match="antecedent_weights.leader_roll must be float"):
+        _train_config({"leader_roll": "a"})
+
+
+def test_leader_only_driver_keeps_the_weights_of_the_columns_it_keeps():
+    model = {"name": "gp_it2pfl", "antecedent_weights": {"leader_roll": 0, "clock.wait.seconds": 3}}
+    leader = _leader_only_model(model, ["action[leader_x,leader_roll]"])
+    assert leader == {"name": "gp_it2pfl", "antecedent_weights": {"leader_roll": 0}}
+    assert _leader_only_model({"name": "gp_it2pfl", "antecedent_weights": [1, 3]}, []) == {
+        "name": "gp_it2pfl"
+    }

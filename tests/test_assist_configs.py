@@ -12,6 +12,7 @@ from torch_it2pf.sim import make_env
 from torch_it2pf.training.config import TrainConfig
 from torch_it2pf.training.overrides import build_config, load_config_file
 from torch_it2pf.training.prepared import prepare_data
+from torch_it2pf.training.trainer import weights_by_name
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((REPO / "trainers" / "assist").glob("*.train.json"))
@@ -30,6 +31,10 @@ def test_config_prepares_and_resolves_in_the_loop(path, monkeypatch):
     train = prepared.part("train")
     assert len(train) > 0 and np.isfinite(train.x).all() and np.isfinite(train.y).all()
     assert len(prepared.input_names) == train.x.shape[1]
+    weights = config.model.params.get("antecedent_weights")  # by name or one per input column
+    if isinstance(weights, dict):
+        weights = weights_by_name(weights, prepared.input_names)
+    assert weights is None or len(weights) == train.x.shape[1]
     metadata = prepared.metadata(data["model"]["name"])
     assert set(metadata.get("context") or {}) == set(data.get("context", {}))
     assert set(metadata.get("frames") or {}) == set(data.get("frames", {}))

@@ -117,6 +117,7 @@ def _drivers(
     own = config.get("model", {}).get("name", "gp_it2pfl")
     plain = {k: v for k, v in config.items() if k not in ("context", "frames", "clocks")}
     plain["input"] = [s for s in config["input"] if s.startswith("action[")]
+    plain["model"] = _leader_only_model(config.get("model", {}), plain["input"])
     framed = _fit(config, work / "frame")
     out: list[tuple[str, object, TrackerConfig | None, str]] = []
     if "reference" not in skip:
@@ -175,6 +176,22 @@ def _markdown(result: dict) -> str:
 
 
 #: Drivers ``--skip`` may leave out.
+def _leader_only_model(model: dict, inputs: list[str]) -> dict:
+    """The config's model for the leader-only driver: GP-IT2PFL's antecedent weights by name
+    kept for the columns the ``action[...]`` ``inputs`` still name, dropped for the context and
+    clocks it loses (weights given as a list, one per input of the full config, are dropped)."""
+    weights = model.get("antecedent_weights")
+    if weights is None:
+        return model
+    kept = {
+        name.strip() for spec in inputs for name in spec.split("[", 1)[1].rstrip("]").split(",")
+    }
+    rest = {k: v for k, v in model.items() if k != "antecedent_weights"}
+    if isinstance(weights, dict) and any(k in kept for k in weights):
+        rest["antecedent_weights"] = {k: v for k, v in weights.items() if k in kept}
+    return rest
+
+
 SKIPPABLE = ("reference", "leader only", "tracker")
 
 

@@ -227,7 +227,20 @@ def _model_config(data: dict, where: str) -> ModelConfig:
             f"unknown option --{where}.{unknown[0]} for model {name!r}; valid: "
             + ", ".join(f"--{where}.{k}" for k in ("name", *hints))
         )
-    return ModelConfig(name, {k: _coerce(v, hints[k], f"{where}.{k}") for k, v in data.items()})
+    return ModelConfig(
+        name, {k: _model_value(k, v, hints[k], f"{where}.{k}") for k, v in data.items()}
+    )
+
+
+def _model_value(key: str, value: object, hint: object, where: str) -> object:
+    """A model option converted to its type; GP-IT2PFL's ``antecedent_weights`` may also be a
+    mapping ``{input column name: weight}``, resolved against the data's columns when the model
+    is fitted (:func:`~torch_it2pf.training.trainer.weights_by_name`)."""
+    if key == "antecedent_weights" and isinstance(value, str) and value.strip().startswith("{"):
+        value = yaml.safe_load(value)
+    if key == "antecedent_weights" and isinstance(value, dict):
+        return {str(k): _scalar(v, float, f"{where}.{k}") for k, v in value.items()}
+    return _coerce(value, hint, where)
 
 
 def build_config(cls: type, data: dict, prefix: str = "") -> object:

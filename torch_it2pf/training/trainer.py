@@ -54,6 +54,7 @@ __all__ = [
     "fit_model",
     "slug",
     "train",
+    "weights_by_name",
     "write_json",
     "write_plots",
 ]
@@ -90,6 +91,10 @@ def fit_model(spec: ModelConfig, data: PreparedData, progress: bool = True) -> n
     """Builds registry model ``spec.name`` with ``spec.params`` and fits it on the train part;
     its ``metadata`` is set from ``data``."""
     params = dict(spec.params)
+    if isinstance(params.get("antecedent_weights"), dict):
+        params["antecedent_weights"] = weights_by_name(
+            params["antecedent_weights"], data.input_names
+        )
     if "progress" in {f.name for f in dataclasses.fields(config_class(spec.name))}:
         params.setdefault("progress", progress)
     model = make_model(spec.name, **params)
@@ -97,6 +102,26 @@ def fit_model(spec: ModelConfig, data: PreparedData, progress: bool = True) -> n
     model.fit(train_part.x, train_part.y, data.dt, train_part.episode_index)
     model.metadata = data.metadata(model_name(model))
     return model
+
+
+def weights_by_name(weights: dict, names: list[str]) -> list:
+    """GP-IT2PFL's ``antecedent_weights`` given as ``{input column name: weight}`` (as the
+    checkpoint's ``input_names`` spell them; the columns not named keep weight 1), as the list
+    in input order that :class:`~torch_it2pf.models.GPIT2PFLConfig` takes.
+
+    Raises:
+        ValueError: a name that is not an input column, or one that names several.
+    """
+    unknown = sorted(set(weights) - set(names))
+    if unknown:
+        raise ValueError(f"antecedent_weights names {unknown}, not input columns; inputs: {names}")
+    repeated = sorted({n for n in weights if names.count(n) > 1})
+    if repeated:
+        raise ValueError(
+            f"antecedent_weights: {repeated} name several input columns ({names}); give one "
+            "weight per column as a list, in input order"
+        )
+    return [weights.get(name, 1.0) for name in names]
 
 
 def evaluate_parts(model: nn.Module, data: PreparedData) -> dict[str, dict[str, float]]:
