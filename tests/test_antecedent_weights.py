@@ -10,6 +10,7 @@ from torch_it2pf.assist.frames_study import _leader_only_model
 from torch_it2pf.assist.predictor import StreamingPredictor
 from torch_it2pf.clustering import fuzzy_c_means
 from torch_it2pf.export import export_model
+from torch_it2pf.export.exported_program import export_program, load_program
 from torch_it2pf.models import GPIT2PFL, GPIT2PFLConfig
 from torch_it2pf.synthetic import make_coupled_limb_benchmark
 from torch_it2pf.training.config import TrainConfig
@@ -99,13 +100,21 @@ def test_export_checkpoint_and_predictor_keep_the_weights(data, weighted, tmp_pa
         torch.testing.assert_close(
             loaded.predict(test.x, data.dt, test.episode_index), eager, atol=0, rtol=0
         )
+    export_program(weighted, tmp_path / "step.pt2", low_rank=False)
+    program = load_program(tmp_path / "step.pt2")
+    state, steps = program.init_state(1), []
+    for row in test.x[:20]:
+        y_t, state = program.step(row.unsqueeze(0), state)
+        steps.append(y_t[0])
+    torch.testing.assert_close(torch.stack(steps), eager[:20], atol=1e-10, rtol=0)
     # the monitor's grade-weighted distance is measured in the rules' space, eager and exported
     scores = []
-    for source in (weighted, module):
+    for source in (weighted, module, program):
         predictor = StreamingPredictor(source)
         predictor.reset()
         scores.append([predictor.step(row.numpy()).distance for row in test.x[:20]])
     np.testing.assert_allclose(scores[0], scores[1], atol=1e-9)
+    np.testing.assert_allclose(scores[0], scores[2], atol=1e-9)
     w = torch.tensor(WEIGHTS, dtype=torch.float64)
     with torch.no_grad():
         z = (test.x[0] - weighted.input_scaler.mean) / weighted.input_scaler.std * w
