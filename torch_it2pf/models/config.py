@@ -97,7 +97,8 @@ class GPIT2PFLConfig:
             see ``w * z``, the consequents (eq 11) the unweighted ``z``. A weight of 0 leaves an
             input out of the antecedents (it selects no rule but still enters every rule's
             polynomial), a weight above 1 partitions along it more finely; ``None``: every
-            weight 1 (the paper). See ``docs/design.md``, "Antecedent weights".
+            weight 1 (the paper). Train configs may name the inputs instead, ``{column name:
+            weight}`` with the others 1. See ``docs/design.md``, "Antecedent weights".
         fallback_quantile: the footprint of uncertainty moves the prediction: where the GP
             posterior variance of the firing rules exceeds its level on this quantile of the
             training frames, the interval (and so the crisp output) blends towards the rules'
