@@ -38,6 +38,7 @@ from torch_it2pf.assist.metrics import summarise
 from torch_it2pf.assist.monitor import calibrate
 from torch_it2pf.assist.predictor import StreamingPredictor
 from torch_it2pf.assist.safety import SafetyConfig
+from torch_it2pf.data.selection import split_top_level
 from torch_it2pf.parallel import RayConfig, parallel_map
 from torch_it2pf.sim import TASKS, TrackerConfig
 
@@ -175,7 +176,6 @@ def _markdown(result: dict) -> str:
     return "\n".join(lines)
 
 
-#: Drivers ``--skip`` may leave out.
 def _leader_only_model(model: dict, inputs: list[str]) -> dict:
     """The config's model for the leader-only driver: GP-IT2PFL's antecedent weights by name
     kept for the columns the ``action[...]`` ``inputs`` still name, dropped for the context and
@@ -183,15 +183,14 @@ def _leader_only_model(model: dict, inputs: list[str]) -> dict:
     weights = model.get("antecedent_weights")
     if weights is None:
         return model
-    kept = {
-        name.strip() for spec in inputs for name in spec.split("[", 1)[1].rstrip("]").split(",")
-    }
+    kept = {name for spec in inputs for name in split_top_level(spec.split("[", 1)[1][:-1])}
     rest = {k: v for k, v in model.items() if k != "antecedent_weights"}
     if isinstance(weights, dict) and any(k in kept for k in weights):
         rest["antecedent_weights"] = {k: v for k, v in weights.items() if k in kept}
     return rest
 
 
+#: Drivers ``--skip`` may leave out.
 SKIPPABLE = ("reference", "leader only", "tracker")
 
 

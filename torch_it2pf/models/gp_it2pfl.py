@@ -226,7 +226,8 @@ class GPIT2PFL(nn.Module):
             scaler = ZScore(n, dtype=self.dtype_).fit(x_t)
             z = scaler.transform(x_t)
             kin = self._kinematics(z, dt, episodes, causal=cfg.derivatives == "causal")
-            centers = self._cluster(self._weighted(kin.position))
+            position = self._weighted(kin.position)  # where the antecedents live (w * z)
+            centers = self._cluster(position)
             bar.set_postfix_str(f"{centers.shape[0]} rules")
             bar.update()
             # the type-1 ablation has no GP: no observations, no cached factors to store
@@ -235,20 +236,21 @@ class GPIT2PFL(nn.Module):
             self.input_scaler.load_state_dict(scaler.state_dict())
             self.membership.centers.copy_(centers)
             self._fit_output_scaling(y_t)
-            self._fit_membership(self.antecedent(kin.position), self.antecedent(z))
+            self._fit_membership(position, self._weighted(z))
             bar.update()
             regressors = self.regressor(kin)
             targets = (y_t - self.output_mean) / self.output_std
             self._fit_support(kin, targets)
-            weights = self.grades(kin.position)
+            weights = self.membership.prior(position)
             bar.update()
             self.rls.store_state(self._fit_consequents(regressors, targets, weights, bar))
-            self._fit_fallback(self.antecedent(kin.position), targets, weights)
+            self._fit_fallback(position, targets, weights)
             bar.update()
         return self
 
     def _weighted(self, z: Tensor) -> Tensor:
-        """``w * z`` before the model is allocated (the weights' count is checked there)."""
+        """``w * z`` from the config's weights, checked against ``z``'s columns (fit, before
+        the ``antecedent_weights`` buffer that :meth:`antecedent` reads exists)."""
         weights = self.config.antecedent_weights
         if weights is None:
             return z
