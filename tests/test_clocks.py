@@ -51,6 +51,36 @@ def test_dwell_counts_the_rest_and_restarts_on_each_move():
     assert clock.update(path[-1]) == 0.0
 
 
+def _dwell_by_brute_force(path: np.ndarray, radius: float, anchor: str) -> list[float]:
+    """The dwell clock written from its definition: the rest starts at ``begin``, and its anchor
+    is the mean (or the first) of the samples ``path[begin:k]`` seen so far."""
+    values, begin = [], 0
+    for k, x in enumerate(path):
+        rest = path[begin:k]
+        if k == 0 or np.linalg.norm(x - (rest.mean(0) if anchor == "mean" else rest[0])) > radius:
+            begin = k
+        values.append((k - begin) * DT)
+    return values
+
+
+def test_the_mean_anchor_keeps_a_trembling_rest_whole():
+    rng = np.random.default_rng(1)
+    tremor = 1e-3 * np.sin(np.arange(300)[:, None] * [0.9, 1.3, 0.7]) + rng.normal(0, 2e-4, (300, 3))
+    path = np.concatenate([tremor, tremor[-1] + np.outer(np.arange(1, 6), [0.01, 0, 0])])
+    for anchor in ("mean", "first"):
+        clock = ClockState("dwell", DT, radius=0.002, cap=60.0, anchor=anchor)
+        got = [clock.update(x) for x in path]
+        np.testing.assert_allclose(got, _dwell_by_brute_force(path, 0.002, anchor), atol=1e-12)
+        restarts = sum(b < a for a, b in zip(got[:299], got[1:300], strict=True))
+        assert restarts == 0 if anchor == "mean" else restarts > 5, (anchor, restarts)
+        assert got[-5:] == [0.0] * 5  # every 1 cm step of the move restarts it
+    # a checkpoint written before the option has no anchor in its record: the first sample
+    record = {"kind": "dwell", "cap": 60.0, "source": LEADER, "feature": "action", "radius": 0.002}
+    features = LeRobotSource(ROOT).features
+    assert PhaseClock.from_record("wait", record, features).anchor == "first"
+    assert PhaseClock.from_record("wait", {**record, "anchor": "mean"}, features).anchor == "mean"
+
+
 def test_elapsed_clock_equals_the_recorded_timestamps_and_round_trips():
     config = DataConfig(
         DatasetConfig(str(ROOT)),
@@ -78,6 +108,7 @@ def test_elapsed_clock_equals_the_recorded_timestamps_and_round_trips():
         "source": LEADER,
         "feature": "action",
         "radius": 0.01,
+        "anchor": "mean",
     }
     again, split = config_from_metadata(meta, DataConfig(split=None))
     np.testing.assert_array_equal(prepare_data(again, split).part("train").x, train.x)
@@ -92,6 +123,7 @@ def test_elapsed_clock_equals_the_recorded_timestamps_and_round_trips():
         ({"name": "w", "kind": "dwell", "source": "context.start[x]"}, "unknown feature"),
         ({"name": "w", "kind": "elapsed", "source": LEADER}, "takes no source"),
         ({"name": "w", "kind": "dwell", "source": LEADER, "radius": 0.0}, "must be > 0"),
+        ({"name": "w", "kind": "dwell", "source": LEADER, "anchor": "last"}, "anchor must be"),
     ],
 )
 def test_clock_errors_name_the_problem(kwargs, match):

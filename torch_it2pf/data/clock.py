@@ -9,9 +9,18 @@ README, "Task frames and context"):
 
 * ``elapsed``: seconds since the episode's first frame, ``t_k = k dt``;
 * ``dwell``: seconds the ``source`` (the leader's position, e.g. ``action[leader_x,leader_y,
-  leader_z]``) has stayed within ``radius`` of the point where it last came to rest. A sample
-  farther than ``radius`` from that anchor moves the anchor to it and restarts the clock at 0; a
-  non-finite sample (a dropped leader reading) leaves the anchor and lets the clock run on.
+  leader_z]``) has stayed within ``radius`` of its rest *anchor*. A sample farther than ``radius``
+  from the anchor starts a new rest there and restarts the clock at 0; a non-finite sample (a
+  dropped leader reading) leaves the anchor and lets the clock run on. The anchor is, by
+  ``anchor``:
+
+  - ``mean`` (the default): the mean of the samples since the rest began. Tremor averages out
+    of it, so a tool trembling by +-1 mm about a still point stays at rest under a 2 mm radius;
+  - ``first``: the rest's first sample (checkpoints written before the option read this way).
+    That sample lies anywhere in the tremor, and a tremor of +-1 mm then reaches 2 mm from it:
+    in the shipped peg transfer it restarted the clock 20 times in 16 episodes while the main
+    tool held still at the handover (10 with ``mean``), and in the closed loop one such restart
+    read as "the main tool has just arrived" and opened the assistant's jaws on the ring.
 
 Both saturate at ``cap`` seconds (the clock then holds), so a long wait never leaves the training
 range by more than the model's own input saturation allows.
@@ -31,12 +40,14 @@ __all__ = [
     "CLOCK_PREFIX",
     "DEFAULT_CAP",
     "DEFAULT_RADIUS",
+    "DWELL_ANCHORS",
     "ClockState",
     "PhaseClock",
 ]
 
 CLOCK_PREFIX = "clock."
 CLOCK_KINDS = ("elapsed", "dwell")
+DWELL_ANCHORS = ("mean", "first")
 DEFAULT_RADIUS = 0.002  # dwell's rest radius, m: above a surgical tool's tremor
 DEFAULT_CAP = 60.0  # s
 
@@ -49,16 +60,21 @@ class ClockState:
         dt: sample time in seconds, ``> 0``.
         radius: ``dwell``'s rest radius in the source's units, ``> 0``.
         cap: the largest value, seconds, ``> 0``.
+        anchor: ``dwell``'s rest anchor, ``mean`` or ``first`` (module docstring).
     """
 
-    def __init__(self, kind: str, dt: float, radius: float, cap: float) -> None:
+    def __init__(
+        self, kind: str, dt: float, radius: float, cap: float, anchor: str = "mean"
+    ) -> None:
         self.kind, self.dt, self.radius, self.cap = kind, float(dt), float(radius), float(cap)
+        self.mean_anchor = anchor == "mean"
         self.reset()
 
     def reset(self) -> None:
         """Start an episode: the next :meth:`update` returns 0."""
         self.value: float | None = None
         self.anchor: np.ndarray | None = None
+        self.rest_samples = 0
 
     def update(self, x: np.ndarray | None = None) -> float:
         """The clock at this frame, from the source sample ``x (k,)`` (``elapsed``: unused)."""
@@ -68,7 +84,10 @@ class ClockState:
             self.value = min(self.value + self.dt, self.cap)
         if self.kind == "dwell" and x is not None and np.all(np.isfinite(x)):
             if self.anchor is None or np.linalg.norm(x - self.anchor) > self.radius:
-                self.anchor, self.value = np.array(x, dtype=np.float64), 0.0
+                self.anchor, self.value, self.rest_samples = np.array(x, dtype=np.float64), 0.0, 1
+            elif self.mean_anchor:
+                self.rest_samples += 1
+                self.anchor += (x - self.anchor) / self.rest_samples
         return self.value
 
 
@@ -83,9 +102,10 @@ class PhaseClock:
             position (e.g. ``action[leader_x,leader_y,leader_z]``).
         radius: ``dwell``'s rest radius in the source's units (default 2 mm), ``> 0``.
         cap: the clock's largest value in seconds, ``> 0``.
+        anchor: ``dwell``'s rest anchor, ``mean`` or ``first`` (module docstring).
 
     Raises:
-        ValueError: on a bad name, kind, source, radius or cap.
+        ValueError: on a bad name, kind, source, radius, cap or anchor.
     """
 
     def __init__(
@@ -96,6 +116,7 @@ class PhaseClock:
         source: str = "",
         radius: float = DEFAULT_RADIUS,
         cap: float = DEFAULT_CAP,
+        anchor: str = "mean",
     ) -> None:
         if not name or any(c in name for c in ".[],"):
             raise ValueError(f"clock name {name!r} must be non-empty, without '.', '[', ']' or ','")
@@ -105,7 +126,12 @@ class PhaseClock:
             )
         if not radius > 0 or not cap > 0:
             raise ValueError(f"clock {name!r}: radius and cap must be > 0, got {radius}, {cap}")
+        if anchor not in DWELL_ANCHORS:
+            raise ValueError(
+                f"clock {name!r}: anchor must be one of {list(DWELL_ANCHORS)}, got {anchor!r}"
+            )
         self.name, self.kind, self.radius, self.cap = name, kind, float(radius), float(cap)
+        self.anchor = anchor
         self.selection = None
         if kind == "dwell":
             selections = resolve_selection(source, features) if source else []
@@ -121,8 +147,17 @@ class PhaseClock:
     @classmethod
     def from_record(cls, name: str, record: dict, features: dict[str, dict]) -> PhaseClock:
         """The clock a checkpoint's metadata records (inverse of :meth:`to_dict`)."""
-        kept = {k: record[k] for k in ("source", "radius", "cap") if k in record}
-        return cls(name, record["kind"], features, **kept)
+        return cls(name, features=features, **cls.record_arguments(record))
+
+    @staticmethod
+    def record_arguments(record: dict) -> dict:
+        """The constructor's keyword arguments a metadata record gives (``kind``, ``source``,
+        ``radius``, ``cap``, ``anchor``); a dwell record without ``anchor`` predates the option
+        and reads as ``first``."""
+        kept = {k: record[k] for k in ("kind", "source", "radius", "cap", "anchor") if k in record}
+        if record["kind"] == "dwell":
+            kept.setdefault("anchor", "first")
+        return kept
 
     @property
     def key(self) -> str:
@@ -136,7 +171,7 @@ class PhaseClock:
 
     def state(self, dt: float) -> ClockState:
         """A running clock for the closed loop."""
-        return ClockState(self.kind, dt, self.radius, self.cap)
+        return ClockState(self.kind, dt, self.radius, self.cap, self.anchor)
 
     def compute(self, columns: dict[str, np.ndarray], episodes: Sequence, dt: float) -> np.ndarray:
         """``(N, 1)``: the clock at every dataset row, run causally through each episode.
@@ -161,5 +196,7 @@ class PhaseClock:
         record = {"kind": self.kind, "cap": self.cap}
         if self.selection is not None:
             source = f"{self.selection.key}[{','.join(self.selection.names)}]"
-            record.update(source=source, feature=self.selection.key, radius=self.radius)
+            record.update(
+                source=source, feature=self.selection.key, radius=self.radius, anchor=self.anchor
+            )
         return record

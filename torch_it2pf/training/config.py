@@ -104,12 +104,15 @@ class ClockConfig:
         source: ``dwell`` only: the limb's position, e.g. ``action[leader_x,leader_y,leader_z]``.
         radius: ``dwell``'s rest radius in the source's units.
         cap: the clock's largest value, seconds.
+        anchor: ``dwell``'s rest anchor: ``mean`` (of the rest's samples, so tremor averages
+            out) or ``first`` (the rest's first sample, as before the option).
     """
 
     kind: str = ""
     source: str = ""
     radius: float = DEFAULT_RADIUS
     cap: float = DEFAULT_CAP
+    anchor: str = "mean"
 
     def __post_init__(self) -> None:
         if not self.kind:

@@ -177,7 +177,7 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
     }
     features.update({c.key: c.spec() for c in context.values()})
     clocks = {
-        name: PhaseClock(name, c.kind, source.features, c.source, c.radius, c.cap)
+        name: PhaseClock(name, c.kind, source.features, c.source, c.radius, c.cap, c.anchor)
         for name, c in config.clocks.items()
     }
     features.update({c.key: c.spec() for c in clocks.values()})
@@ -293,7 +293,7 @@ def config_from_metadata(
         for k, v in metadata.get("frames", {}).items()
     }
     clocks = config.clocks or {
-        k: ClockConfig(**{f: v[f] for f in ("kind", "source", "radius", "cap") if f in v})
+        k: ClockConfig(**PhaseClock.record_arguments(v))
         for k, v in metadata.get("clocks", {}).items()
     }
     merged = DataConfig(
