@@ -65,7 +65,8 @@ def _dwell_by_brute_force(path: np.ndarray, radius: float, anchor: str) -> list[
 
 def test_the_mean_anchor_keeps_a_trembling_rest_whole():
     rng = np.random.default_rng(1)
-    tremor = 1e-3 * np.sin(np.arange(300)[:, None] * [0.9, 1.3, 0.7]) + rng.normal(0, 2e-4, (300, 3))
+    tremor = 1e-3 * np.sin(np.arange(300)[:, None] * [0.9, 1.3, 0.7])  # +-1 mm about 0
+    tremor += rng.normal(0, 2e-4, tremor.shape)
     path = np.concatenate([tremor, tremor[-1] + np.outer(np.arange(1, 6), [0.01, 0, 0])])
     for anchor in ("mean", "first"):
         clock = ClockState("dwell", DT, radius=0.002, cap=60.0, anchor=anchor)
