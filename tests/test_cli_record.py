@@ -61,3 +61,24 @@ def test_record_argument_errors_are_one_line(tmp_path, capsys, argv, message):
     assert exit_.value.code == 2
     assert capsys.readouterr().err.strip().splitlines() == [message]
     assert not (tmp_path / "r").exists()
+
+
+def test_progress_bars_stay_off_after_lerobot_reads_a_dataset():
+    """LeRobot's loaders turn datasets' bars back on when they finish reading; between DAgger's
+    writes that printed a "Map: 100%" bar per saved episode."""
+    script = (
+        "from torch_it2pf.data.recording import quiet_recording_notices\n"
+        "quiet_recording_notices()\n"
+        "from lerobot.utils.utils import SuppressProgressBars\n"
+        "from datasets.utils import are_progress_bars_disabled\n"
+        "with SuppressProgressBars():\n"
+        "    pass\n"
+        "print(are_progress_bars_disabled())\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "HF_DATASETS_DISABLE_PROGRESS_BARS"}
+    proc = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "True"
+    assert "Cannot enable progress bars" not in proc.stderr

@@ -22,6 +22,8 @@ from __future__ import annotations
 import inspect
 import logging
 import os
+import sys
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -178,11 +180,21 @@ class _DropTorchcodecNotice(logging.Filter):
 
 def quiet_recording_notices() -> None:
     """Silences third-party notices that are not the user's business while datasets are written
-    and read (``it2pf-record``, DAgger); other warnings stay."""
+    and read (``it2pf-record``, DAgger); other warnings stay.
+
+    The "Map: 100%" bar of every saved episode belongs to ``datasets``. Turning it off in code
+    does not last: LeRobot's loaders turn the bars back on when they finish reading, so a
+    DAgger run, which reads a dataset between writes, printed them again. When ``datasets`` is
+    not imported yet, the bars are turned off through ``HF_DATASETS_DISABLE_PROGRESS_BARS``
+    instead, which ``datasets`` lets no code override (the user's own setting is kept).
+    """
+    if "datasets" not in sys.modules:
+        os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")
+        warnings.filterwarnings("ignore", message="Cannot enable progress bars")
     from datasets.utils import disable_progress_bars
 
     logging.getLogger("lerobot.utils.import_utils").addFilter(_DropTorchcodecNotice())
-    disable_progress_bars()  # "Map: 100%" per saved episode
+    disable_progress_bars()
 
 
 def create_dataset(env: TeleopEnv, repo_id: str, root: str | Path):
