@@ -38,6 +38,7 @@ from torch_it2pf.data.selection import resolve_selection, select_columns
 __all__ = [
     "CLOCK_KINDS",
     "CLOCK_PREFIX",
+    "DEFAULT_ANCHOR",
     "DEFAULT_CAP",
     "DEFAULT_RADIUS",
     "DWELL_ANCHORS",
@@ -48,6 +49,7 @@ __all__ = [
 CLOCK_PREFIX = "clock."
 CLOCK_KINDS = ("elapsed", "dwell")
 DWELL_ANCHORS = ("mean", "first")
+DEFAULT_ANCHOR = "mean"  # records without an anchor predate the option: "first"
 DEFAULT_RADIUS = 0.002  # dwell's rest radius, m: above a surgical tool's tremor
 DEFAULT_CAP = 60.0  # s
 
@@ -64,7 +66,7 @@ class ClockState:
     """
 
     def __init__(
-        self, kind: str, dt: float, radius: float, cap: float, anchor: str = "mean"
+        self, kind: str, dt: float, radius: float, cap: float, anchor: str = DEFAULT_ANCHOR
     ) -> None:
         self.kind, self.dt, self.radius, self.cap = kind, float(dt), float(radius), float(cap)
         self.mean_anchor = anchor == "mean"
@@ -116,7 +118,7 @@ class PhaseClock:
         source: str = "",
         radius: float = DEFAULT_RADIUS,
         cap: float = DEFAULT_CAP,
-        anchor: str = "mean",
+        anchor: str = DEFAULT_ANCHOR,
     ) -> None:
         if not name or any(c in name for c in ".[],"):
             raise ValueError(f"clock name {name!r} must be non-empty, without '.', '[', ']' or ','")

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import yaml
 
-from torch_it2pf.data.clock import DEFAULT_CAP, DEFAULT_RADIUS
+from torch_it2pf.data.clock import DEFAULT_ANCHOR, DEFAULT_CAP, DEFAULT_RADIUS
 from torch_it2pf.data.context import DEFAULT_REST_TOLERANCE, DEFAULT_REST_WINDOW
 from torch_it2pf.data.selection import split_specs
 from torch_it2pf.parallel import RayConfig
@@ -112,7 +112,7 @@ class ClockConfig:
     source: str = ""
     radius: float = DEFAULT_RADIUS
     cap: float = DEFAULT_CAP
-    anchor: str = "mean"
+    anchor: str = DEFAULT_ANCHOR
 
     def __post_init__(self) -> None:
         if not self.kind:
