@@ -168,3 +168,13 @@ def test_a_model_fitted_by_the_assistance_experiment_exports_with_its_workspace(
     assert module.bounds_source == "metadata"
     np.testing.assert_allclose(module.workspace_lower.numpy(), y.min(0), rtol=0, atol=0)
     np.testing.assert_allclose(module.workspace_upper.numpy(), y.max(0), rtol=0, atol=0)
+
+
+def test_trace_labels_tell_checkpoints_of_the_same_name_apart(tmp_path):
+    from torch_it2pf.assist.traces import driver_labels
+
+    a, b = tmp_path / "runs" / "A" / "checkpoint", tmp_path / "runs" / "B" / "checkpoint"
+    assert driver_labels([str(a), str(b)]) == ["A/checkpoint", "B/checkpoint"]
+    assert driver_labels([str(a), str(tmp_path / "nn")]) == ["checkpoint", "nn"]
+    with pytest.raises(ValueError, match="same directory twice"):
+        driver_labels([str(a), str(a)])

@@ -110,14 +110,25 @@ def main(argv: list[str] | None = None) -> int:
     return run_options_cli(TracesOptions, argv, prog, about, _traces)
 
 
+def driver_labels(checkpoints: list[str]) -> list[str]:
+    """One distinct label per checkpoint path: its last path parts, as few as tell them apart
+    (``A/checkpoint`` and ``B/checkpoint`` become those two, not ``checkpoint`` twice)."""
+    parts = [Path(c).resolve().parts for c in checkpoints]
+    for k in range(1, max(map(len, parts)) + 1):
+        labels = ["/".join(p[-k:]) for p in parts]
+        if len(set(labels)) == len(labels):
+            return labels
+    raise ValueError(f"--checkpoints names the same directory twice: {checkpoints}")
+
+
 def _traces(args: TracesOptions, argv: list[str]) -> None:
     episodes = {}
-    for checkpoint in args.checkpoints:
+    for label, checkpoint in zip(driver_labels(args.checkpoints), args.checkpoints):
         predictor = StreamingPredictor(load_model(checkpoint))
         calibration = calibrate(predictor, training_inputs(predictor.metadata))
         env = make_env(args.task, args.seed)
         assistant = Assistant.build(predictor, env, SafetyConfig(), calibration)
-        episodes[Path(checkpoint).name] = run_episode(env, make_operator(env, args.seed), assistant)
+        episodes[label] = run_episode(env, make_operator(env, args.seed), assistant)
     plot_traces(
         episodes,
         args.components,
