@@ -123,7 +123,8 @@ def driver_labels(checkpoints: list[str]) -> list[str]:
 
 def _traces(args: TracesOptions, argv: list[str]) -> None:
     episodes = {}
-    for label, checkpoint in zip(driver_labels(args.checkpoints), args.checkpoints):
+    labels = driver_labels(args.checkpoints)
+    for label, checkpoint in zip(labels, args.checkpoints, strict=True):
         predictor = StreamingPredictor(load_model(checkpoint))
         calibration = calibrate(predictor, training_inputs(predictor.metadata))
         env = make_env(args.task, args.seed)
