@@ -140,6 +140,8 @@ def test_summarise_aggregates_episodes():
     ]
     s = summarise(runs)
     assert s["successes"] == 1 and s["success_rate"] == 0.5
+    assert s["success_per_episode"] == [True, False]
+    assert s["success_interval"][0] < 0.5 < s["success_interval"][1]
     assert s["completion_time_mean"] == pytest.approx(0.03) and s["completion_time_std"] == 0
     assert s["position_rmse"] == pytest.approx(0.003)
     assert s["interventions"]["nonfinite_hold"] == 1.0 and s["hold_fraction"] == 0.75
@@ -213,3 +215,37 @@ def test_build_checks_the_rate_and_the_workspace(model, recorded):
     predictor.dt = 0.02
     with pytest.raises(ValueError, match="dt = 0.02"):
         Assistant.build(predictor, env)
+
+
+@pytest.mark.parametrize("successes, episodes", [(0, 20), (19, 20), (20, 20), (38, 40), (5, 10)])
+def test_success_interval_is_the_set_of_rates_the_score_test_keeps(successes, episodes):
+    from torch_it2pf.assist.metrics import Z_95, success_interval
+
+    # brute force: the rates p on a fine grid with |k - n p| <= z sqrt(n p (1 - p))
+    p = np.linspace(0.0, 1.0, 2_000_001)
+    kept = p[np.abs(successes - episodes * p) <= Z_95 * np.sqrt(episodes * p * (1 - p))]
+    low, high = success_interval(successes, episodes)
+    assert low == pytest.approx(kept.min(), abs=1e-6)
+    assert high == pytest.approx(kept.max(), abs=1e-6)
+    with pytest.raises(ValueError, match="successes <= episodes"):
+        success_interval(episodes + 1, episodes)
+
+
+def test_paired_success_p_is_the_exact_two_sided_binomial_of_the_discordant_seeds():
+    from math import comb
+
+    from torch_it2pf.assist.metrics import paired_success_p
+
+    def by_enumeration(only_a: int, only_b: int) -> float:
+        # P(a split of the n discordant seeds at least as far from n / 2 as the one seen)
+        n = only_a + only_b
+        far = abs(only_a - n / 2)
+        return sum(comb(n, j) for j in range(n + 1) if abs(j - n / 2) >= far) / 2**n
+
+    for only_a, only_b, both in [(1, 0, 19), (10, 0, 5), (7, 2, 11), (3, 3, 0), (0, 0, 20)]:
+        a = [True] * (only_a + both) + [False] * only_b
+        b = [False] * only_a + [True] * (both + only_b)
+        assert paired_success_p(a, b) == pytest.approx(by_enumeration(only_a, only_b), rel=1e-12)
+    assert paired_success_p([True] * 10, [False] * 10) == pytest.approx(2 / 1024)
+    with pytest.raises(ValueError, match="same seeds"):
+        paired_success_p([True], [True, False])

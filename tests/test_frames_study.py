@@ -82,14 +82,20 @@ def test_the_table_names_the_config_of_each_row_and_the_versions_it_ran_with():
         "rmse": {"x": 0.001, "y": 0.02, "z": 0.003},
         "hold_fraction": 0.05,
         "config": "trainers/assist/block.train.json",
+        "success_interval": [0.3006, 0.9544],
+        "success_per_episode": [True, True, True, False],
     }
+    baseline = {**row, "success_per_episode": [False, True, True, True]}
     text = frames_study._markdown(
         {
             "command": "cmd",
             "seeds": [2000, 2003],
             "versions": versions,
-            "tasks": {"block": {"r": row}},
+            "tasks": {"block": {"r": row, "frame/context, gp_it2pfl": {**row}, "nn": baseline}},
         }
     )
-    assert "| r | 3/4 | 1.0 / 20.0 / 3.0 | 5.0% | trainers/assist/block.train.json |" in text
+    assert "| r | 3/4 (0.30-0.95) | 1.00 | 1.0 / 20.0 / 3.0 | 5.0% | trainers/assist/block" in text
+    # the config's own row is not tested against itself; one seed each way: p = 1
+    assert "| frame/context, gp_it2pfl | 3/4 (0.30-0.95) | - |" in text
+    assert "| nn | 3/4 (0.30-0.95) | 1.00 |" in text
     assert f"mujoco {versions['mujoco']}" in text and "Seeds 2000..2003" in text

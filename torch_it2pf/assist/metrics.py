@@ -9,6 +9,9 @@
   "average of the x, y and z-axis");
 * **interventions**: steps on which each safety kind changed the command, and the share of steps
   held;
+* **success interval**: the Wilson score interval of the success rate, and, for two drivers run on
+  the same seeds, the exact McNemar test (:func:`paired_success_p`), so that 19/20 against 20/20
+  reads as what it is;
 * **follower_lift** (a diagnosis of failures): whether the follower ever touched the object while
   it was more than ``LIFT`` = 2 cm above its start height (hand-foot: the squeeze lifted it;
   peg transfer: the assistant took the ring in the air); **object_end**: where the object ended.
@@ -26,9 +29,19 @@ from torch_it2pf.assist.runner import AssistEpisode
 from torch_it2pf.assist.safety import INTERVENTIONS
 from torch_it2pf.metrics import rmse_per_axis
 
-__all__ = ["LIFT", "EpisodeMetrics", "completion_time", "summarise"]
+__all__ = [
+    "LIFT",
+    "EpisodeMetrics",
+    "completion_time",
+    "paired_success_p",
+    "success_interval",
+    "summarise",
+]
 
 LIFT = 0.02
+
+#: the standard normal quantile of a two-sided 95 % interval
+Z_95 = 1.959963984540054
 
 _HOLDS = tuple(k for k in INTERVENTIONS if k.endswith("_hold"))
 
@@ -101,6 +114,32 @@ class EpisodeMetrics:
         )
 
 
+def success_interval(successes: int, episodes: int, z: float = Z_95) -> tuple[float, float]:
+    """Wilson score interval ``(low, high)`` of a success rate (95 % with the default ``z``): the
+    rates ``p`` with ``|k - n p| <= z sqrt(n p (1 - p))`` for ``k`` successes of ``n``. Unlike
+    the normal approximation it stays in [0, 1] and is not a point at 0/n or n/n."""
+    if episodes < 1 or not 0 <= successes <= episodes:
+        raise ValueError(f"need 0 <= successes <= episodes >= 1, got {successes}/{episodes}")
+    n, rate, z2 = episodes, successes / episodes, z * z
+    centre = (rate + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(rate * (1 - rate) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def paired_success_p(a: Sequence[bool], b: Sequence[bool]) -> float:
+    """Two-sided exact McNemar p-value of two drivers' successes on the same seeds (``a[i]``,
+    ``b[i]``: seed ``i``): if both succeed equally often, the chance that the seeds only one of
+    them solves split at least as unevenly as they did (binomial with p = 1/2). 1 when no seed
+    is solved by one driver only."""
+    if len(a) != len(b):
+        raise ValueError(f"paired outcomes need the same seeds, got {len(a)} and {len(b)}")
+    only_a = sum(bool(x) and not bool(y) for x, y in zip(a, b, strict=True))
+    only_b = sum(bool(y) and not bool(x) for x, y in zip(a, b, strict=True))
+    n = only_a + only_b
+    tail = sum(math.comb(n, i) for i in range(min(only_a, only_b) + 1)) / 2**n
+    return min(1.0, 2.0 * tail)
+
+
 def _mean_std(values: Sequence[float]) -> tuple[float, float]:
     arr = np.asarray([v for v in values if not math.isnan(v)], dtype=np.float64)
     if arr.size == 0:
@@ -109,17 +148,21 @@ def _mean_std(values: Sequence[float]) -> tuple[float, float]:
 
 
 def summarise(metrics: Sequence[EpisodeMetrics]) -> dict:
-    """Aggregate over episodes: success rate, completion time (successful episodes, mean and
-    standard deviation), per-component and position RMSE (mean over episodes), interventions
-    (mean steps per episode) and the mean hold fraction. JSON-serialisable."""
+    """Aggregate over episodes: success rate with its 95 % interval and per-episode outcomes,
+    completion time (successful episodes, mean and standard deviation), per-component and
+    position RMSE (mean over episodes), interventions (mean steps per episode) and the mean hold
+    fraction. JSON-serialisable."""
     if not metrics:
         raise ValueError("summarise needs at least one episode")
     time_mean, time_std = _mean_std([m.completion_time for m in metrics])
     names = list(metrics[0].rmse)
+    successes = sum(bool(m.success) for m in metrics)
     return {
         "episodes": len(metrics),
-        "successes": sum(m.success for m in metrics),
-        "success_rate": float(np.mean([m.success for m in metrics])),
+        "successes": successes,
+        "success_rate": successes / len(metrics),
+        "success_interval": list(success_interval(successes, len(metrics))),
+        "success_per_episode": [bool(m.success) for m in metrics],
         "completion_time_mean": time_mean,
         "completion_time_std": time_std,
         "duration_mean": float(np.mean([m.duration for m in metrics])),

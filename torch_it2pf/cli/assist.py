@@ -146,7 +146,8 @@ def _assistant_factory(args: AssistConfig):
 
 def _summary_line(summary: dict) -> str:
     rmse = summary["rmse"]
-    parts = [f"success {summary['successes']}/{summary['episodes']}"]
+    low, high = summary["success_interval"]
+    parts = [f"success {summary['successes']}/{summary['episodes']} (95% CI {low:.2f}-{high:.2f})"]
     if summary["successes"]:
         parts.append(
             f"completion {summary['completion_time_mean']:.2f} +- "
