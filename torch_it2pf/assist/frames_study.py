@@ -94,6 +94,11 @@ def _fit(config_data: dict, out: Path):
     return train(build_config(TrainConfig, data), log=lambda line: None).model
 
 
+#: the label prefix of the rows that run under the config's frames and context; the config's own
+#: model is the first of them (``_drivers`` lists it before the baselines and the tracker row)
+FRAMED = "frame/context"
+
+
 def _drivers(
     task: str,
     configs: Path,
@@ -126,7 +131,7 @@ def _drivers(
     if "leader only" not in skip:
         leader_only = _fit(plain, work / "leader_only")
         out.append((f"leader only, {own}", leader_only, None, f"{path}, action inputs only"))
-    out.append((f"frame/context, {own}", framed, None, str(path)))
+    out.append((f"{FRAMED}, {own}", framed, None, str(path)))
     if baselines:
         for name in (m for m in MODELS if m != own):
             own_path = configs / f"{task}.{name}.train.json"
@@ -136,14 +141,12 @@ def _drivers(
             else:
                 model = _fit({**config, "model": {"name": name}}, work / name)
                 used = f"{path} with model {name}"
-            out.append((f"frame/context, {name}", model, None, used))
+            out.append((f"{FRAMED}, {name}", model, None, used))
     if "tracker" not in skip:
-        out.append((f"frame/context, {own}, tracker 2 mm / 20 ms", framed, NOISY, str(path)))
+        out.append((f"{FRAMED}, {own}, tracker 2 mm / 20 ms", framed, NOISY, str(path)))
     final = None if dagger is None else dagger / task / "final" / "checkpoint"
     if final is not None and final.is_dir():
-        out.append(
-            (f"frame/context + aggregation, {own}", load_model(final), None, str(final.parent))
-        )
+        out.append((f"{FRAMED} + aggregation, {own}", load_model(final), None, str(final.parent)))
     return out
 
 
@@ -169,7 +172,7 @@ def _markdown(result: dict) -> str:
             "trained from |",
             "|---|---|---|---|---|---|",
         ]
-        config_row = rows.get(next((k for k in rows if k.startswith("frame/context")), ""), {})
+        config_row: dict = next((r for k, r in rows.items() if k.startswith(f"{FRAMED}, ")), {})
         for label, s in rows.items():
             rmse = " / ".join(f"{1e3 * s['rmse'][c]:.1f}" for c in "xyz" if c in s["rmse"])
             low, high = s["success_interval"]

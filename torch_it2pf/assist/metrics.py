@@ -31,6 +31,7 @@ from torch_it2pf.metrics import rmse_per_axis
 
 __all__ = [
     "LIFT",
+    "Z_95",
     "EpisodeMetrics",
     "completion_time",
     "paired_success_p",
