@@ -25,6 +25,7 @@ from torch_it2pf.assist.monitor import Calibration
 from torch_it2pf.assist.predictor import StepResult, StreamingPredictor
 from torch_it2pf.assist.safety import SafetyConfig, SafetyLayer
 from torch_it2pf.assist.signals import SignalMap
+from torch_it2pf.data.context import OriginSmoother
 from torch_it2pf.sim.env import CONTROL_DT, TeleopEnv
 from torch_it2pf.sim.tracker import PoseTracker
 
@@ -130,6 +131,11 @@ class Assistant:
         self._default: np.ndarray | None = None
         self._frame_bounds = frame_bounds
         self._clocks = signals.clock_states(CONTROL_DT)
+        self._origin_smoother = (
+            OriginSmoother(signals.origin_smoothing, CONTROL_DT)
+            if signals.origin_smoothing
+            else None
+        )
 
     @classmethod
     def build(
@@ -195,6 +201,8 @@ class Assistant:
             latch.reset()
         for clock in self._clocks:
             clock.reset()
+        if self._origin_smoother is not None:
+            self._origin_smoother.reset()
 
     def _update_context(self, leader_target, obs, readings) -> None:
         values = self.signals.read_context(obs, readings, leader_target)
@@ -236,6 +244,8 @@ class Assistant:
         if self.context is None or self._latches:
             self._update_context(leader_target, obs, readings)
         origin = self.signals.origin_value(leader_target, obs, readings, self.context)
+        if self._origin_smoother is not None:  # the frame's smoothing_s, as in training
+            origin = self._origin_smoother.update(origin)
         clocks = self.signals.tick_clocks(self._clocks, leader_target, obs, readings)
         x = self.signals.model_input(leader_target, obs, readings, self.context, origin, clocks)
         self.last = self.predictor.step(x)

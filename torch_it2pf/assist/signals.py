@@ -136,6 +136,7 @@ class SignalMap:
         origin: the frames' origin blocks, concatenated into one origin vector (``()``: none).
         frame_inputs, frame_outputs: ``(column, origin position)`` of every shifted input /
             output column.
+        origin_smoothing: per origin position, its frame's ``smoothing_s`` (s; ``()``: none).
         clocks: ``(clock, source block)`` of each phase clock (the source ``("", ())`` for an
             ``elapsed`` clock).
     """
@@ -151,6 +152,7 @@ class SignalMap:
     frame_inputs: tuple[tuple[int, int], ...] = field(default=())
     frame_outputs: tuple[tuple[int, int], ...] = field(default=())
     clocks: tuple[tuple[PhaseClock, Block], ...] = field(default=())
+    origin_smoothing: tuple[float, ...] = field(default=())
 
     def __post_init__(self) -> None:
         if not self.blocks:
@@ -197,12 +199,15 @@ class SignalMap:
                 sel = clock.selection
                 block = _block(sel.key, sel.names, target_names, {}, "input")
             clocks.append((clock, block))
-        origin, shifted, offset = [], {"input": [], "output": []}, 0
+        origin, shifted, offset, smoothing = [], {"input": [], "output": []}, 0, []
         for frame in (metadata.get("frames") or {}).values():
             origin += [
                 _block(o["feature"], tuple(o["names"]), target_names, context, "input")
                 for o in frame["origin"]
             ]
+            smoothing += [float(frame.get("smoothing_s", 0.0))] * sum(
+                len(o["names"]) for o in frame["origin"]
+            )
             for role in shifted:
                 shifted[role] += [
                     (int(c), offset + k) for k, c in enumerate(frame.get(f"{role}_columns", ()))
@@ -221,6 +226,7 @@ class SignalMap:
             tuple(shifted["input"]),
             tuple(shifted["output"]),
             tuple(clocks),
+            tuple(smoothing) if any(smoothing) else (),
         )
 
     @property

@@ -24,10 +24,16 @@ start-of-episode object frame) or a live input (the leader's own command, which 
 follower's target into the plate separation). The model learns and predicts in the frame; the
 loop adds the origin back. A model may have several named frames (each column in one at most);
 all are named in the checkpoint metadata (``context``, ``frames``).
+
+A live origin carries its source's jitter into every command the loop composes with it (the
+leader's tremor, for the plate separation). A frame's ``smoothing_s`` passes its origin through
+:class:`OriginSmoother`, a causal first-order low-pass run per episode over the recorded frames in
+training and over the loop's samples, so both shift by the same smoothed origin.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Sequence
 
@@ -41,6 +47,7 @@ __all__ = [
     "DEFAULT_REST_WINDOW",
     "MOMENTS",
     "ContextFeature",
+    "OriginSmoother",
     "RestLatch",
     "TaskFrame",
 ]
@@ -86,6 +93,42 @@ class RestLatch:
             if np.all(np.abs(recent[half:].mean(0) - recent[:half].mean(0)) <= self.tolerance):
                 self.value = recent.mean(0)
         return self.value
+
+
+class OriginSmoother:
+    """Causal first-order low-pass of a frame origin ``(k,)``, one time constant per element:
+    ``s_0 = o_0``, ``s_t = s_{t-1} + a (o_t - s_{t-1})`` with ``a = dt / (tau + dt)`` (``tau = 0``:
+    the origin itself). :meth:`reset` per episode, then :meth:`update` per sample.
+
+    Args:
+        time_constants: ``(k,)`` ``tau`` in seconds, each finite and ``>= 0``.
+        dt: sample time (s), ``> 0``.
+    """
+
+    def __init__(self, time_constants: Sequence[float], dt: float) -> None:
+        tau = np.asarray(time_constants, dtype=np.float64).reshape(-1)
+        if not (np.all(np.isfinite(tau)) and np.all(tau >= 0)):
+            raise ValueError(f"smoothing time constants must be finite and >= 0, got {tau}")
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"the sample time must be > 0, got {dt}")
+        self.gain = dt / (tau + dt)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start an episode: the next finite sample is the value."""
+        self.value: np.ndarray | None = None
+
+    def update(self, x: np.ndarray | None) -> np.ndarray | None:
+        """The smoothed origin ``(k,)`` after ``x (k,)``; None (the state kept) when ``x`` is
+        None or not finite, so a missing sample stays missing."""
+        if x is None or not np.all(np.isfinite(x)):
+            return None
+        x = np.asarray(x, dtype=np.float64)
+        if self.value is None:
+            self.value = x.copy()
+        else:  # tau = 0 (gain 1) passes the origin through exactly
+            self.value = np.where(self.gain == 1.0, x, self.value + self.gain * (x - self.value))
+        return self.value.copy()
 
 
 class ContextFeature:
@@ -219,10 +262,12 @@ class TaskFrame:
             (either may be empty, not both).
         features: the feature table (context features included).
         inputs, outputs: the model's resolved input and output selections.
+        smoothing_s: time constant (s) of the origin's causal low-pass, :class:`OriginSmoother`
+            (0: the origin as read).
 
     Raises:
         ValueError: on a width mismatch, an element that is not an input / output of the
-            model, or an input shifted by itself.
+            model, an input shifted by itself, or a negative or non-finite ``smoothing_s``.
     """
 
     def __init__(
@@ -233,7 +278,11 @@ class TaskFrame:
         features: dict[str, dict],
         inputs: list[ColumnSelection],
         outputs: list[ColumnSelection],
+        smoothing_s: float = 0.0,
     ) -> None:
+        if not (math.isfinite(smoothing_s) and smoothing_s >= 0):
+            raise ValueError(f"frame smoothing_s must be finite and >= 0 s, got {smoothing_s}")
+        self.smoothing_s = float(smoothing_s)
         if not origin or not (input or output):
             raise ValueError(
                 "a frame needs an origin and input and/or output elements to shift,"
@@ -259,9 +308,24 @@ class TaskFrame:
     def origin_width(self) -> int:
         return sum(len(s.indices) for s in self.origin)
 
-    def origin_values(self, columns: dict[str, np.ndarray]) -> np.ndarray:
-        """``(N, k)`` origin of every row from ``{key: (N, size)}`` columns."""
-        return select_columns(columns, self.origin)
+    def origin_values(
+        self, columns: dict[str, np.ndarray], episodes: Sequence = (), dt: float = 0.0
+    ) -> np.ndarray:
+        """``(N, k)`` origin of every row from ``{key: (N, size)}`` columns; with
+        ``smoothing_s`` run through :class:`OriginSmoother` per episode (segments with ``start``
+        / ``stop`` row bounds, sample time ``dt``)."""
+        values = select_columns(columns, self.origin)
+        if not self.smoothing_s:
+            return values
+        smoother = OriginSmoother([self.smoothing_s] * self.origin_width, dt)
+        out = np.full_like(values, np.nan)
+        for seg in episodes:
+            smoother.reset()
+            for row in range(seg.start, seg.stop):
+                value = smoother.update(values[row])
+                if value is not None:
+                    out[row] = value
+        return out
 
     def apply(
         self, x: np.ndarray, y: np.ndarray, origin: np.ndarray
@@ -283,4 +347,5 @@ class TaskFrame:
             "output": self.output_spec,
             "input_columns": list(self.input_columns),
             "output_columns": list(self.output_columns),
+            **({"smoothing_s": self.smoothing_s} if self.smoothing_s else {}),
         }

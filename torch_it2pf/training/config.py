@@ -131,11 +131,14 @@ class FrameConfig:
         origin: selection spec(s) of the origin, e.g. context.object_start[x,y] or a live input.
         input: input elements learnt relative to the origin, e.g. action[leader_x,leader_y].
         output: output elements predicted relative to it (the loop adds the origin back).
+        smoothing_s: time constant (s) of a causal low-pass on the origin, the same in training
+            and in the loop (0: off); against a live origin's jitter in the composed command.
     """
 
     origin: list[str] = field(default_factory=list)
     input: list[str] = field(default_factory=list)
     output: list[str] = field(default_factory=list)
+    smoothing_s: float = 0.0
 
     def __post_init__(self) -> None:
         self.origin = split_specs(self.origin) if self.origin else []

@@ -192,7 +192,7 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
             "learn the identity; select disjoint columns"
         )
     frames = {
-        name: TaskFrame(f.origin, f.input, f.output, features, inputs, outputs)
+        name: TaskFrame(f.origin, f.input, f.output, features, inputs, outputs, f.smoothing_s)
         for name, f in config.frames.items()
     }
     for role in ("input", "output"):
@@ -229,7 +229,8 @@ def prepare_data(config: DataConfig, split: DatasetSplit | None = None) -> Prepa
         )
     x_all, y_all = select_columns(columns, inputs), select_columns(columns, outputs)
     for frame in frames.values():  # origins are read from the unshifted columns
-        x_all, y_all = frame.apply(x_all, y_all, frame.origin_values(columns))
+        origin = frame.origin_values(columns, source.episodes, 1.0 / source.fps)
+        x_all, y_all = frame.apply(x_all, y_all, origin)
     for what, values, selections in (("input", x_all, inputs), ("output", y_all, outputs)):
         _check_finite(values, what, column_labels(selections), split, source)
     return PreparedData(
@@ -289,7 +290,7 @@ def config_from_metadata(
         for k, v in metadata.get("context", {}).items()
     }
     frames = config.frames or {
-        k: FrameConfig(v["origin_spec"], v["input"], v["output"])
+        k: FrameConfig(v["origin_spec"], v["input"], v["output"], v.get("smoothing_s", 0.0))
         for k, v in metadata.get("frames", {}).items()
     }
     clocks = config.clocks or {
