@@ -131,6 +131,20 @@ class OriginSmoother:
         return self.value.copy()
 
 
+def run_per_episode(causal, values: np.ndarray, episodes: Sequence) -> np.ndarray:
+    """``(N, k)``: a causal per-sample filter (``reset()``, ``update(x) -> value or None``: a
+    :class:`RestLatch` or :class:`OriginSmoother`) run over the rows ``values (N, k)`` of each
+    episode (segments with ``start`` / ``stop`` row bounds), reset at each; NaN where None."""
+    out = np.full_like(values, np.nan)
+    for seg in episodes:
+        causal.reset()
+        for row in range(seg.start, seg.stop):
+            value = causal.update(values[row])
+            if value is not None:
+                out[row] = value
+    return out
+
+
 class ContextFeature:
     """A recorded feature read at defined moments of each episode, held in between.
 
@@ -213,14 +227,7 @@ class ContextFeature:
             for seg in episodes:
                 out[seg.start : seg.stop] = values[seg.start]
             return out
-        latch = self.latch()
-        for seg in episodes:
-            latch.reset()
-            for row in range(seg.start, seg.stop):
-                value = latch.update(values[row])
-                if value is not None:
-                    out[row] = value
-        return out
+        return run_per_episode(self.latch(), values, episodes)
 
     def to_dict(self) -> dict:
         """JSON record for the checkpoint metadata."""
@@ -318,14 +325,7 @@ class TaskFrame:
         if not self.smoothing_s:
             return values
         smoother = OriginSmoother([self.smoothing_s] * self.origin_width, dt)
-        out = np.full_like(values, np.nan)
-        for seg in episodes:
-            smoother.reset()
-            for row in range(seg.start, seg.stop):
-                value = smoother.update(values[row])
-                if value is not None:
-                    out[row] = value
-        return out
+        return run_per_episode(smoother, values, episodes)
 
     def apply(
         self, x: np.ndarray, y: np.ndarray, origin: np.ndarray
