@@ -107,8 +107,8 @@ def test_training_and_the_loop_shift_by_the_same_smoothed_origin(tmp_path):
     )
     assert signals.origin_smoothing == (TAU,) * 3
     assistant = Assistant.build(predictor, env)  # no safety layer: the composed command itself
-    assistant.reset(env.reset(3001))
     obs = env.reset(3001)
+    assistant.reset(obs)
     rng = np.random.default_rng(1)
     path = np.array(obs["leader_pose"][:3]) + np.cumsum(rng.normal(0, 2e-3, (40, 3)), axis=0)
     expected = closed_form(path, np.full(3, TAU), DT)

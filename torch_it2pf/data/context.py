@@ -222,8 +222,8 @@ class ContextFeature:
             episodes: segments with ``start`` / ``stop`` row bounds covering the rows.
         """
         values = select_columns(columns, [self.selection])
-        out = np.full_like(values, np.nan)
         if self.at == "start":
+            out = np.full_like(values, np.nan)
             for seg in episodes:
                 out[seg.start : seg.stop] = values[seg.start]
             return out
@@ -316,7 +316,7 @@ class TaskFrame:
         return sum(len(s.indices) for s in self.origin)
 
     def origin_values(
-        self, columns: dict[str, np.ndarray], episodes: Sequence = (), dt: float = 0.0
+        self, columns: dict[str, np.ndarray], episodes: Sequence, dt: float
     ) -> np.ndarray:
         """``(N, k)`` origin of every row from ``{key: (N, size)}`` columns; with
         ``smoothing_s`` run through :class:`OriginSmoother` per episode (segments with ``start``
